@@ -1,0 +1,1 @@
+"""Atlas-like robot model, leg kinematics and the whole-body walking controller."""
