@@ -1,0 +1,186 @@
+"""Summary metrics and plots of a recorded walk, on synthetic arrays (no ROS, no sim)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from zmp_lqr_ros import walk_analysis as wa
+
+DT = 0.005
+WEIGHT = 1700.0
+
+
+def synthetic_walk(n_steps=4, offset=(0.0, 0.0), fall_after=None, length=0.25, width=0.26):
+    """
+    Walk forward: step i lands at +offset from its plan; the ZMP sits on the stance foot.
+
+    Timeline: plan start 1.0 s, each step 0.8 s swing then 0.4 s double support.
+    """
+    rec = wa.WalkRecording()
+    feet = {'left': [0.0, width / 2], 'right': [0.0, -width / 2]}
+    sides = ['left' if i % 2 == 0 else 'right' for i in range(n_steps)]
+    planned = [((i + 1) * length if i < n_steps - 1 else (i) * length,
+                width / 2 if s == 'left' else -width / 2) for i, s in enumerate(sides)]
+    rec.planned_sides = sides
+    rec.planned_xy = np.array(planned)
+    rec.planned_yaw = np.zeros(n_steps)
+    t0 = 1.0
+    t_end = t0 + 1.0 + 1.2 * n_steps + 1.5
+    t = np.arange(0.0, t_end, DT)
+    pose = {s: np.zeros((len(t), 4)) for s in wa.SIDES}
+    wrench = {s: np.zeros((len(t), 6)) for s in wa.SIDES}
+    swing = []
+    for i, side in enumerate(sides):
+        lift = t0 + 1.0 + 1.2 * i
+        swing.append((lift, lift + 0.8, side, i))
+    current = {s: list(feet[s]) for s in wa.SIDES}
+    for k, tk in enumerate(t):
+        in_air = None
+        for lift, land, side, i in swing:
+            if lift <= tk < land:
+                in_air = side
+            if tk >= land:
+                current[side] = [planned[i][0] + offset[0], planned[i][1] + offset[1]]
+        for side in wa.SIDES:
+            pose[side][k, :2] = current[side]
+            if side == in_air:
+                pose[side][k, 2] = 0.05
+        stance = [s for s in wa.SIDES if s != in_air]
+        for side in stance:
+            wrench[side][k, 2] = WEIGHT / len(stance)
+    fall_time = None
+    if fall_after is not None:
+        fall_time = swing[fall_after][1] + 0.3
+    for side in wa.SIDES:
+        rec.foot_t[side] = t
+        rec.wrench_t[side] = t
+        rec.foot_pose[side] = pose[side]
+        rec.wrench[side] = wrench[side]
+    rec.com_t = t
+    com = np.zeros((len(t), 6))
+    com[:, 0] = np.interp(t, [t0, t_end - 1.0], [0.0, planned[-1][0]])
+    rec.com = com
+    rec.pelvis_t = t
+    rec.pelvis = np.zeros((len(t), 4))
+    rec.pelvis[:, 0] = com[:, 0] + 0.01
+    plan_t = np.linspace(t0, t_end - 1.0, 50)
+    rec.plans = [wa.PlanRecord(t0, t0, plan_t, np.column_stack([np.interp(
+        plan_t, [t0, t_end - 1.0], [0.0, planned[-1][0]]), np.zeros(50)]),
+        np.zeros((50, 2)))]
+    rec.plans.append(wa.PlanRecord(t0 + 2.0, t0 + 2.0, plan_t[10:], rec.plans[0].com[10:],
+                                   np.zeros((40, 2)) + 0.01))
+    rec.fall_time = fall_time
+    rec.sim_time_elapsed = t_end
+    rec.wall_time_elapsed = t_end / 2.0
+    rec.replan_times_ms = [1.0, 2.0, 3.0]
+    return rec
+
+
+def test_contact_intervals_use_hysteresis():
+    t = np.arange(11.0)
+    fz = np.array([0, 60, 40, 30, 60, 20, 45, 60, 10, 0, 100], float)
+    assert wa.contact_intervals(t, fz, 50.0) == [(1.0, 5.0), (7.0, 8.0), (10.0, math.inf)]
+    with pytest.raises(ValueError, match='off_threshold'):
+        wa.contact_intervals(t, fz, 50.0, 60.0)
+
+
+def test_perfect_walk_summary():
+    rec = synthetic_walk()
+    s = wa.summarize(rec)
+    assert s['steps_planned'] == 4
+    assert s['steps_completed'] == 4
+    assert s['fell'] is False
+    assert s['foot_placement_error_mean_m'] == pytest.approx(0.0, abs=1e-12)
+    assert s['foot_placement_error_max_m'] == pytest.approx(0.0, abs=1e-12)
+    # final stance midpoint (0.75, 0) against the pelvis at 0.76
+    assert s['final_position_error_m'] == pytest.approx(0.01, abs=1e-9)
+    assert s['final_yaw_error_deg'] == pytest.approx(0.0, abs=1e-9)
+    assert s['replans'] == 1
+    assert s['replan_time_ms_median'] == pytest.approx(2.0)
+    assert s['real_time_factor'] == pytest.approx(2.0)
+    assert [step['side'] for step in s['steps']] == ['left', 'right', 'left', 'right']
+
+
+def test_foot_placement_error_is_the_sensed_offset():
+    rec = synthetic_walk(offset=(0.06, -0.08))
+    s = wa.summarize(rec)
+    assert s['steps_completed'] == 4
+    assert s['foot_placement_error_mean_m'] == pytest.approx(0.1, abs=1e-9)
+    assert s['foot_placement_error_max_m'] == pytest.approx(0.1, abs=1e-9)
+
+
+def test_fall_stops_the_step_count():
+    rec = synthetic_walk(fall_after=1)
+    s = wa.summarize(rec)
+    assert s['fell'] is True
+    assert s['steps_completed'] == 2
+    assert s['fall_time_s'] == pytest.approx(rec.fall_time)
+
+
+def test_no_plan_gives_empty_metrics():
+    rec = synthetic_walk()
+    rec.plans = []
+    s = wa.summarize(rec)
+    assert s['steps_completed'] == 0
+    assert s['foot_placement_error_mean_m'] is None
+    assert s['replans'] == 0
+
+
+def test_centre_of_pressure_from_wrenches():
+    rec = wa.WalkRecording()
+    t = np.array([0.0, 1.0])
+    for side, y in (('left', 0.1), ('right', -0.1)):
+        rec.foot_t[side] = t
+        rec.wrench_t[side] = t
+        rec.foot_pose[side] = np.array([[0.0, y, 0.0, 0.0]] * 2)
+    # left foot: 400 N, torque about its centre moving the CoP by (+0.02, +0.01)
+    rec.wrench['left'] = np.array([[0, 0, 400.0, 0.01 * 400.0, -0.02 * 400.0, 0]] * 2)
+    rec.wrench['right'] = np.array([[0, 0, 400.0, 0, 0, 0], [0, 0, 0.0, 0, 0, 0]])
+    _, zmp = wa.measured_zmp(rec)
+    assert zmp[0] == pytest.approx([0.01, 0.005])
+    assert zmp[1] == pytest.approx([0.02, 0.11])
+
+
+def test_active_reference_switches_at_arrival():
+    rec = synthetic_walk()
+    ref = wa.active_reference(rec.plans, np.array([0.5, 2.0, 3.5]))
+    assert np.isnan(ref[0]).all()
+    assert ref[1] == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert ref[2][1] == pytest.approx(0.01)
+
+
+def test_recording_round_trip(tmp_path):
+    rec = synthetic_walk(fall_after=2)
+    np.savez(tmp_path / 'rec.npz', **rec.to_arrays())
+    back = wa.WalkRecording.from_arrays(np.load(tmp_path / 'rec.npz'))
+    assert wa.summarize(back) == wa.summarize(rec)
+
+
+def test_plots_are_written(tmp_path):
+    runs = []
+    for name, kw in (('nominal', {}), ('poor', {'offset': (0.05, 0.05)}),
+                     ('fall', {'fall_after': 1})):
+        rec = synthetic_walk(**kw)
+        runs.append((name, rec, wa.summarize(rec)))
+    rec, summary = runs[0][1], runs[0][2]
+    rec.push_time, rec.push_duration = 3.0, 0.1
+    wa.plot_walk(rec, summary, tmp_path / 'walk.png')
+    wa.plot_foot_tracking(runs[1][1], runs[1][2], tmp_path / 'feet.png')
+    wa.plot_experiment(runs, tmp_path / 'experiment.png')
+    for name in ('walk.png', 'feet.png', 'experiment.png'):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10000
+
+
+def test_push_metrics_present():
+    rec = synthetic_walk()
+    rec.push_time, rec.push_duration = 3.0, 0.1
+    s = wa.summarize(rec)
+    assert s['push_com_error_peak_m'] is not None
+    assert s['push_com_error_after_m'] is not None
+
+
+def test_sole_corners_rotate():
+    c = wa.sole_corners(1.0, 2.0, math.pi / 2, length=0.2, width=0.1)
+    assert c[0] == pytest.approx([1.0 - 0.05, 2.0 + 0.1])

@@ -1,0 +1,636 @@
+"""
+Analysis of a recorded closed-loop walk: summary metrics and Fig. 3/4-like plots.
+
+Pure numpy + matplotlib (object-oriented API, Agg canvas): no rclpy, no ROS
+messages. The demo's recorder node fills a :class:`WalkRecording` from the
+topics and calls :func:`summarize` and the ``plot_*`` functions; tests feed
+synthetic arrays.
+
+Conventions (the bridge's topics):
+- foot wrenches are expressed in world axes about the sole centre (the point
+  published on ``<side>_foot/pose``); the centre of pressure of one foot on
+  the ground is ``(px - tau_y / fz, py + tau_x / fz)``;
+- yaw angles are in radians, positions in metres, times in (simulated) seconds.
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+
+SOLE_LENGTH = 0.2604
+SOLE_WIDTH = 0.1286
+SIDES = ('left', 'right')
+
+
+@dataclass
+class PlanRecord:
+    """One received plan: ``com_reference`` sampled on its time grid."""
+
+    stamp: float            # plan start time (header.stamp), s
+    received: float         # sim time at which the recorder got it, s
+    t: np.ndarray           # (p,) absolute times, s
+    com: np.ndarray         # (p, 2) nominal COM x, y
+    zmp: np.ndarray         # (p, 2) desired ZMP x, y
+
+    @property
+    def t_final(self) -> float:
+        """Return the time of the last sample of the plan."""
+        return float(self.t[-1]) if len(self.t) else self.stamp
+
+
+@dataclass
+class WalkRecording:
+    """Everything the recorder saw during one walk (arrays, one per topic)."""
+
+    planned_sides: list = field(default_factory=list)      # 'left' | 'right' per step
+    planned_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    planned_yaw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # Per side: times (m,), poses (m, 4) [x, y, z, yaw], wrenches (m, 6) [f, tau].
+    foot_t: dict = field(default_factory=dict)
+    foot_pose: dict = field(default_factory=dict)
+    wrench_t: dict = field(default_factory=dict)
+    wrench: dict = field(default_factory=dict)
+    com_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    com: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))   # pos, vel
+    pelvis_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pelvis: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # x, y, z, yaw
+    plans: list = field(default_factory=list)               # PlanRecord, in arrival order
+    fall_time: Optional[float] = None
+    sim_time_elapsed: float = 0.0
+    wall_time_elapsed: float = 0.0
+    replan_times_ms: list = field(default_factory=list)     # planner-reported, per replan
+    push_time: Optional[float] = None
+    push_duration: float = 0.0
+
+    def to_arrays(self) -> dict:
+        """Flatten into a dict of numpy arrays (for ``np.savez``)."""
+        out = {
+            'planned_sides': np.array(self.planned_sides, dtype='U5'),
+            'planned_xy': np.asarray(self.planned_xy, float).reshape(-1, 2),
+            'planned_yaw': np.asarray(self.planned_yaw, float),
+            'com_t': self.com_t, 'com': self.com,
+            'pelvis_t': self.pelvis_t, 'pelvis': self.pelvis,
+            'fall_time': np.array(np.nan if self.fall_time is None else self.fall_time),
+            'sim_time_elapsed': np.array(self.sim_time_elapsed),
+            'wall_time_elapsed': np.array(self.wall_time_elapsed),
+            'replan_times_ms': np.asarray(self.replan_times_ms, float),
+            'push_time': np.array(np.nan if self.push_time is None else self.push_time),
+            'push_duration': np.array(self.push_duration),
+        }
+        for side in SIDES:
+            out[f'{side}_foot_t'] = np.asarray(self.foot_t.get(side, np.zeros(0)), float)
+            out[f'{side}_foot_pose'] = np.asarray(
+                self.foot_pose.get(side, np.zeros((0, 4))), float).reshape(-1, 4)
+            out[f'{side}_wrench_t'] = np.asarray(self.wrench_t.get(side, np.zeros(0)), float)
+            out[f'{side}_wrench'] = np.asarray(
+                self.wrench.get(side, np.zeros((0, 6))), float).reshape(-1, 6)
+        for i, plan in enumerate(self.plans):
+            out[f'plan{i}_meta'] = np.array([plan.stamp, plan.received])
+            out[f'plan{i}_t'] = plan.t
+            out[f'plan{i}_com'] = plan.com
+            out[f'plan{i}_zmp'] = plan.zmp
+        return out
+
+    @classmethod
+    def from_arrays(cls, data) -> 'WalkRecording':
+        """Rebuild a recording from :meth:`to_arrays` output (or a loaded npz)."""
+        rec = cls()
+        rec.planned_sides = [str(s) for s in data['planned_sides']]
+        rec.planned_xy = np.asarray(data['planned_xy'], float).reshape(-1, 2)
+        rec.planned_yaw = np.asarray(data['planned_yaw'], float)
+        rec.com_t, rec.com = np.asarray(data['com_t']), np.asarray(data['com'])
+        rec.pelvis_t, rec.pelvis = np.asarray(data['pelvis_t']), np.asarray(data['pelvis'])
+        fall = float(data['fall_time'])
+        rec.fall_time = None if math.isnan(fall) else fall
+        rec.sim_time_elapsed = float(data['sim_time_elapsed'])
+        rec.wall_time_elapsed = float(data['wall_time_elapsed'])
+        rec.replan_times_ms = list(np.asarray(data['replan_times_ms'], float))
+        push = float(data['push_time'])
+        rec.push_time = None if math.isnan(push) else push
+        rec.push_duration = float(data['push_duration'])
+        for side in SIDES:
+            rec.foot_t[side] = np.asarray(data[f'{side}_foot_t'])
+            rec.foot_pose[side] = np.asarray(data[f'{side}_foot_pose'])
+            rec.wrench_t[side] = np.asarray(data[f'{side}_wrench_t'])
+            rec.wrench[side] = np.asarray(data[f'{side}_wrench'])
+        i = 0
+        while f'plan{i}_meta' in data:
+            meta = np.asarray(data[f'plan{i}_meta'])
+            rec.plans.append(PlanRecord(float(meta[0]), float(meta[1]),
+                                        np.asarray(data[f'plan{i}_t']),
+                                        np.asarray(data[f'plan{i}_com']),
+                                        np.asarray(data[f'plan{i}_zmp'])))
+            i += 1
+        return rec
+
+
+@dataclass
+class Touchdown:
+    """A sensed touchdown of one foot."""
+
+    time: float
+    side: str
+    x: float
+    y: float
+    yaw: float
+
+
+def wrap_angle(angle):
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(angle, float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def yaw_from_quaternion(x, y, z, w) -> float:
+    """Return the yaw (rotation about world z) of a unit quaternion."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def sole_corners(x: float, y: float, yaw: float, length: float = SOLE_LENGTH,
+                 width: float = SOLE_WIDTH) -> np.ndarray:
+    """Return the (4, 2) corners of a sole rectangle centred on (x, y) with yaw."""
+    half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float) * [length / 2, width / 2]
+    c, s = math.cos(yaw), math.sin(yaw)
+    return half @ np.array([[c, s], [-s, c]]) + [x, y]
+
+
+def contact_intervals(t: np.ndarray, fz: np.ndarray, on_threshold: float = 50.0,
+                      off_threshold: Optional[float] = None) -> list:
+    """
+    Return the contact intervals [(t_on, t_off), ...] of one foot.
+
+    Contact starts when the normal force rises above ``on_threshold`` and ends
+    when it falls below ``off_threshold`` (default half of it: hysteresis). An
+    interval still open at the end has ``t_off = inf``.
+    """
+    t = np.asarray(t, float)
+    fz = np.asarray(fz, float)
+    if off_threshold is None:
+        off_threshold = 0.5 * on_threshold
+    if off_threshold > on_threshold:
+        raise ValueError('off_threshold must not exceed on_threshold')
+    intervals = []
+    in_contact = False
+    start = 0.0
+    # A Python loop over transitions only (hysteresis is a state machine).
+    above = fz > on_threshold
+    below = fz < off_threshold
+    i = 0
+    n = len(t)
+    while i < n:
+        if not in_contact:
+            idx = np.flatnonzero(above[i:])
+            if not len(idx):
+                break
+            i += int(idx[0])
+            in_contact, start = True, float(t[i])
+        else:
+            idx = np.flatnonzero(below[i:])
+            if not len(idx):
+                break
+            i += int(idx[0])
+            in_contact = False
+            intervals.append((start, float(t[i])))
+    if in_contact:
+        intervals.append((start, math.inf))
+    return intervals
+
+
+def sensed_touchdowns(rec: WalkRecording, t_start: float, contact_threshold: float = 50.0,
+                      settle: float = 0.05, window: float = 0.1) -> list:
+    """
+    Return the sensed touchdowns after ``t_start`` (a lift-off must precede each).
+
+    The sensed foothold is the median sole pose over [t_on + settle,
+    t_on + settle + window] (clipped to the contact interval): the pose the
+    foot settled at, as the sensed feet of the paper's Fig. 3/4.
+    """
+    events = []
+    for side in SIDES:
+        wt = np.asarray(rec.wrench_t.get(side, np.zeros(0)), float)
+        if not len(wt):
+            continue
+        fz = np.asarray(rec.wrench[side], float)[:, 2]
+        pt = np.asarray(rec.foot_t.get(side, np.zeros(0)), float)
+        pose = np.asarray(rec.foot_pose.get(side, np.zeros((0, 4))), float)
+        intervals = contact_intervals(wt, fz, contact_threshold)
+        for k, (t_on, t_off) in enumerate(intervals):
+            # a touchdown counts only after a lift-off during the walk (not the initial stance)
+            prev_off = intervals[k - 1][1] if k > 0 else -math.inf
+            if prev_off < t_start:
+                continue
+            if not len(pt):
+                continue
+            lo = t_on + settle
+            hi = min(t_on + settle + window, t_off)
+            sel = (pt >= lo) & (pt <= hi)
+            if not np.any(sel):
+                sel = pt >= t_on
+                if not np.any(sel):
+                    continue
+                sel = np.flatnonzero(sel)[:1]
+            p = pose[sel]
+            yaw = float(np.arctan2(np.median(np.sin(p[:, 3])), np.median(np.cos(p[:, 3]))))
+            events.append(Touchdown(t_on, side, float(np.median(p[:, 0])),
+                                    float(np.median(p[:, 1])), yaw))
+    events.sort(key=lambda e: e.time)
+    return events
+
+
+def match_touchdowns(planned_sides: Sequence[str], touchdowns: Sequence[Touchdown]) -> list:
+    """
+    Match sensed touchdowns to planned steps in walking order, per side.
+
+    Returns a list of (step_index, Touchdown) pairs; a touchdown of a side whose
+    planned steps are used up is dropped (e.g. feet flailing after a fall).
+    """
+    queues = {side: [i for i, s in enumerate(planned_sides) if s == side] for side in SIDES}
+    matched = []
+    for td in touchdowns:
+        queue = queues.get(td.side)
+        if queue:
+            matched.append((queue.pop(0), td))
+    return matched
+
+
+def initial_feet(rec: WalkRecording, t_start: float) -> dict:
+    """Return the sensed (x, y, yaw) of each foot at ``t_start``."""
+    feet = {}
+    for side in SIDES:
+        pt = np.asarray(rec.foot_t.get(side, np.zeros(0)), float)
+        if not len(pt):
+            continue
+        i = int(np.clip(np.searchsorted(pt, t_start), 0, len(pt) - 1))
+        p = rec.foot_pose[side][i]
+        feet[side] = (float(p[0]), float(p[1]), float(p[3]))
+    return feet
+
+
+def final_stance(rec: WalkRecording, t_start: float) -> tuple:
+    """Return the plan's final stance midpoint (x, y) and heading (rad)."""
+    feet = initial_feet(rec, t_start)
+    for i, side in enumerate(rec.planned_sides):
+        feet[side] = (float(rec.planned_xy[i, 0]), float(rec.planned_xy[i, 1]),
+                      float(rec.planned_yaw[i]))
+    if set(feet) != set(SIDES):
+        raise ValueError('final stance needs both feet (plan or sensed)')
+    mid = 0.5 * (np.array(feet['left'][:2]) + np.array(feet['right'][:2]))
+    yl, yr = feet['left'][2], feet['right'][2]
+    heading = math.atan2(math.sin(yl) + math.sin(yr), math.cos(yl) + math.cos(yr))
+    return mid, heading
+
+
+def measured_zmp(rec: WalkRecording, min_force: float = 10.0) -> tuple:
+    """
+    Return (t, zmp (m, 2)): the centre of pressure from both foot wrenches.
+
+    Sampled on the left wrench times (the other foot interpolated); NaN where
+    the total normal force is below ``min_force``.
+    """
+    if not len(rec.wrench_t.get('left', ())) or not len(rec.wrench_t.get('right', ())):
+        return np.zeros(0), np.zeros((0, 2))
+    t = np.asarray(rec.wrench_t['left'], float)
+    num = np.zeros((len(t), 2))
+    den = np.zeros(len(t))
+    for side in SIDES:
+        wt = np.asarray(rec.wrench_t[side], float)
+        w = np.asarray(rec.wrench[side], float)
+        w = np.column_stack([np.interp(t, wt, w[:, j]) for j in range(6)])
+        pt = np.asarray(rec.foot_t[side], float)
+        pose = np.asarray(rec.foot_pose[side], float)
+        px = np.interp(t, pt, pose[:, 0])
+        py = np.interp(t, pt, pose[:, 1])
+        fz = np.where(w[:, 2] > min_force * 0.5, w[:, 2], 0.0)
+        num[:, 0] += px * fz - np.where(fz > 0, w[:, 4], 0.0)
+        num[:, 1] += py * fz + np.where(fz > 0, w[:, 3], 0.0)
+        den += fz
+    zmp = np.full((len(t), 2), np.nan)
+    ok = den > min_force
+    zmp[ok] = num[ok] / den[ok, None]
+    return t, zmp
+
+
+def active_reference(plans: Sequence[PlanRecord], t: np.ndarray, key: str = 'zmp') -> np.ndarray:
+    """
+    Return the reference in force at each time (the latest plan received by then).
+
+    Linear interpolation on each plan's grid, held at its ends; NaN before the
+    first plan.
+    """
+    t = np.asarray(t, float)
+    out = np.full((len(t), 2), np.nan)
+    if not plans:
+        return out
+    starts = np.array([p.received for p in plans])
+    which = np.searchsorted(starts, t, side='right') - 1
+    for i, plan in enumerate(plans):
+        sel = which == i
+        if not np.any(sel) or not len(plan.t):
+            continue
+        values = getattr(plan, key)
+        out[sel, 0] = np.interp(t[sel], plan.t, values[:, 0])
+        out[sel, 1] = np.interp(t[sel], plan.t, values[:, 1])
+    return out
+
+
+def plan_start(rec: WalkRecording) -> float:
+    """Return the walk's start: the first plan's start stamp (inf if none)."""
+    return rec.plans[0].stamp if rec.plans else math.inf
+
+
+def _finite_stats(values) -> tuple:
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return None, None, None
+    return float(np.mean(values)), float(np.max(values)), float(np.median(values))
+
+
+def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
+    """
+    Return the summary metrics of one walk (JSON-ready: floats, ints, bools, None).
+
+    Keys: steps_planned, steps_completed, fell, fall_time_s, final_position_error_m,
+    final_yaw_error_deg, foot_placement_error_mean_m / _max_m, foot_yaw_error_mean_deg,
+    replans, replan_time_ms_median, real_time_factor, zmp_tracking_error_rms_m,
+    com_error_vs_first_plan_max_m, sim_time_s, wall_time_s, per-step errors, and,
+    with a push, the COM error peak and its value 1.5-2 s later.
+    """
+    t0 = plan_start(rec)
+    summary = {'steps_planned': len(rec.planned_sides)}
+    tds = sensed_touchdowns(rec, t0, contact_threshold) if math.isfinite(t0) else []
+    if rec.fall_time is not None:
+        tds = [td for td in tds if td.time < rec.fall_time]
+    matched = match_touchdowns(rec.planned_sides, tds)
+    errors = []
+    yaw_errors = []
+    per_step = []
+    for i, td in matched:
+        dx = td.x - float(rec.planned_xy[i, 0])
+        dy = td.y - float(rec.planned_xy[i, 1])
+        err = math.hypot(dx, dy)
+        yerr = math.degrees(abs(float(wrap_angle(td.yaw - float(rec.planned_yaw[i])))))
+        errors.append(err)
+        yaw_errors.append(yerr)
+        per_step.append({'step': i, 'side': td.side, 'touchdown_time_s': td.time,
+                         'planned_xy': [float(rec.planned_xy[i, 0]),
+                                        float(rec.planned_xy[i, 1])],
+                         'sensed_xy': [td.x, td.y], 'error_m': err, 'yaw_error_deg': yerr})
+    summary['steps_completed'] = len(matched)
+    summary['fell'] = rec.fall_time is not None
+    summary['fall_time_s'] = rec.fall_time
+    # final pose: pelvis against the final stance midpoint / heading
+    final_pos = final_yaw = None
+    if len(rec.pelvis_t) and rec.planned_sides and math.isfinite(t0):
+        try:
+            mid, heading = final_stance(rec, t0)
+        except ValueError:
+            mid = None
+        if mid is not None:
+            p = rec.pelvis[-1]
+            final_pos = float(math.hypot(p[0] - mid[0], p[1] - mid[1]))
+            final_yaw = float(math.degrees(abs(float(wrap_angle(p[3] - heading)))))
+    summary['final_position_error_m'] = final_pos
+    summary['final_yaw_error_deg'] = final_yaw
+    mean, mx, _ = _finite_stats(errors)
+    summary['foot_placement_error_mean_m'] = mean
+    summary['foot_placement_error_max_m'] = mx
+    summary['foot_yaw_error_mean_deg'] = _finite_stats(yaw_errors)[0]
+    summary['replans'] = max(0, len(rec.plans) - 1)
+    summary['replan_time_ms_median'] = _finite_stats(rec.replan_times_ms)[2]
+    summary['real_time_factor'] = (float(rec.sim_time_elapsed / rec.wall_time_elapsed)
+                                   if rec.wall_time_elapsed > 0 else None)
+    summary['sim_time_s'] = float(rec.sim_time_elapsed)
+    summary['wall_time_s'] = float(rec.wall_time_elapsed)
+    # ZMP tracking: measured centre of pressure against the reference in force
+    t, zmp = measured_zmp(rec)
+    rms = None
+    if len(t) and rec.plans:
+        end = rec.fall_time if rec.fall_time is not None else math.inf
+        sel = (t >= t0) & (t <= min(end, rec.plans[-1].t_final))
+        desired = active_reference(rec.plans, t[sel])
+        d = np.linalg.norm(zmp[sel] - desired, axis=1)
+        d = d[np.isfinite(d)]
+        rms = float(np.sqrt(np.mean(d ** 2))) if len(d) else None
+    summary['zmp_tracking_error_rms_m'] = rms
+    summary.update(_com_error_metrics(rec, t0))
+    summary['steps'] = per_step
+    return summary
+
+
+def _com_error_metrics(rec: WalkRecording, t0: float) -> dict:
+    """COM error against the first (un-replanned) plan, overall and around a push."""
+    out = {'com_error_vs_first_plan_max_m': None}
+    if not rec.plans or not len(rec.com_t):
+        return out
+    first = rec.plans[0]
+    end = rec.fall_time if rec.fall_time is not None else first.t_final
+    sel = (rec.com_t >= t0) & (rec.com_t <= end)
+    if not np.any(sel):
+        return out
+    t = rec.com_t[sel]
+    ref = np.column_stack([np.interp(t, first.t, first.com[:, j]) for j in range(2)])
+    err = np.linalg.norm(rec.com[sel, :2] - ref, axis=1)
+    out['com_error_vs_first_plan_max_m'] = float(np.max(err))
+    if rec.push_time is not None:
+        # error relative to the reference in force (replans restart from the measured state)
+        active = active_reference(rec.plans, t, key='com')
+        err_active = np.linalg.norm(rec.com[sel, :2] - active, axis=1)
+        before = (t >= rec.push_time - 0.5) & (t < rec.push_time)
+        peak = (t >= rec.push_time) & (t < rec.push_time + 1.0)
+        after = (t >= rec.push_time + 1.5) & (t < rec.push_time + 2.0)
+        for name, mask in (('before', before), ('peak', peak), ('after', after)):
+            out[f'push_com_error_{name}_m'] = (float(np.max(err[mask])) if np.any(mask)
+                                               else None)
+            out[f'push_com_error_active_{name}_m'] = (
+                float(np.max(err_active[mask])) if np.any(mask) else None)
+    return out
+
+
+# ----------------------------------------------------------------------------- plots
+
+def _new_figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(width, height), dpi=110)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _draw_sole(ax, x, y, yaw, **kw):
+    from matplotlib.patches import Polygon
+    ax.add_patch(Polygon(sole_corners(x, y, yaw), closed=True, **kw))
+
+
+def _draw_footsteps(ax, rec: WalkRecording, summary_steps, show_error: bool = False):
+    for i, side in enumerate(rec.planned_sides):
+        color = 'tab:blue' if side == 'left' else 'tab:red'
+        _draw_sole(ax, rec.planned_xy[i, 0], rec.planned_xy[i, 1], rec.planned_yaw[i],
+                   fill=False, ec=color, ls='--', lw=1.0,
+                   label='planned' if i == 0 else None)
+    for k, step in enumerate(summary_steps):
+        color = 'tab:blue' if step['side'] == 'left' else 'tab:red'
+        sx, sy = step['sensed_xy']
+        i = step['step']
+        _draw_sole(ax, sx, sy, float(rec.planned_yaw[i]), fill=True, fc=color, alpha=0.25,
+                   ec=color, lw=0.8, label='sensed' if k == 0 else None)
+        if show_error:
+            px, py = step['planned_xy']
+            ax.plot([px, sx], [py, sy], color='k', lw=1.0)
+
+
+def _time_series(rec: WalkRecording):
+    t, zmp = measured_zmp(rec)
+    t0 = plan_start(rec)
+    end = rec.fall_time + 0.5 if rec.fall_time is not None else math.inf
+    sel = (t >= t0 - 0.5) & (t <= end) if math.isfinite(t0) else np.ones(len(t), bool)
+    return t[sel], zmp[sel]
+
+
+def plot_walk(rec: WalkRecording, summary: dict, path, title: str = '') -> None:
+    """
+    Write a Fig. 3-like PNG: footsteps top view, ZMP and COM over time.
+
+    Left: planned (dashed) vs sensed (filled) footsteps with the desired ZMP,
+    measured ZMP (centre of pressure) and COM paths. Right: x and y of the
+    desired vs measured ZMP and the measured COM against time.
+    """
+    fig = _new_figure(13, 6)
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.1, 1.4])
+    ax = fig.add_subplot(grid[:, 0])
+    _draw_footsteps(ax, rec, summary.get('steps', []))
+    t, zmp = _time_series(rec)
+    desired = active_reference(rec.plans, t)
+    ax.plot(desired[:, 0], desired[:, 1], color='tab:green', lw=1.5, label='desired ZMP')
+    ax.plot(zmp[:, 0], zmp[:, 1], color='tab:orange', lw=0.6, alpha=0.8,
+            label='measured ZMP (CoP)')
+    csel = np.ones(len(rec.com_t), bool)
+    if len(t):
+        csel = (rec.com_t >= t[0]) & (rec.com_t <= t[-1])
+    ax.plot(rec.com[csel, 0], rec.com[csel, 1], color='k', lw=1.2, label='measured COM')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best', fontsize=8)
+    ax.set_title('footsteps: planned vs sensed' + (' (FELL)' if summary.get('fell') else ''))
+    for row, (axis, name) in enumerate(((0, 'x'), (1, 'y'))):
+        a = fig.add_subplot(grid[row, 1])
+        a.plot(t, desired[:, axis], color='tab:green', lw=1.5, label=f'desired ZMP {name}')
+        a.plot(t, zmp[:, axis], color='tab:orange', lw=0.6, label=f'measured ZMP {name}')
+        a.plot(rec.com_t[csel], rec.com[csel, axis], color='k', lw=1.0,
+               label=f'measured COM {name}')
+        if rec.plans:
+            ct = rec.plans[-1].t
+            a.plot(ct, rec.plans[-1].com[:, axis], color='tab:purple', lw=0.8, ls=':',
+                   label=f'planned COM {name} (last plan)')
+        if rec.fall_time is not None:
+            a.axvline(rec.fall_time, color='r', ls='--', label='fall')
+        if rec.push_time is not None:
+            a.axvspan(rec.push_time, rec.push_time + max(rec.push_duration, 0.02),
+                      color='r', alpha=0.2, label='push')
+        a.set_ylabel(f'{name} [m]')
+        a.grid(True, alpha=0.3)
+        a.legend(loc='best', fontsize=7)
+    a.set_xlabel('time [s]')
+    fig.suptitle(title or _caption(summary))
+    fig.tight_layout()
+    fig.savefig(str(path))
+
+
+def _caption(summary: dict) -> str:
+    def fmt(key, unit, scale=1.0):
+        value = summary.get(key)
+        return 'n/a' if value is None else f'{value * scale:.3g}{unit}'
+    return (f"{summary.get('steps_completed', 0)}/{summary.get('steps_planned', 0)} steps, "
+            f"fell={summary.get('fell')}, foot error mean "
+            f"{fmt('foot_placement_error_mean_m', ' cm', 100)}, final error "
+            f"{fmt('final_position_error_m', ' m')}, replans {summary.get('replans')}")
+
+
+def plot_foot_tracking(rec: WalkRecording, summary: dict, path, title: str = '') -> None:
+    """
+    Write a Fig. 4-like PNG: footstep errors and ZMP before/after replanning.
+
+    Left: planned vs sensed footsteps joined by their error. Right: the y (and
+    x) of the desired ZMP of the first plan (before replanning), of the plans
+    in force (after replanning) and the measured ZMP.
+    """
+    fig = _new_figure(13, 6)
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.1, 1.4])
+    ax = fig.add_subplot(grid[:, 0])
+    _draw_footsteps(ax, rec, summary.get('steps', []), show_error=True)
+    t, zmp = _time_series(rec)
+    _zmp_before_after(ax, rec, t, zmp, top_view=True)
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best', fontsize=8)
+    ax.set_title('planned vs sensed footsteps (black: error)')
+    for row, axis in enumerate((0, 1)):
+        a = fig.add_subplot(grid[row, 1])
+        _zmp_before_after(a, rec, t, zmp, axis=axis)
+        a.set_ylabel('xy'[axis] + ' [m]')
+        a.grid(True, alpha=0.3)
+        a.legend(loc='best', fontsize=7)
+    a.set_xlabel('time [s]')
+    fig.suptitle(title or _caption(summary))
+    fig.tight_layout()
+    fig.savefig(str(path))
+
+
+def _zmp_before_after(ax, rec, t, zmp, axis=None, top_view=False):
+    before = active_reference(rec.plans[:1], t)
+    after = active_reference(rec.plans, t)
+    if top_view:
+        ax.plot(before[:, 0], before[:, 1], color='tab:gray', ls='--', lw=1.2,
+                label='desired ZMP before replanning')
+        ax.plot(after[:, 0], after[:, 1], color='tab:green', lw=1.5,
+                label='desired ZMP after replanning')
+        ax.plot(zmp[:, 0], zmp[:, 1], color='tab:orange', lw=0.6, label='measured ZMP')
+        return
+    ax.plot(t, before[:, axis], color='tab:gray', ls='--', lw=1.2,
+            label='desired ZMP before replanning')
+    ax.plot(t, after[:, axis], color='tab:green', lw=1.5, label='desired ZMP after replanning')
+    ax.plot(t, zmp[:, axis], color='tab:orange', lw=0.6, label='measured ZMP')
+    if rec.fall_time is not None:
+        ax.axvline(rec.fall_time, color='r', ls='--', label='fall')
+
+
+def plot_experiment(runs: Sequence[tuple], path) -> None:
+    """
+    Write the side-by-side experiment figure (Fig. 4-like, one column per run).
+
+    ``runs``: (name, WalkRecording, summary) tuples. Top row: planned vs sensed
+    footsteps with their errors and the ZMP paths; bottom row: lateral ZMP,
+    desired before/after replanning vs measured, over time.
+    """
+    n = max(1, len(runs))
+    fig = _new_figure(5.2 * n, 8.5)
+    grid = fig.add_gridspec(2, n, height_ratios=[1.4, 1.0])
+    for col, (name, rec, summary) in enumerate(runs):
+        ax = fig.add_subplot(grid[0, col])
+        _draw_footsteps(ax, rec, summary.get('steps', []), show_error=True)
+        t, zmp = _time_series(rec)
+        _zmp_before_after(ax, rec, t, zmp, top_view=True)
+        ax.set_aspect('equal', adjustable='datalim')
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel('x [m]')
+        ax.set_ylabel('y [m]')
+        mean = summary.get('foot_placement_error_mean_m')
+        ax.set_title(f"{name}\n{summary.get('steps_completed')}/{summary.get('steps_planned')}"
+                     f" steps, {'FELL' if summary.get('fell') else 'no fall'}, foot error "
+                     f"{'n/a' if mean is None else f'{100 * mean:.1f} cm'}", fontsize=10)
+        if col == 0:
+            ax.legend(loc='best', fontsize=7)
+        a = fig.add_subplot(grid[1, col])
+        _zmp_before_after(a, rec, t, zmp, axis=1)
+        a.set_xlabel('time [s]')
+        a.set_ylabel('ZMP y [m]')
+        a.grid(True, alpha=0.3)
+        if col == 0:
+            a.legend(loc='best', fontsize=7)
+    fig.tight_layout()
+    fig.savefig(str(path))
