@@ -106,7 +106,7 @@ class Footstep:
         return np.array([self.x, self.y, self.yaw])
 
     def corners(self, sole: SoleGeometry = SoleGeometry()) -> np.ndarray:
-        """Return the sole rectangle corners (4, 2), counter-clockwise, in the world."""
+        """Return the 4 sole corners, counter-clockwise, in the world frame: (4, 2)."""
         half_l, half_w = 0.5 * sole.length, 0.5 * sole.width
         local = np.array([[half_l, half_w], [-half_l, half_w],
                           [-half_l, -half_w], [half_l, -half_w]])
