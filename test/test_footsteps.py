@@ -1,0 +1,328 @@
+"""Tests of the footstep ZMP reference, contact schedule and support polygon check."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from zmp_lqr_ros.footsteps import (build_zmp_reference, distance_outside_polygon, Footstep,
+                                   SoleGeometry, StepTiming, support_polygon_violations)
+
+LEFT = Footstep('left', 0.0, 0.13)
+RIGHT = Footstep('right', 0.0, -0.13)
+STEPS = [Footstep('left', 0.25, 0.13), Footstep('right', 0.5, -0.13, 0.1),
+         Footstep('left', 0.75, 0.15, 0.2), Footstep('right', 0.75, -0.11, 0.2)]
+TIMING = StepTiming(single_support=0.7, double_support=0.3, initial_shift=0.9,
+                    final_settle=1.1)
+
+
+def build(interpolation='linear', **kwargs):
+    """Build the reference of the small test walk."""
+    kwargs.setdefault('timing', TIMING)
+    kwargs.setdefault('t0', 2.0)
+    return build_zmp_reference(LEFT, RIGHT, STEPS, interpolation=interpolation, **kwargs)
+
+
+def polynomial(reference, t):
+    """Evaluate eq. 5 directly from breaks and coefs, one time at a time."""
+    j = min(max(np.searchsorted(reference.breaks, t, side='right') - 1, 0),
+            reference.segment_count - 1)
+    tau = t - reference.breaks[j]
+    return sum(reference.coefs[j, i] * tau ** i for i in range(reference.coefs.shape[1]))
+
+
+@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+def test_knots_at_sole_centres_and_timeline(interpolation):
+    ref = build(interpolation)
+    t0, ss, ds = 2.0, TIMING.single_support, TIMING.double_support
+    mid0 = np.array([0.0, 0.0])
+    final_mid = 0.5 * (STEPS[2].position + STEPS[3].position)
+    expected_times = [t0, t0 + 0.9]
+    expected_points = [mid0, RIGHT.position]
+    stance = [RIGHT, STEPS[0], STEPS[1], STEPS[2]]  # support foot of each step
+    liftoff = t0 + 0.9
+    for i in range(4):
+        touchdown = liftoff + ss
+        expected_times.append(touchdown)
+        expected_points.append(stance[i].position)
+        liftoff = touchdown + ds
+        expected_times.append(liftoff)
+        expected_points.append(stance[i + 1].position if i < 3 else final_mid)
+    expected_times.append(liftoff + TIMING.final_settle)
+    expected_points.append(final_mid)
+    np.testing.assert_allclose(ref.knot_times, expected_times, atol=1e-12)
+    np.testing.assert_allclose(ref.breaks, expected_times, atol=1e-12)
+    np.testing.assert_allclose(ref.knot_points, expected_points, atol=1e-12)
+    np.testing.assert_allclose(ref.value(ref.knot_times), expected_points, atol=1e-12)
+    assert ref.segment_count == 2 * len(STEPS) + 2
+    assert ref.degree == (1 if interpolation == 'linear' else 3)
+    assert ref.coefs.shape == (ref.segment_count, ref.degree + 1, 2)
+    assert ref.interpolation == interpolation
+    np.testing.assert_allclose(ref.value(t0), mid0, atol=1e-12)
+    np.testing.assert_allclose(ref.zmp_final, final_mid, atol=1e-12)
+    np.testing.assert_allclose(ref.value([ref.t_final, ref.t_final + 5.0]),
+                               [final_mid, final_mid], atol=1e-12)
+    np.testing.assert_allclose(ref.value(ref.t_final + 5.0, 1), [0.0, 0.0])
+    np.testing.assert_allclose(ref.value(t0 - 3.0), mid0, atol=1e-12)
+    np.testing.assert_allclose(ref.value(t0 - 3.0, 2), [0.0, 0.0])
+    assert math.isclose(ref.t_final, expected_times[-1])
+
+
+def test_linear_holds_on_stance_foot_in_single_support():
+    ref = build('linear')
+    for phase in ref.schedule.phases:
+        if not phase.is_double_support:
+            t = np.linspace(phase.start, phase.end, 7)
+            np.testing.assert_allclose(ref.value(t), np.tile(phase.support_feet[0].position,
+                                                             (7, 1)), atol=1e-12)
+            np.testing.assert_allclose(ref.value(t[:-1], 1), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+def test_coefs_follow_eq5_and_value_is_vectorized(interpolation):
+    ref = build(interpolation)
+    t = np.linspace(ref.t_start, ref.t_final, 301)[:-1]
+    direct = np.array([polynomial(ref, ti) for ti in t])
+    np.testing.assert_allclose(ref.value(t), direct, atol=1e-12)
+    grid = t.reshape(3, 100)
+    assert ref.value(grid).shape == (3, 100, 2)
+    assert ref.value(float(t[5])).shape == (2,)
+    # derivatives against finite differences
+    h = 1e-6
+    inner = t[(t > ref.t_start + h) & (t < ref.t_final - h)]
+    inner = inner[np.min(np.abs(inner[:, None] - ref.breaks[None, :]), axis=1) > 2 * h]
+    for d in (1, 2):
+        numeric = (ref.value(inner + h, d - 1) - ref.value(inner - h, d - 1)) / (2 * h)
+        np.testing.assert_allclose(ref.value(inner, d), numeric, atol=1e-4)
+    assert np.all(ref.value(t, 4) == 0.0)
+
+
+@pytest.mark.parametrize('interpolation,smooth', [('linear', 0), ('cubic', 2)])
+def test_continuity_at_breaks(interpolation, smooth):
+    ref = build(interpolation)
+    for j in range(ref.segment_count - 1):
+        dt = ref.breaks[j + 1] - ref.breaks[j]
+        for d in range(smooth + 1):
+            left = sum(ref.coefs[j, i] * math.perm(i, d) * dt ** (i - d)
+                       for i in range(d, ref.degree + 1))
+            right = ref.coefs[j + 1, d] * math.factorial(d)
+            np.testing.assert_allclose(left, right, atol=1e-9, err_msg=f'break {j} d{d}')
+    if interpolation == 'linear':  # a kink somewhere: the linear one is only C0
+        slopes = ref.coefs[:, 1]
+        assert np.max(np.abs(np.diff(slopes, axis=0))) > 0.1
+
+
+def test_cubic_is_scipy_clamped_spline_through_the_knots():
+    ref = build('cubic')
+    spline = CubicSpline(ref.knot_times, ref.knot_points, bc_type='clamped', axis=0)
+    t = np.linspace(ref.t_start, ref.t_final, 997)
+    np.testing.assert_allclose(ref.value(t), spline(t), atol=1e-12)
+    np.testing.assert_allclose(ref.value(ref.t_start, 1), [0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(polynomial(ref, ref.t_final - 1e-12), ref.zmp_final, atol=1e-9)
+
+
+def test_schedule_phases_consistent_with_timing():
+    ref = build('linear')
+    schedule = ref.schedule
+    phases = schedule.phases
+    assert len(phases) == 2 * len(STEPS) + 1
+    assert phases[0].start == ref.t_start and phases[-1].end == ref.t_final
+    for a, b in zip(phases[:-1], phases[1:]):
+        assert a.end == b.start
+        assert a.is_double_support != b.is_double_support
+    singles = [p for p in phases if not p.is_double_support]
+    assert [p.step_index for p in singles] == list(range(len(STEPS)))
+    feet = {'left': LEFT, 'right': RIGHT}
+    for i, (phase, step) in enumerate(zip(singles, STEPS)):
+        assert math.isclose(phase.duration, TIMING.single_support)
+        assert phase.swing_side == step.side
+        assert phase.swing_target == step
+        assert phase.swing_start == feet[step.side]
+        stance_side = 'right' if step.side == 'left' else 'left'
+        assert phase.support == (stance_side,)
+        assert phase.support_feet == (feet[stance_side],)
+        assert schedule.liftoff_times[i] == phase.start
+        assert schedule.touchdown_times[i] == phase.end
+        feet[step.side] = step
+    doubles = [p for p in phases if p.is_double_support]
+    assert math.isclose(doubles[0].duration, TIMING.initial_shift)
+    assert doubles[0].step_index is None and doubles[0].support_feet == (LEFT, RIGHT)
+    for p in doubles[1:-1]:
+        assert math.isclose(p.duration, TIMING.double_support)
+    assert math.isclose(doubles[-1].duration, TIMING.double_support + TIMING.final_settle)
+    assert doubles[-1].support == ('left', 'right')
+    assert doubles[-1].support_feet == (STEPS[2], STEPS[3])
+    assert (schedule.final_left, schedule.final_right) == (STEPS[2], STEPS[3])
+    np.testing.assert_allclose(np.diff(schedule.touchdown_times),
+                               TIMING.single_support + TIMING.double_support)
+    assert schedule.phase_at(singles[1].start + 0.1) is singles[1]
+    assert schedule.phase_at(singles[1].start) is singles[1]
+    assert schedule.phase_at(-100.0) is phases[0]
+    assert schedule.phase_at(1e6) is phases[-1]
+    times = np.array([p.start + 0.5 * p.duration for p in phases])
+    np.testing.assert_array_equal(schedule.phase_indices(times), np.arange(len(phases)))
+
+
+def test_per_step_touchdown_times_absorbed_by_single_support():
+    default = build('linear')
+    requested = [None, float(default.schedule.touchdown_times[1] + 0.5), None, None]
+    ref = build('linear', touchdown_times=requested)
+    td, lo = ref.schedule.touchdown_times, ref.schedule.liftoff_times
+    assert td[0] == default.schedule.touchdown_times[0]
+    assert td[1] == requested[1]
+    assert math.isclose(td[1] - lo[1], TIMING.single_support + 0.5)
+    assert math.isclose(lo[2], td[1] + TIMING.double_support)
+    assert math.isclose(td[2] - lo[2], TIMING.single_support)
+    assert math.isclose(ref.t_final, default.t_final + 0.5)
+    # shorter single support also allowed as long as some remains
+    shorter = build('linear', touchdown_times=[None, float(lo[1] + 0.05), None, None])
+    assert math.isclose(shorter.schedule.touchdown_times[1] - lo[1], 0.05)
+
+
+@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+@pytest.mark.parametrize('offset', [0.37, 0.0, 1e-12, -1e-12])
+def test_truncated_equals_original_after_t_start(interpolation, offset):
+    ref = build(interpolation)
+    t_start = float(ref.breaks[5]) + offset
+    cut = ref.truncated(t_start)
+    assert cut.breaks[0] == t_start
+    assert np.all(np.diff(cut.breaks) > 0.0)
+    assert cut.t_final == ref.t_final
+    assert cut.interpolation == interpolation
+    assert cut.coefs.shape[1:] == ref.coefs.shape[1:]
+    t = np.linspace(t_start, ref.t_final + 1.0, 500)
+    for d in range(3):
+        # a remainder under 1e-9 s is merged into the next segment: derivatives of
+        # the C0 linear reference may differ within that remainder only
+        tt = t if d == 0 else t[1:]
+        np.testing.assert_allclose(cut.value(tt, d), ref.value(tt, d), atol=1e-8)
+    t_inner = t[t < ref.t_final]
+    direct = np.array([polynomial(cut, ti) for ti in t_inner])
+    np.testing.assert_allclose(direct, ref.value(t_inner), atol=1e-8)
+    np.testing.assert_allclose(cut.zmp_final, ref.zmp_final, atol=1e-12)
+    assert cut.knot_times[0] == t_start
+    phase = cut.schedule.phase_at(t_start)
+    assert phase.start == t_start
+    assert phase.support == ref.schedule.phase_at(t_start).support
+    assert cut.schedule.t_final == ref.t_final
+
+
+def test_truncated_before_start_and_after_end():
+    ref = build('cubic')
+    early = ref.truncated(ref.t_start - 0.5)
+    assert early.breaks[0] == ref.t_start - 0.5
+    np.testing.assert_allclose(early.value([ref.t_start - 0.5, ref.t_start - 0.1]),
+                               [ref.value(ref.t_start)] * 2)
+    t = np.linspace(ref.t_start, ref.t_final, 200)
+    np.testing.assert_allclose(early.value(t), ref.value(t), atol=1e-12)
+    with pytest.raises(ValueError, match='end of the reference'):
+        ref.truncated(ref.t_final)
+    with pytest.raises(ValueError, match='t_start'):
+        ref.truncated(float('nan'))
+
+
+def test_cubic_overshoot_detected_and_linear_not():
+    linear = build('linear', timing=StepTiming())
+    cubic = build('cubic', timing=StepTiming())
+    assert support_polygon_violations(linear) == []
+    violations = support_polygon_violations(cubic)
+    assert violations
+    for v in violations:
+        assert cubic.t_start <= v.t_start <= v.t_end < cubic.t_final
+        assert v.max_distance > 1e-6
+        # the overshoot is in single support
+        assert not cubic.schedule.phase_at(0.5 * (v.t_start + v.t_end)).is_double_support
+    worst = max(v.max_distance for v in violations)
+    assert 0.005 < worst < 0.2
+    # larger soles cover part of the overshoot
+    big = support_polygon_violations(cubic, sole=SoleGeometry(0.5, 0.5))
+    assert max((v.max_distance for v in big), default=0.0) < worst
+
+
+def test_violation_distance_is_exact_for_a_known_polygon():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    points = np.array([[0.5, 0.5], [1.5, 0.5], [2.0, 2.0], [0.5, -0.25], [1.0, 1.0]])
+    np.testing.assert_allclose(distance_outside_polygon(points, square),
+                               [0.0, 0.5, math.sqrt(2.0), 0.25, 0.0])
+    corners = Footstep('left', 1.0, 2.0, math.pi / 2).corners(SoleGeometry(0.4, 0.2))
+    np.testing.assert_allclose(np.sort(corners[:, 0]), [0.9, 0.9, 1.1, 1.1])
+    np.testing.assert_allclose(np.sort(corners[:, 1]), [1.8, 1.8, 2.2, 2.2])
+
+
+def test_violation_reported_for_a_step_off_the_support():
+    # a ZMP forced outside: feet far apart and a huge sole offset is impossible,
+    # so use a tiny sole: the cubic overshoot then exceeds it everywhere
+    ref = build('cubic')
+    violations = support_polygon_violations(ref, sole=SoleGeometry(0.01, 0.01),
+                                            sample_period=0.01)
+    assert len(violations) >= len(STEPS)
+    with pytest.raises(ValueError, match='sample_period'):
+        support_polygon_violations(ref, sample_period=0.0)
+
+
+def test_empty_step_list_stands_still():
+    for interpolation in ('linear', 'cubic'):
+        ref = build_zmp_reference(LEFT, RIGHT, [], TIMING, t0=1.0,
+                                  interpolation=interpolation)
+        assert ref.segment_count == 1
+        np.testing.assert_allclose(ref.breaks, [1.0, 1.0 + TIMING.final_settle])
+        np.testing.assert_allclose(ref.value(np.linspace(0.0, 5.0, 11)), 0.0, atol=1e-15)
+        assert len(ref.schedule.phases) == 1
+        assert ref.schedule.phases[0].support == ('left', 'right')
+        assert ref.schedule.touchdown_times.shape == (0,)
+        assert support_polygon_violations(ref) == []
+
+
+def test_same_foot_twice_keeps_zmp_on_the_stance_foot():
+    steps = [Footstep('left', 0.1, 0.13), Footstep('left', 0.2, 0.13),
+             Footstep('right', 0.2, -0.13)]
+    ref = build_zmp_reference(LEFT, RIGHT, steps, TIMING)
+    singles = [p for p in ref.schedule.phases if not p.is_double_support]
+    assert [p.support for p in singles] == [('right',), ('right',), ('left',)]
+    np.testing.assert_allclose(ref.value(singles[1].start + 0.1), RIGHT.position)
+    assert singles[1].swing_start == steps[0]
+    assert support_polygon_violations(ref) == []
+
+
+def test_validation_errors():
+    with pytest.raises(ValueError, match='finite'):
+        Footstep('left', float('nan'), 0.0)
+    with pytest.raises(ValueError, match='finite'):
+        Footstep('left', 0.0, 0.0, float('inf'))
+    with pytest.raises(ValueError, match='number'):
+        Footstep('left', 'a', 0.0)
+    with pytest.raises(ValueError, match='side'):
+        Footstep('middle', 0.0, 0.0)
+    for name in ('single_support', 'double_support', 'initial_shift', 'final_settle'):
+        with pytest.raises(ValueError, match=name):
+            StepTiming(**{name: 0.0})
+        with pytest.raises(ValueError, match=name):
+            StepTiming(**{name: float('nan')})
+    with pytest.raises(ValueError, match='sole length'):
+        SoleGeometry(length=-1.0)
+    with pytest.raises(ValueError, match='interpolation'):
+        build('quintic')
+    with pytest.raises(ValueError, match='no single support'):
+        build(touchdown_times=[None, 2.0 + 0.9 + 0.7 + 0.3, None, None])
+    with pytest.raises(ValueError, match='touchdown time of step 0'):
+        build(touchdown_times=[float('nan'), None, None, None])
+    with pytest.raises(ValueError, match='entries'):
+        build(touchdown_times=[None])
+    with pytest.raises(ValueError, match='initial left'):
+        build_zmp_reference(RIGHT, RIGHT, STEPS)
+    with pytest.raises(ValueError, match='initial right'):
+        build_zmp_reference(LEFT, (0.0, 0.0), STEPS)
+    with pytest.raises(ValueError, match='step 1'):
+        build_zmp_reference(LEFT, RIGHT, [STEPS[0], (0.5, 0.1)])
+    with pytest.raises(ValueError, match='t0'):
+        build(t0=float('inf'))
+    with pytest.raises(ValueError, match='timing'):
+        build(timing={'single_support': 1.0})
+    ref = build()
+    with pytest.raises(ValueError, match='derivative'):
+        ref.value(1.0, -1)
+    with pytest.raises(ValueError, match='derivative'):
+        ref.value(1.0, 1.5)
+    with pytest.raises(ValueError, match='finite'):
+        ref.value([1.0, float('nan')])
