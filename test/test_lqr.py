@@ -1,0 +1,460 @@
+"""
+Checks of the closed-form ZMP LQR against independent numerics.
+
+s2 is integrated backward (eq. 22) and the COM forward (eq. 32, driven by the
+integrated s2, never by the plan's own k2) with solve_ivp at tight tolerances;
+the Riccati/HJB conditions are checked directly; the optimal policy's cost is
+compared with perturbed policies; the fast eigen-coordinate path is compared
+with the reference path (Algorithms 1 and 2 with expm).
+"""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm, solve_continuous_are
+
+from zmp_lqr_ros.lqr import ZmpLqr
+
+HEIGHT = 0.9
+GRAVITY = 9.81
+Q_ND = np.array([[1.0, 0.3], [0.3, 0.8]])
+R_ND = np.array([[0.1, 0.02], [0.02, 0.15]])
+IVP = dict(method='DOP853', rtol=1e-12, atol=1e-12, dense_output=True)
+
+
+def random_reference(rng, n, k, dt=(0.3, 1.2), scale=0.5, continuous=False):
+    """Return random breaks (n+1,) and coefs (n, k+1, 2); discontinuous unless asked."""
+    breaks = np.r_[0.0, np.cumsum(rng.uniform(dt[0], dt[1], n))] + rng.uniform(-2, 2)
+    coefs = rng.normal(scale=scale, size=(n, k + 1, 2))
+    coefs[:, 1:] /= np.arange(1, k + 1)[None, :, None] ** 2
+    if continuous:
+        dts = np.diff(breaks)
+        for j in range(1, n):
+            coefs[j, 0] = np.polynomial.polynomial.polyval(dts[j - 1], coefs[j - 1])
+    return breaks, coefs
+
+
+def ref_value(breaks, coefs, t):
+    """Evaluate y_d at scalar t (held after the last break), independently of the plan."""
+    n = coefs.shape[0]
+    if t >= breaks[-1]:
+        return np.polynomial.polynomial.polyval(breaks[-1] - breaks[-2], coefs[-1])
+    j = min(max(np.searchsorted(breaks, t, side='right') - 1, 0), n - 1)
+    return np.polynomial.polynomial.polyval(t - breaks[j], coefs[j])
+
+
+class PaperMatrices:
+    """The paper's matrices (eqs. 1-2, 9-14, 17, 21-24), built independently of lqr.py."""
+
+    def __init__(self, height, Q, R, gravity=GRAVITY):
+        self.A = np.zeros((4, 4))
+        self.A[:2, 2:] = np.eye(2)
+        self.B = np.vstack([np.zeros((2, 2)), np.eye(2)])
+        self.C = np.hstack([np.eye(2), np.zeros((2, 2))])
+        self.D = -height / gravity * np.eye(2)
+        self.Q, self.R = Q, R
+        self.Q1 = self.C.T @ Q @ self.C
+        self.R1 = R + self.D.T @ Q @ self.D
+        self.N = self.C.T @ Q @ self.D
+        self.S1 = solve_continuous_are(self.A, self.B, self.Q1, self.R1, s=self.N)
+        self.NB = self.N.T + self.B.T @ self.S1
+        self.K1 = -np.linalg.solve(self.R1, self.NB)
+        self.A2 = self.NB.T @ np.linalg.solve(self.R1, self.B.T) - self.A.T
+        self.B2 = 2 * (self.C.T - self.NB.T @ np.linalg.solve(self.R1, self.D)) @ Q
+
+    def k2(self, s2, ybar):
+        """Eq. 21."""
+        return -np.linalg.solve(self.R1, 0.5 * self.B.T @ s2 - self.D @ self.Q @ ybar)
+
+
+def integrate_s2(pm, breaks, coefs):
+    """Backward integration of eq. 22 segment by segment; returns s2(t) callable."""
+    y_f = ref_value(breaks, coefs, breaks[-1])
+    sols = []
+    s_end = np.zeros(4)
+    for j in range(len(breaks) - 2, -1, -1):
+        def f(t, s, j=j):
+            ybar = np.polynomial.polynomial.polyval(t - breaks[j], coefs[j]) - y_f
+            return pm.A2 @ s + pm.B2 @ ybar
+        sol = solve_ivp(f, (breaks[j + 1], breaks[j]), s_end, **IVP)
+        s_end = sol.y[:, -1]
+        sols.append(sol)
+    sols = sols[::-1]
+
+    def s2(t):
+        if t >= breaks[-1]:
+            return np.zeros(4)
+        j = min(max(np.searchsorted(breaks, t, side='right') - 1, 0), len(sols) - 1)
+        return sols[j].sol(t)
+    return s2
+
+
+def integrate_com(pm, breaks, coefs, x0, s2, t_after=4.0):
+    """Forward closed loop (eq. 32) with u = K1 xbar + k2(s2_ivp); returns x(t) callable."""
+    y_f = ref_value(breaks, coefs, breaks[-1])
+    shift = np.r_[y_f, 0.0, 0.0]
+    edges = list(breaks) + [breaks[-1] + t_after]
+    sols = []
+    x = np.array(x0, dtype=float)
+    for j in range(len(edges) - 1):
+        def f(t, x, j=j):
+            ybar = ref_value(breaks, coefs, min(t, np.nextafter(edges[j + 1], -np.inf))) - y_f
+            if j >= len(breaks) - 1:
+                ybar = np.zeros(2)
+            u = pm.K1 @ (x - shift) + pm.k2(s2(t), ybar)
+            return pm.A @ x + pm.B @ u
+        sol = solve_ivp(f, (edges[j], edges[j + 1]), x, **IVP)
+        x = sol.y[:, -1]
+        sols.append(sol)
+
+    def state(t):
+        j = min(max(np.searchsorted(edges, t, side='right') - 1, 0), len(sols) - 1)
+        return sols[j].sol(t)
+    return state
+
+
+@pytest.fixture(scope='module')
+def lqr():
+    return ZmpLqr(HEIGHT, Q_ND, R_ND, gravity=GRAVITY)
+
+
+@pytest.fixture(scope='module')
+def pm():
+    return PaperMatrices(HEIGHT, Q_ND, R_ND)
+
+
+# --------------------------------------------------------------- constant parts
+def test_riccati_and_constant_matrices(lqr, pm):
+    S1 = lqr.S1
+    res = (pm.A.T @ S1 + S1 @ pm.A - (S1 @ pm.B + pm.N) @ np.linalg.solve(
+        pm.R1, pm.B.T @ S1 + pm.N.T) + pm.Q1)
+    assert np.max(np.abs(res)) < 1e-10
+    assert np.allclose(S1, S1.T, atol=0) and np.min(np.linalg.eigvalsh(S1)) > 0
+    assert lqr.S1.shape == (4, 4) and lqr.K1.shape == (2, 4)
+    assert lqr.A2.shape == (4, 4) and lqr.B2.shape == (4, 2)
+    assert np.allclose(lqr.K1, pm.K1, rtol=1e-10, atol=1e-12)
+    assert np.allclose(lqr.A2, pm.A2, rtol=1e-10, atol=1e-12)
+    assert np.allclose(lqr.B2, pm.B2, rtol=1e-10, atol=1e-12)
+    # A2 = -(A + B K1)^T (errata identity), closed loop Hurwitz.
+    assert np.allclose(lqr.A2, -(pm.A + pm.B @ pm.K1).T, atol=1e-12)
+    assert np.max(np.linalg.eigvals(pm.A + pm.B @ pm.K1).real) < 0
+    assert lqr.fast_path_available
+
+
+def test_solve_does_not_resolve_riccati(lqr, monkeypatch):
+    import zmp_lqr_ros.lqr as mod
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError('solve() must not call the Riccati solver')
+    monkeypatch.setattr(mod, 'solve_continuous_are', forbidden)
+    monkeypatch.setattr(mod, 'solve_sylvester', forbidden)
+    breaks, coefs = random_reference(np.random.default_rng(3), 6, 1)
+    for method in ('fast', 'reference'):
+        lqr.solve(breaks, coefs, np.zeros(4), method=method).com(1.0)
+
+
+# ------------------------------------------------------ against solve_ivp
+@pytest.mark.parametrize('k, continuous, seed', [(0, False, 0), (1, True, 1), (1, False, 2),
+                                                 (3, False, 3)])
+def test_against_integration(lqr, pm, k, continuous, seed):
+    rng = np.random.default_rng(seed)
+    breaks, coefs = random_reference(rng, 7, k, continuous=continuous)
+    x0 = np.r_[rng.normal(scale=0.3, size=2), rng.normal(scale=0.2, size=2)]
+    s2_ivp = integrate_s2(pm, breaks, coefs)
+    x_ivp = integrate_com(pm, breaks, coefs, x0, s2_ivp)
+    ts = np.r_[np.linspace(breaks[0], breaks[-1] + 4.0, 97), breaks[1:-1] + 1e-9]
+    s2_ref = np.array([s2_ivp(t) for t in ts])
+    x_ref = np.array([x_ivp(t) for t in ts])
+    for method in ('fast', 'reference'):
+        plan = lqr.solve(breaks, coefs, x0, method=method)
+        assert np.max(np.abs(plan.s2(ts) - s2_ref)) <= 1e-7
+        assert np.max(np.abs(plan.com(ts) - x_ref[:, :2])) <= 1e-7
+        assert np.max(np.abs(plan.com_velocity(ts) - x_ref[:, 2:])) <= 1e-7
+        assert np.max(np.abs(plan.com_state(ts) - x_ref)) <= 1e-7
+    assert np.max(np.abs(s2_ref)) > 0.1  # the comparison is not trivially zero
+
+
+def test_x0_far_from_reference(lqr, pm):
+    rng = np.random.default_rng(11)
+    breaks, coefs = random_reference(rng, 4, 1)
+    x0 = np.array([40.0, -25.0, 6.0, -3.0])
+    s2_ivp = integrate_s2(pm, breaks, coefs)
+    x_ivp = integrate_com(pm, breaks, coefs, x0, s2_ivp, t_after=20.0)
+    ts = np.linspace(breaks[0], breaks[-1] + 20.0, 60)
+    x_ref = np.array([x_ivp(t) for t in ts])
+    for method in ('fast', 'reference'):
+        plan = lqr.solve(breaks, coefs, x0, method=method)
+        assert np.max(np.abs(plan.com_state(ts) - x_ref)) <= 1e-7 * 40
+        assert np.allclose(plan.com_state(breaks[0]), x0, atol=1e-12, rtol=1e-13)
+
+
+# --------------------------------------------------- HJB / Riccati residuals
+def test_hjb_residuals(lqr, pm):
+    rng = np.random.default_rng(5)
+    breaks, coefs = random_reference(rng, 9, 2)
+    x0 = np.array([0.2, -0.1, 0.3, 0.0])
+    plan = lqr.solve(breaks, coefs, x0)
+    y_f = plan.zmp_final
+    # Interior points, away from the breaks where ybar_d may jump.
+    ts = (breaks[:-1, None] + np.diff(breaks)[:, None] * np.linspace(0.1, 0.9, 5)).ravel()
+    h = 1e-5
+    ybar = plan.zmp(ts) - y_f
+    ds2 = (plan.s2(ts + h) - plan.s2(ts - h)) / (2 * h)
+    assert np.max(np.abs(ds2 - (plan.s2(ts) @ pm.A2.T + ybar @ pm.B2.T))) < 1e-6
+    # COM kinematics and closed loop (eq. 32).
+    state = plan.com_state(ts)
+    dstate = (plan.com_state(ts + h) - plan.com_state(ts - h)) / (2 * h)
+    assert np.max(np.abs(dstate[:, :2] - state[:, 2:])) < 1e-6
+    assert np.max(np.abs(dstate[:, 2:] - plan.com_acceleration(ts))) < 1e-6
+    # HJB minimisation over u: d/du [g + dJ/dx B u] = 0 at u = control(t, x) for any x.
+    xs = rng.normal(size=(ts.size, 4))
+    u = plan.control(ts, xs)
+    xbar = xs - np.r_[y_f, 0, 0]
+    r2 = -2 * ybar @ (pm.D @ pm.Q).T
+    grad = (2 * u @ pm.R1 + r2 + 2 * xbar @ pm.N + (2 * xbar @ pm.S1 + plan.s2(ts)) @ pm.B)
+    assert np.max(np.abs(grad)) < 1e-10
+    # Boundary condition and the hold after t_f.
+    assert np.max(np.abs(plan.s2(breaks[-1] - 1e-12))) < 1e-9
+    after = breaks[-1] + np.array([0.0, 0.5, 3.0, 50.0, 1e4])
+    assert np.all(plan.s2(after) == 0) and np.all(plan.k2(after) == 0)
+    assert np.allclose(plan.zmp(after), y_f, atol=0)
+    xf = plan.com_state(breaks[-1]) - np.r_[y_f, 0, 0]
+    expect = np.array([expm(lqr.A_cl * (t - breaks[-1])) @ xf for t in after])
+    assert np.allclose(plan.com_state(after) - np.r_[y_f, 0, 0], expect, atol=1e-13)
+    assert np.allclose(plan.com(1e4 + breaks[-1]), y_f, atol=1e-12)
+
+
+def policy_cost(pm, breaks, coefs, x0, policy, horizon=25.0):
+    """Integrate the cost (4) of u = policy(t, x) over [t0, t_f + horizon]."""
+    edges = list(breaks) + [breaks[-1] + horizon]
+    z = np.r_[x0, 0.0]
+    for j in range(len(edges) - 1):
+        def f(t, z, j=j):
+            x = z[:4]
+            u = policy(t, x)
+            yd = ref_value(breaks, coefs, min(t, np.nextafter(edges[j + 1], -np.inf)))
+            e = pm.C @ x + pm.D @ u - yd
+            return np.r_[pm.A @ x + pm.B @ u, e @ pm.Q @ e + u @ pm.R @ u]
+        z = solve_ivp(f, (edges[j], edges[j + 1]), z, method='DOP853',
+                      rtol=1e-11, atol=1e-12).y[:, -1]
+    return z[4]
+
+
+def test_policy_cost_beats_perturbations(lqr, pm):
+    rng = np.random.default_rng(8)
+    breaks, coefs = random_reference(rng, 5, 1, continuous=True)
+    x0 = np.array([0.1, 0.2, -0.1, 0.05])
+    plan = lqr.solve(breaks, coefs, x0)
+
+    def optimal(t, x):
+        return plan.control(t, x)
+    j_opt = policy_cost(pm, breaks, coefs, x0, optimal)
+    perturbations = [
+        lambda t, x: 0.05 * np.array([np.sin(2 * t), np.cos(3 * t)]),
+        lambda t, x: 0.05 * np.exp(-(t - breaks[2]) ** 2) * np.array([1.0, -1.0]),
+        lambda t, x: 0.05 * (lqr.K1 @ (x - np.r_[plan.zmp_final, 0, 0])),
+        lambda t, x: -0.05 * plan.k2(t),
+    ]
+    for delta in perturbations:
+        for sign in (1.0, -1.0):
+            j_pert = policy_cost(pm, breaks, coefs, x0,
+                                 lambda t, x: optimal(t, x) + sign * delta(t, x))
+            assert j_pert > j_opt * (1 + 1e-7)
+    # Value function differences: J(x0) - J(x0') = xbar^T S1 xbar + xbar^T s2(t0) - (...)
+    # (s3 cancels), checked against the integrated costs.
+    x1 = x0 + np.array([0.05, -0.03, 0.02, 0.04])
+    plan1 = lqr.solve(breaks, coefs, x1)
+    j1 = policy_cost(pm, breaks, coefs, x1, plan1.control)
+    s2_0 = plan.s2(breaks[0])
+    xb0, xb1 = x0 - np.r_[plan.zmp_final, 0, 0], x1 - np.r_[plan.zmp_final, 0, 0]
+    predicted = xb1 @ lqr.S1 @ xb1 + xb1 @ s2_0 - xb0 @ lqr.S1 @ xb0 - xb0 @ s2_0
+    assert abs((j1 - j_opt) - predicted) < 1e-7
+
+
+# ------------------------------------------------------- fast vs reference path
+@pytest.mark.parametrize('n, k, seed', [(1, 0, 0), (1, 2, 1), (3, 4, 2), (40, 1, 3),
+                                        (25, 3, 4), (200, 0, 5)])
+def test_fast_matches_reference(lqr, n, k, seed):
+    rng = np.random.default_rng(seed)
+    breaks, coefs = random_reference(rng, n, k)
+    x0 = rng.normal(size=4)
+    fast = lqr.solve(breaks, coefs, x0, method='fast')
+    ref = lqr.solve(breaks, coefs, x0, method='reference')
+    assert fast.method == 'fast' and ref.method == 'reference'
+    ts = np.r_[np.linspace(breaks[0] - 0.5, breaks[-1] + 3, 400), breaks]
+    for name in ('com', 'com_velocity', 'com_acceleration', 's2', 'k2'):
+        a, b = getattr(fast, name)(ts), getattr(ref, name)(ts)
+        assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
+    assert np.max(np.abs(fast.alpha - ref.alpha)) < 1e-10
+    assert np.max(np.abs(fast.beta - ref.beta)) < 1e-10
+    assert np.max(np.abs(fast.gamma - ref.gamma)) < 1e-10
+
+
+def test_long_horizon_10000_segments(lqr):
+    """10,000 segments over 4,000 s: finite, matches the reference path."""
+    rng = np.random.default_rng(9)
+    n = 10000
+    breaks = np.r_[0.0, np.cumsum(rng.uniform(0.2, 0.6, n))]
+    breaks *= 4000.0 / breaks[-1]
+    knots = np.cumsum(rng.normal(scale=0.1, size=(n + 1, 2)), axis=0)
+    knots[-1] = knots[-2]
+    coefs = np.stack([knots[:-1], (knots[1:] - knots[:-1]) / np.diff(breaks)[:, None]], 1)
+    x0 = np.array([0.0, 0.0, 0.1, 0.0])
+    fast = lqr.solve(breaks, coefs, x0, method='fast')
+    ref = lqr.solve(breaks, coefs, x0, method='reference')
+    ts = np.linspace(0, 4010, 20011)
+    for name in ('com_state', 's2', 'k2'):
+        a, b = getattr(fast, name)(ts), getattr(ref, name)(ts)
+        assert np.all(np.isfinite(a))
+        assert np.max(np.abs(a - b)) <= 1e-9 * max(1.0, np.max(np.abs(b))), name
+
+
+def test_long_segment_and_tiny_segments(lqr, pm):
+    """A 300 s hold (several chunks in one segment) and 1e-4 s segments."""
+    breaks = np.r_[0.0, 1.0, 1.0001, 1.0002, 1.0003, 301.0003, 301.0004, 302.0]
+    rng = np.random.default_rng(12)
+    coefs = rng.normal(scale=0.3, size=(7, 2, 2))
+    coefs[4, 1] = 0.0  # the long segment is a hold
+    x0 = np.array([0.1, -0.1, 0.0, 0.2])
+    plan = lqr.solve(breaks, coefs, x0)
+    s2_ivp = integrate_s2(pm, breaks, coefs)
+    x_ivp = integrate_com(pm, breaks, coefs, x0, s2_ivp)
+    ts = np.r_[np.linspace(0, 1.0004, 41), np.linspace(290, 306, 41), 150.0]
+    assert np.max(np.abs(plan.s2(ts) - np.array([s2_ivp(t) for t in ts]))) <= 1e-7
+    assert np.max(np.abs(plan.com_state(ts) - np.array([x_ivp(t) for t in ts]))) <= 1e-7
+    tiny = np.r_[0.0, np.cumsum(np.full(60, 1e-4))]
+    tiny_coefs = rng.normal(size=(60, 2, 2))
+    fast = lqr.solve(tiny, tiny_coefs, x0, method='fast')
+    ref = lqr.solve(tiny, tiny_coefs, x0, method='reference')
+    tt = np.linspace(0, 0.01, 77)
+    assert np.max(np.abs(fast.com_state(tt) - ref.com_state(tt))) < 1e-11
+    assert np.max(np.abs(fast.s2(tt) - ref.s2(tt))) < 1e-11
+
+
+def test_ill_conditioned_eigenbasis_falls_back(pm):
+    """A nearly critically damped closed loop (tiny R): reference path, still exact."""
+    lqr = ZmpLqr(1.0, np.eye(2), 1e-9 * np.eye(2))
+    assert not lqr.fast_path_available and lqr.eigenbasis_condition > 1e6
+    rng = np.random.default_rng(2)
+    breaks, coefs = random_reference(rng, 4, 1)
+    plan = lqr.solve(breaks, coefs, np.zeros(4))
+    assert plan.method == 'reference'
+    with pytest.raises(ValueError, match='fast path'):
+        lqr.solve(breaks, coefs, np.zeros(4), method='fast')
+    pm_stiff = PaperMatrices(1.0, np.eye(2), 1e-9 * np.eye(2))
+    s2_ivp = integrate_s2(pm_stiff, breaks, coefs)
+    ts = np.linspace(breaks[0], breaks[-1], 30)
+    ref = np.array([s2_ivp(t) for t in ts])
+    assert np.max(np.abs(plan.s2(ts) - ref)) <= 1e-7 * max(1, np.max(np.abs(ref)))
+
+
+# ---------------------------------------------------------------- the ZmpPlan API
+def test_plan_api_shapes_and_vectorization(lqr):
+    rng = np.random.default_rng(4)
+    breaks, coefs = random_reference(rng, 5, 2)
+    plan = lqr.solve(list(breaks), coefs.tolist(), [0, 0, 0, 0])
+    ts = np.linspace(breaks[0], breaks[-1] + 1, 13)
+    assert plan.t_final == breaks[-1] and np.array_equal(plan.breaks, breaks)
+    assert plan.coefs.shape == coefs.shape and plan.zmp_final.shape == (2,)
+    expect = {'com': 2, 'com_velocity': 2, 'com_acceleration': 2, 'com_state': 4,
+              's2': 4, 'k2': 2, 'zmp': 2}
+    for name, dim in expect.items():
+        arr = getattr(plan, name)(ts)
+        assert arr.shape == (ts.size, dim), name
+        single = np.array([getattr(plan, name)(t) for t in ts])
+        assert single.shape == (ts.size, dim)
+        assert np.allclose(arr, single, rtol=0, atol=1e-14), name
+    assert plan.control(ts[0], np.zeros(4)).shape == (2,)
+    assert plan.control(ts, np.zeros((ts.size, 4))).shape == (ts.size, 2)
+    x = rng.normal(size=4)
+    u = plan.control(ts[3], x)
+    assert np.allclose(u, lqr.K1 @ (x - np.r_[plan.zmp_final, 0, 0]) + plan.k2(ts[3]))
+    # The nominal control is the nominal acceleration.
+    assert np.allclose(plan.control(ts, plan.com_state(ts)), plan.com_acceleration(ts),
+                       atol=1e-12)
+    # Times before breaks[0] are clamped to breaks[0].
+    assert np.allclose(plan.com_state(breaks[0] - 5.0), plan.com_state(breaks[0]))
+
+
+def test_zmp_reference_and_derivatives(lqr):
+    breaks = np.array([0.0, 1.0, 2.5])
+    coefs = np.array([[[1.0, 2.0], [0.5, -1.0], [0.2, 0.0]],
+                      [[0.0, 1.0], [0.0, 0.0], [0.0, 0.0]]])
+    plan = lqr.solve(breaks, coefs, np.zeros(4))
+    t = 0.4
+    assert np.allclose(plan.zmp(t), [1 + 0.5 * t + 0.2 * t * t, 2 - t])
+    assert np.allclose(plan.zmp(t, derivative=1), [0.5 + 0.4 * t, -1])
+    assert np.allclose(plan.zmp(t, derivative=2), [0.4, 0])
+    assert np.allclose(plan.zmp(t, derivative=3), [0, 0])
+    assert np.allclose(plan.zmp(1.0), [0, 1])  # right-continuous at a jump
+    assert np.allclose(plan.zmp(9.0), [0, 1]) and np.allclose(plan.zmp_final, [0, 1])
+    assert np.allclose(plan.zmp(9.0, derivative=1), [0, 0])
+    with pytest.raises(ValueError, match='derivative'):
+        plan.zmp(t, derivative=-1)
+
+
+def test_constant_reference_at_rest_is_stationary(lqr):
+    """A single k = 0 segment with the COM on it: nothing moves, s2 = k2 = 0."""
+    plan = lqr.solve([0.0, 2.0], [[[0.3, -0.2]]], [0.3, -0.2, 0, 0])
+    ts = np.linspace(0, 5, 11)
+    assert np.allclose(plan.com(ts), [0.3, -0.2], atol=1e-15)
+    assert np.allclose(plan.s2(ts), 0, atol=1e-15)
+    assert np.allclose(plan.k2(ts), 0, atol=1e-15)
+
+
+# -------------------------------------------------------------- invalid inputs
+@pytest.mark.parametrize('kwargs, match', [
+    (dict(com_height=0.0), 'com_height'),
+    (dict(com_height=-1.0), 'com_height'),
+    (dict(com_height=np.nan), 'com_height'),
+    (dict(gravity=0.0), 'gravity'),
+    (dict(gravity=-9.81), 'gravity'),
+    (dict(Q=np.eye(3)), 'Q must have shape'),
+    (dict(Q=[[1.0, 0.5], [0.0, 1.0]]), 'Q must be symmetric'),
+    (dict(Q=[[1.0, 0.0], [0.0, -1.0]]), 'Q must be positive definite'),
+    (dict(Q=[[1.0, 0.0], [0.0, 0.0]]), 'Q must be positive definite'),
+    (dict(R=[[1.0, np.inf], [np.inf, 1.0]]), 'R must be finite'),
+    (dict(R=[[1.0, 2.0], [2.0, 1.0]]), 'R must be positive definite'),
+    (dict(com_height='high'), 'com_height'),
+])
+def test_invalid_constructor_arguments(kwargs, match):
+    args = dict(com_height=1.0, Q=np.eye(2), R=0.1 * np.eye(2), gravity=9.81)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        ZmpLqr(**args)
+
+
+GOOD = (np.array([0.0, 1.0, 2.0]), np.zeros((2, 2, 2)), np.zeros(4))
+
+
+@pytest.mark.parametrize('index, value, match', [
+    (0, np.array([0.0, 1.0]), 'breaks must have shape'),
+    (0, np.array([0.0, 1.0, 1.0]), 'strictly increasing'),
+    (0, np.array([0.0, 2.0, 1.0]), 'strictly increasing'),
+    (0, np.array([0.0, np.nan, 2.0]), 'breaks contains non-finite'),
+    (1, np.zeros((2, 2)), 'coefs must have shape'),
+    (1, np.zeros((2, 2, 3)), 'coefs must have shape'),
+    (1, np.zeros((0, 2, 2)), 'coefs must have shape'),
+    (1, np.zeros((2, 0, 2)), 'coefs must have shape'),
+    (1, np.full((2, 2, 2), np.inf), 'coefs contains non-finite'),
+    (2, np.zeros(3), 'x0 must have shape'),
+    (2, np.array([0.0, 0.0, np.nan, 0.0]), 'x0 contains non-finite'),
+    (2, 'x', 'numeric'),
+])
+def test_invalid_solve_arguments(lqr, index, value, match):
+    args = list(GOOD)
+    args[index] = value
+    with pytest.raises(ValueError, match=match):
+        lqr.solve(*args)
+    with pytest.raises(ValueError, match='method'):
+        lqr.solve(*GOOD, method='magic')
+
+
+def test_invalid_query_arguments(lqr):
+    plan = lqr.solve(*GOOD)
+    with pytest.raises(ValueError, match='non-finite'):
+        plan.com([0.0, np.nan])
+    with pytest.raises(ValueError, match='1-D'):
+        plan.s2(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match='x must have shape'):
+        plan.control(0.0, np.zeros(3))
