@@ -231,3 +231,37 @@ def test_plan_validation():
                                      Footstep('right', 0.6, -0.13)], max_step_length=0.4)
     with pytest.raises(ValueError, match='timing'):
         FootstepPlan(left, right, [], timing=None)
+
+
+def test_zmp_reference_figure(tmp_path):
+    from matplotlib.image import imread
+
+    from zmp_lqr_ros.lqr import ZmpLqr
+    from zmp_lqr_ros.plotting import (build_zmp_reference_figure, plot_zmp_plan,
+                                      plot_zmp_reference_figure)
+    plan = load_plan(CONFIG / 'paper_walk.yaml')
+    lqr = ZmpLqr(com_height=1.0, Q=np.eye(2), R=0.1 * np.eye(2))
+    figure = build_zmp_reference_figure(plan, lqr=lqr)
+    linear, cubic = figure.axes[:2]
+    assert 'linear' in linear.get_title().lower() and 'cubic' in cubic.get_title().lower()
+    for ax in (linear, cubic):
+        assert len(ax.patches) == len(plan.steps) + 2  # sole rectangles
+        labels = [line.get_label() for line in ax.get_lines()]
+        assert 'ZMP reference' in labels and 'COM (LQR plan)' in labels
+        com = [line for line in ax.get_lines() if line.get_label() == 'COM (LQR plan)'][0]
+        np.testing.assert_allclose(com.get_xydata()[-1], [2.0, 0.0], atol=0.02)
+    red = [line for line in cubic.get_lines() if line.get_linewidth() == 3.0]
+    assert len(red) == len(support_polygon_violations(plan.zmp_reference('cubic')))
+    assert not [line for line in linear.get_lines() if line.get_linewidth() == 3.0]
+    # the demo's form: {'linear'|'cubic': (reference, lqr plan)}
+    solved = {}
+    for interpolation in ('linear', 'cubic'):
+        ref = plan.zmp_reference(interpolation)
+        solved[interpolation] = (ref, lqr.solve(ref.breaks, ref.coefs,
+                                                np.zeros(4)))
+    for path in (plot_zmp_plan(plan, solved, tmp_path / 'a.png'),
+                 plot_zmp_reference_figure(load_plan(CONFIG / 'side_step.yaml'),
+                                           tmp_path / 'sub' / 'b.png')):
+        assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+        image = imread(path)
+        assert image.shape[0] > 300 and image.shape[1] > 300
