@@ -309,6 +309,10 @@ def test_validation_errors():
         build(touchdown_times=[float('nan'), None, None, None])
     with pytest.raises(ValueError, match='entries'):
         build(touchdown_times=[None])
+    with pytest.raises(ValueError, match='touchdown_times must be a sequence'):
+        build(touchdown_times=3.0)
+    with pytest.raises(ValueError, match='steps must be a sequence'):
+        build_zmp_reference(LEFT, RIGHT, 5)
     with pytest.raises(ValueError, match='initial left'):
         build_zmp_reference(RIGHT, RIGHT, STEPS)
     with pytest.raises(ValueError, match='initial right'):

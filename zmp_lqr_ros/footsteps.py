@@ -361,9 +361,9 @@ class SupportViolation(NamedTuple):
     max_distance: float
 
 
-def _midpoint(left: Footstep, right: Footstep) -> np.ndarray:
+def _midpoint(left: Footstep, right: Footstep) -> Tuple[float, float]:
     """Midpoint of the two sole centres."""
-    return 0.5 * (left.position + right.position)
+    return 0.5 * (left.x + right.x), 0.5 * (left.y + right.y)
 
 
 def _check_feet(initial_left, initial_right, steps) -> list:
@@ -375,7 +375,11 @@ def _check_feet(initial_left, initial_right, steps) -> list:
             raise ValueError(f"initial {side} foot has side {foot.side!r}")
     if steps is None:
         return []
-    steps = list(steps)
+    try:
+        steps = list(steps)
+    except TypeError:
+        raise ValueError(f'steps must be a sequence of Footstep, got {type(steps).__name__}') \
+            from None
     for i, step in enumerate(steps):
         if not isinstance(step, Footstep):
             raise ValueError(f'step {i} must be a Footstep, got {type(step).__name__}')
@@ -404,7 +408,11 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     if touchdown_times is None:
         touchdown_times = [None] * len(steps)
     else:
-        touchdown_times = list(touchdown_times)
+        try:
+            touchdown_times = list(touchdown_times)
+        except TypeError:
+            raise ValueError('touchdown_times must be a sequence (one entry per step), got '
+                             f'{type(touchdown_times).__name__}') from None
         if len(touchdown_times) != len(steps):
             raise ValueError(f'touchdown_times has {len(touchdown_times)} entries '
                              f'for {len(steps)} steps')
@@ -422,7 +430,8 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     else:
         liftoff = t0 + timing.initial_shift
         times.append(liftoff)
-        points.append(feet[other_side(steps[0].side)].position)
+        first = feet[other_side(steps[0].side)]
+        points.append((first.x, first.y))
         phases.append(ContactPhase(t0, liftoff, both, (initial_left, initial_right)))
         for i, step in enumerate(steps):
             requested = touchdown_times[i]
@@ -440,12 +449,13 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
             liftoffs.append(liftoff)
             touchdowns.append(touchdown)
             times.append(touchdown)
-            points.append(stance.position)
+            points.append((stance.x, stance.y))
             feet[step.side] = step
             liftoff = touchdown + timing.double_support
             times.append(liftoff)
             if i + 1 < len(steps):
-                points.append(feet[other_side(steps[i + 1].side)].position)
+                following = feet[other_side(steps[i + 1].side)]
+                points.append((following.x, following.y))
                 end = liftoff
             else:
                 points.append(_midpoint(feet['left'], feet['right']))
