@@ -52,6 +52,7 @@ setup(
             'atlas_bridge = zmp_lqr_ros.nodes.atlas_bridge:main',
             'zmp-lqr-echo = zmp_lqr_ros.nodes.echo:main',
             'zmp-lqr-bench = zmp_lqr_ros.bench:main',
+            'zmp-lqr-node-bench = zmp_lqr_ros.nodes.latency_bench:main',
             'zmp-lqr-demo = zmp_lqr_ros.demo:main',
         ],
     },
