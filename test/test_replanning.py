@@ -1,0 +1,287 @@
+"""The planner's pure logic: contact detection and the walking session."""
+
+import numpy as np
+import pytest
+
+from zmp_lqr_ros.footstep_plans import load_plan
+from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
+from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.replanning import (ContactDetector, evaluate_plan, PlanLimits, poly_eval,
+                                    sample_grid, WalkingSession)
+from zmp_lqr_ros.resources import config_path
+
+Q = np.array([[1.0, 0.1], [0.1, 1.5]])
+R = np.array([[0.1, 0.0], [0.0, 0.2]])
+
+
+@pytest.fixture(scope='module')
+def paper():
+    return load_plan(config_path('paper_walk.yaml'))
+
+
+def _session(plan, **kw):
+    kw.setdefault('com_height', 0.9)
+    s = WalkingSession(Q=Q, R=R, timing=plan.timing, **kw)
+    for foot in (plan.initial_left, plan.initial_right):
+        s.update_foot_pose(foot.side, foot.x, foot.y, 0.02, foot.yaw)
+    s.contact_changed('left', True, -1.0)
+    s.contact_changed('right', True, -1.0)
+    return s
+
+
+# ------------------------------------------------------------- ContactDetector
+
+def test_detector_first_sample_sets_state_without_event():
+    d = ContactDetector(threshold=50.0, hysteresis=20.0, debounce=0.01)
+    assert d.update(300.0, 0.0) is None
+    assert d.in_contact is True
+
+
+def test_detector_commits_after_debounce_with_crossing_time():
+    d = ContactDetector(50.0, 20.0, 0.01)
+    d.update(0.0, 0.0)
+    assert d.update(80.0, 1.000) is None
+    assert d.update(80.0, 1.005) is None
+    assert d.update(80.0, 1.011) == (True, 1.000)
+    assert d.update(35.0, 1.02) is None  # inside the hysteresis band: still in contact
+    assert d.update(29.0, 1.03) is None
+    assert d.update(29.0, 1.041) == (False, 1.03)
+
+
+def test_detector_chatter_causes_no_event():
+    d = ContactDetector(50.0, 20.0, 0.01)
+    d.update(0.0, 0.0)
+    events = 0
+    t = 0.0
+    for i in range(2000):  # force flickering across both thresholds at 1 kHz
+        t += 0.001
+        events += d.update(100.0 if i % 2 else 0.0, t) is not None
+    assert events == 0
+    for i in range(2000):  # and within the hysteresis band, once in contact
+        t += 0.001
+        events += d.update(100.0, t) is not None
+    assert d.in_contact
+    for i in range(2000):
+        t += 0.001
+        events += d.update(31.0 if i % 2 else 60.0, t) is not None
+    assert events == 1  # only the initial touchdown
+
+
+def test_detector_validation():
+    with pytest.raises(ValueError, match='threshold'):
+        ContactDetector(-1.0)
+    with pytest.raises(ValueError, match='hysteresis'):
+        ContactDetector(50.0, 60.0)
+    with pytest.raises(ValueError, match='debounce'):
+        ContactDetector(50.0, 10.0, -0.1)
+    with pytest.raises(ValueError, match='normal force'):
+        ContactDetector().update(float('nan'), 0.0)
+
+
+# ------------------------------------------------------------------ grid
+
+def test_sample_grid_hits_every_break_and_spacing():
+    breaks = np.array([0.0, 0.13, 1.0, 1.05, 3.0])
+    off, seg = sample_grid(breaks, 0.05)
+    t = off * 1e-9
+    assert np.all(np.diff(t) <= 0.05 + 1e-9)
+    for b in breaks:
+        assert np.min(np.abs(t - b)) < 1e-9
+    assert seg[-1] == 3 and seg[0] == 0
+    with pytest.raises(ValueError, match='sample_period'):
+        sample_grid(breaks, 0.0)
+
+
+def test_sample_grid_adds_left_limits_where_derivatives_jump():
+    breaks = np.array([0.0, 1.0, 2.0])
+    kink = np.array([[[0.0, 0.0], [1.0, 0.0]], [[1.0, 0.0], [-1.0, 0.0]]])
+    off, seg = sample_grid(breaks, 0.5, kink)
+    assert list(off) == [0, 500_000_000, 999_999_999, 1_000_000_000, 1_500_000_000,
+                         2_000_000_000]
+    assert list(seg) == [0, 0, 0, 1, 1, 1]
+    smooth = np.array([[[0.0, 0.0], [1.0, 0.0]], [[1.0, 0.0], [1.0, 0.0]]])
+    off, _ = sample_grid(breaks, 0.5, smooth)
+    assert off.size == 5
+    p, v, a = poly_eval(kink, np.array([0, 1]), np.array([0.5, 0.5]))
+    np.testing.assert_allclose(p[:, 0], [0.5, 0.5])
+    np.testing.assert_allclose(v[:, 0], [1.0, -1.0])
+
+
+# --------------------------------------------------------------- session
+
+def test_new_plan_matches_the_core_exactly(paper):
+    s = _session(paper)
+    s.update_com_state([0.01, 0.02, 0.0, 0.05])
+    r = s.set_plan(paper.steps, t0=0.5, now=0.7)
+    ref = build_zmp_reference(paper.initial_left, paper.initial_right, paper.steps,
+                              paper.timing, t0=0.5).truncated(0.7)
+    plan = ZmpLqr(0.9, Q, R).solve(ref.breaks, ref.coefs, [0.01, 0.02, 0.0, 0.05])
+    np.testing.assert_allclose(r.reference.breaks, ref.breaks, atol=1e-12)
+    t = r.samples.times
+    np.testing.assert_allclose(r.samples.com, plan.com(t), atol=1e-12)
+    np.testing.assert_allclose(r.samples.com_velocity, plan.com_velocity(t), atol=1e-12)
+    np.testing.assert_allclose(r.samples.com_acceleration, plan.com_acceleration(t), atol=1e-10)
+    np.testing.assert_allclose(r.samples.k2, plan.k2(t), atol=1e-10)
+    np.testing.assert_allclose(r.samples.s2, plan.s2(t), atol=1e-10)
+    np.testing.assert_allclose(r.samples.gains[:, 14:30], np.tile(s.lqr.S1.ravel(), (t.size, 1)))
+    assert r.samples.com_z == pytest.approx(0.92)
+    assert r.x0_source == 'com_state'
+    assert r.steps_taken == 0 and r.steps_remaining == 16
+
+
+def test_public_fallback_evaluation_matches(paper):
+    s = _session(paper)
+    r = s.set_plan(paper.steps, 0.0, 3.0)
+
+    class PublicOnly:
+        def __init__(self, plan):
+            self._p = plan
+            self.zmp_final = plan.zmp_final
+
+        def __getattr__(self, name):
+            if name == '_z':
+                raise AttributeError(name)
+            return getattr(self._p, name)
+
+    t = r.samples.times
+    fast = evaluate_plan(r.plan, s.lqr, t)
+    slow = evaluate_plan(PublicOnly(r.plan), s.lqr, t)
+    for a, b in zip(fast, slow):
+        np.testing.assert_allclose(a, b, atol=1e-10)
+
+
+def test_initial_state_and_feet_defaults():
+    s = WalkingSession(com_height=0.9)
+    steps = [Footstep('left', 0.25, 0.13), Footstep('right', 0.5, -0.13)]
+    r = s.set_plan(steps, 0.0, 0.0)
+    assert r.x0_source == 'feet midpoint at rest'
+    np.testing.assert_allclose(r.x0, [0.0, 0.0, 0.0, 0.0])
+    assert s.initial_feet['left'] == Footstep('left', 0.0, 0.13)
+    r2 = s.replan(1.5, 'test')
+    assert r2.x0_source == 'previous plan'
+    np.testing.assert_allclose(r2.x0, r.plan.com_state(1.5), atol=1e-12)
+
+
+def test_replan_never_resolves_s1_but_parameter_change_does(paper):
+    s = _session(paper)
+    lqr = s.lqr
+    s.set_plan(paper.steps, 0.0, 0.0)
+    for now in (1.0, 2.0, 3.0):
+        s.replan(now)
+    assert s.lqr is lqr and s.lqr_builds == 1
+    assert s.configure_lqr(0.9, Q, R) is False
+    assert s.configure_lqr(1.0, Q, R) is True
+    assert s.lqr is not lqr and s.lqr.com_height == 1.0
+    with pytest.raises(ValueError):
+        s.configure_lqr(1.0, -np.eye(2), R)
+    assert s.lqr.com_height == 1.0  # unchanged by the invalid request
+
+
+def test_steps_taken_drop_out(paper):
+    s = _session(paper)
+    s.set_plan(paper.steps, 0.0, 0.0)
+    remaining = [s.replan(now).steps_remaining for now in (0.5, 2.0, 5.0, 10.0)]
+    assert remaining == sorted(remaining, reverse=True) and remaining[0] == 16
+    r = s.replan(10.0)
+    assert r.reference.breaks[0] == pytest.approx(10.0)
+    assert r.samples.times[0] == pytest.approx(10.0)
+
+
+def _touchdown_phase(plan, index):
+    ref = build_zmp_reference(plan.initial_left, plan.initial_right, plan.steps, plan.timing)
+    return ref.schedule.liftoff_times[index], ref.schedule.touchdown_times[index], ref
+
+
+def test_touchdown_away_from_the_plan_moves_the_zmp_onto_the_sensed_foot(paper):
+    s = _session(paper)
+    s.set_plan(paper.steps, 0.0, 0.0)
+    liftoff, touchdown, ref = _touchdown_phase(paper, 0)
+    step = paper.steps[0]
+    s.contact_changed(step.side, False, liftoff + 0.01)
+    s.replan(liftoff + 0.01)
+    sensed = (step.x + 0.04, step.y - 0.03, 0.0, step.yaw + 0.05)
+    s.update_foot_pose(step.side, *sensed)
+    assert s.contact_changed(step.side, True, touchdown - 0.05)  # early touchdown
+    r = s.replan(touchdown - 0.05, 'touchdown')
+    assert s.steps[0] == Footstep(step.side, sensed[0], sensed[1], sensed[3])
+    assert s.sensed_touchdowns and s.sensed_touchdowns[-1][0] == step.side
+    # during step 1's single support the stance foot is step 0's foot: the sensed one
+    l1, t1 = ref.schedule.liftoff_times[1], ref.schedule.touchdown_times[1]
+    zmp = r.plan.zmp(np.linspace(l1, t1, 5))
+    np.testing.assert_allclose(zmp, np.tile(sensed[:2], (5, 1)), atol=1e-12)
+    planned = s.replan(touchdown + 0.1)
+    np.testing.assert_allclose(planned.plan.zmp(l1 + 0.1), sensed[:2], atol=1e-12)
+
+
+def test_stance_foot_slip_replaces_its_initial_placement(paper):
+    s = _session(paper)
+    s.set_plan(paper.steps, 0.0, 0.0)
+    stance = 'right' if paper.steps[0].side == 'left' else 'left'
+    s.update_foot_pose(stance, 0.03, -0.15 if stance == 'right' else 0.15, 0.0, 0.0)
+    r = s.replan(0.5)
+    liftoff, touchdown, _ = _touchdown_phase(paper, 0)
+    np.testing.assert_allclose(r.plan.zmp(0.5 * (liftoff + touchdown)),
+                               s.sensed[stance][:2], atol=1e-12)
+
+
+def test_touchdown_of_the_wrong_foot_does_not_complete_a_step(paper):
+    s = _session(paper)
+    s.set_plan(paper.steps, 0.0, 0.0)
+    other = 'right' if paper.steps[0].side == 'left' else 'left'
+    s.contact_changed(other, False, 1.1)
+    s.contact_changed(other, True, 1.2)
+    assert s.steps_taken(1.25) == 0
+
+
+@pytest.mark.parametrize('steps, match', [
+    ([], 'empty'),
+    ([Footstep('left', 0.25, 0.13)] * 300, 'max_steps'),
+    ([Footstep('left', 3.0, 0.13)], 'max_step_length'),
+])
+def test_invalid_plans_raise_and_keep_the_last_plan(paper, steps, match):
+    s = _session(paper)
+    good = s.set_plan(paper.steps, 0.0, 0.0)
+    with pytest.raises(ValueError, match=match):
+        s.set_plan(steps, 0.0, 0.5)
+    assert s.last is good and len(s.steps) == 16
+
+
+def test_more_invalid_inputs(paper):
+    s = _session(paper)
+    good = s.set_plan(paper.steps, 0.0, 0.0)
+    with pytest.raises(ValueError, match='ended'):
+        s.set_plan(paper.steps, 0.0, 1000.0)
+    with pytest.raises(ValueError, match='touchdown'):
+        s.set_plan(paper.steps[:2], 0.0, 0.0, touchdown_times=[0.5, None])
+    with pytest.raises(ValueError, match='entries'):
+        s.set_plan(paper.steps[:2], 0.0, 0.0, touchdown_times=[None])
+    with pytest.raises(ValueError, match='finite'):
+        s.update_foot_pose('left', np.nan, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match='NaN'):
+        s.update_com_state([0.0, np.inf, 0.0, 0.0])
+    with pytest.raises(ValueError, match='side'):
+        s.update_foot_pose('middle', 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match='interpolation'):
+        s.set_interpolation('quadratic')
+    with pytest.raises(ValueError, match='ended'):
+        s.replan(1000.0)
+    with pytest.raises(ValueError, match='max_steps'):
+        PlanLimits(max_steps=0)
+    assert s.last is good
+
+
+def test_explicit_touchdown_times_are_used(paper):
+    s = _session(paper)
+    times = [None] * 16
+    times[0] = 2.5  # a long first single support (default would be 1.8)
+    r = s.set_plan(paper.steps, 0.0, 0.0, touchdown_times=times)
+    assert r.reference.schedule.touchdown_times[0] == pytest.approx(2.5)
+    assert s.steps_taken(2.4) == 0 and s.steps_taken(2.6) == 1
+
+
+def test_cubic_interpolation_and_timing():
+    s = WalkingSession(com_height=0.9, interpolation='cubic',
+                       timing=StepTiming(single_support=0.6, double_support=0.2))
+    r = s.set_plan([Footstep('left', 0.2, 0.13)], 0.0, 0.0)
+    assert r.reference.degree == 3
+    assert r.reference.t_final == pytest.approx(1.0 + 0.6 + 0.2 + 1.0)

@@ -1,0 +1,610 @@
+"""
+The planner's walking session and contact detection (pure Python, no ROS).
+
+:class:`ContactDetector` turns a stream of normal forces into debounced
+touchdown / lift-off events (threshold with hysteresis, plus a minimum hold
+time so that force chatter cannot cause a replan storm).
+
+:class:`WalkingSession` holds one walk: the footstep plan with absolute times
+(plan start t0, touchdown times), the sensed feet, the COM state and one
+:class:`~zmp_lqr_ros.lqr.ZmpLqr` for the current (com_height, Q, R, gravity).
+On a new plan or a contact change it
+
+1. replaces the placement of every foot in contact with its sensed pose
+   (its current placement: the last step of that foot already taken, or its
+   initial placement), and keeps those replacements;
+2. rebuilds the full ZMP reference (``footsteps.build_zmp_reference``) and
+   cuts it at ``now`` (``ZmpReference.truncated``): steps already taken drop
+   out;
+3. solves it with the held ZmpLqr (S1 is never re-solved for a replan; a new
+   ZmpLqr is built only when (com_height, Q, R, gravity) change), from the COM
+   state x0: the latest measured COM state, else the previous plan's nominal
+   state at ``now``, else the midpoint of the current feet at rest;
+4. samples the result on a time grid with a point at every ZMP break and at
+   most ``sample_period`` apart (integer nanosecond offsets from the start, so
+   that message stamps reproduce the sample times exactly).
+
+Timing is the plan's: contact events change where the feet are, not when the
+steps happen (the bridge follows the same touchdown stamps).  A touchdown of
+the foot of the next step, after that foot was seen lifting off, completes
+the step even before its planned touchdown time (an early touchdown); a step
+whose planned touchdown time has passed counts as taken as well.
+
+Times are floats in seconds on the caller's time axis (the node uses
+seconds since the plan's t0, so that they stay exact to the nanosecond).
+Every validation error is a ValueError with a message naming the problem.
+"""
+
+from dataclasses import dataclass, field
+import math
+import time
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming, ZmpReference
+from zmp_lqr_ros.lqr import ZmpLqr
+
+SIDES = ('left', 'right')
+NS_PER_S = 1_000_000_000
+
+
+def _finite(value, what: str) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError('%s must be a number, got %r' % (what, value)) from None
+    if not math.isfinite(value):
+        raise ValueError('%s must be finite, got %r' % (what, value))
+    return value
+
+
+def _side(side: str) -> str:
+    if side not in SIDES:
+        raise ValueError("foot side must be 'left' or 'right', got %r" % (side,))
+    return side
+
+
+# ------------------------------------------------------------ contact detection
+
+class ContactDetector:
+    """
+    Debounced contact state of one foot from its normal force.
+
+    Contact begins when the force exceeds ``threshold`` and ends when it falls
+    below ``threshold - hysteresis``; a change is committed only after the new
+    state has held for ``debounce`` seconds (on the times passed in), and its
+    event time is when the force first crossed.  The first sample sets the
+    state without an event.  So a force flickering within the hysteresis band
+    never changes the state, and one flickering across it faster than
+    ``debounce`` never either: at most one change per ``debounce`` seconds.
+    """
+
+    def __init__(self, threshold: float = 50.0, hysteresis: float = 20.0,
+                 debounce: float = 0.01):
+        """Configure; ValueError on non-finite or negative values."""
+        self.configure(threshold, hysteresis, debounce)
+        self.in_contact: Optional[bool] = None
+        self._candidate_since: Optional[float] = None
+        self.last_force = float('nan')
+
+    def configure(self, threshold: float, hysteresis: float, debounce: float) -> None:
+        """Change the thresholds (state kept)."""
+        threshold = _finite(threshold, 'contact force threshold')
+        hysteresis = _finite(hysteresis, 'contact force hysteresis')
+        debounce = _finite(debounce, 'contact debounce')
+        if threshold <= 0.0:
+            raise ValueError('contact force threshold must be positive, got %g' % threshold)
+        if not 0.0 <= hysteresis < threshold:
+            raise ValueError('contact force hysteresis must be in [0, threshold), got %g'
+                             % hysteresis)
+        if debounce < 0.0:
+            raise ValueError('contact debounce must be >= 0, got %g' % debounce)
+        self.threshold, self.hysteresis, self.debounce = threshold, hysteresis, debounce
+
+    def reset(self) -> None:
+        """Forget the state (the next sample initializes it)."""
+        self.in_contact = None
+        self._candidate_since = None
+
+    def update(self, force: float, t: float) -> Optional[Tuple[bool, float]]:
+        """
+        Feed one force sample at time t.
+
+        Returns (in_contact, event_time) when the state changes, else None.
+        """
+        force = _finite(force, 'normal force')
+        t = _finite(t, 'sample time')
+        self.last_force = force
+        if self.in_contact is None:
+            self.in_contact = force > self.threshold
+            return None
+        if self.in_contact:
+            raw = force > self.threshold - self.hysteresis
+        else:
+            raw = force > self.threshold
+        if raw == self.in_contact:
+            self._candidate_since = None
+            return None
+        if self._candidate_since is None or t < self._candidate_since:
+            self._candidate_since = t
+        if t - self._candidate_since >= self.debounce:
+            since = self._candidate_since
+            self.in_contact = raw
+            self._candidate_since = None
+            return raw, since
+        return None
+
+
+# --------------------------------------------------------------- the session
+
+@dataclass
+class TrajectorySamples:
+    """
+    A solved (re)plan sampled on its time grid.
+
+    Times t = (start_ns + offsets_ns) * 1e-9 on the session's time axis;
+    arrays (m, 2) unless noted; gains (m, 32): k2 (2), s2 (4), K1 (8, row
+    major), S1 (16, row major), zmp_final (2).
+    """
+
+    start_ns: int
+    offsets_ns: np.ndarray
+    times: np.ndarray
+    com: np.ndarray
+    com_velocity: np.ndarray
+    com_acceleration: np.ndarray
+    zmp: np.ndarray
+    zmp_velocity: np.ndarray
+    zmp_acceleration: np.ndarray
+    s2: np.ndarray
+    k2: np.ndarray
+    gains: np.ndarray
+    com_z: float
+    ground_z: float
+
+
+@dataclass
+class Replan:
+    """Result of one (re)plan: the exact plan, its reference, samples, and costs."""
+
+    cause: str
+    start: float
+    plan: object  # zmp_lqr_ros.lqr.ZmpPlan
+    reference: ZmpReference
+    samples: TrajectorySamples
+    steps_taken: int
+    steps_remaining: int
+    x0: np.ndarray
+    x0_source: str
+    durations: Dict[str, float] = field(default_factory=dict)
+
+
+def sample_grid(breaks: np.ndarray, sample_period: float,
+                coefs: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Sample times of a piecewise polynomial: every break, at most sample_period apart.
+
+    Returns (offsets_ns, segment): integer nanosecond offsets from breaks[0]
+    (strictly increasing) and the polynomial segment each point belongs to
+    (the last point, at the final break, belongs to the last segment).  Each
+    segment is split into ceil(dt / sample_period) equal parts.  With coefs
+    (n, k+1, d), where the polynomial's first or second derivative jumps at
+    an interior break a second point is put 1 ns before that break, carrying
+    the left-sided limits (segment j - 1): so interpolating from each point's
+    position, velocity and acceleration never mixes two segments.
+    """
+    sample_period = _finite(sample_period, 'sample_period')
+    if sample_period <= 0.0:
+        raise ValueError('sample_period must be positive, got %g' % sample_period)
+    breaks = np.asarray(breaks, dtype=float)
+    rel = breaks - breaks[0]
+    dt = np.diff(rel)
+    parts = np.maximum(1, np.ceil(dt / sample_period - 1e-9)).astype(np.int64)
+    total = int(parts.sum())
+    seg = np.repeat(np.arange(dt.size), parts)
+    k = np.arange(total) - np.repeat(np.cumsum(parts) - parts, parts)
+    t = np.empty(total + 1)
+    t[:total] = rel[seg] + dt[seg] * k / parts[seg]
+    t[total] = rel[-1]
+    seg = np.concatenate([seg, [dt.size - 1]])
+    ns = np.round(t * 1e9).astype(np.int64)
+    if coefs is not None and dt.size > 1:
+        coefs = np.asarray(coefs, dtype=float)
+        left_v, left_a = _poly_derivatives(coefs[:-1], dt[:-1])
+        right_v = coefs[1:, 1] if coefs.shape[1] > 1 else np.zeros_like(coefs[1:, 0])
+        right_a = 2.0 * coefs[1:, 2] if coefs.shape[1] > 2 else np.zeros_like(right_v)
+        scale = 1.0 + np.abs(right_v).max() + np.abs(right_a).max()
+        jump = (np.abs(left_v - right_v).max(axis=1) + np.abs(left_a - right_a).max(axis=1)
+                > 1e-12 * scale)
+        j = np.nonzero(jump)[0] + 1  # interior break indices
+        if j.size:
+            break_ns = np.round(rel[j] * 1e9).astype(np.int64) - 1
+            ns = np.concatenate([ns, break_ns])
+            seg = np.concatenate([seg, j - 1])
+            order = np.argsort(ns, kind='stable')
+            ns, seg = ns[order], seg[order]
+    keep = np.concatenate([[True], np.diff(ns) > 0])
+    return ns[keep], seg[keep]
+
+
+def _poly_derivatives(coefs: np.ndarray, tau: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """First and second derivatives of each polynomial coefs[j] at tau[j]."""
+    _, v, a = poly_eval(coefs, np.arange(coefs.shape[0]), tau)
+    return v, a
+
+
+def poly_eval(coefs: np.ndarray, seg: np.ndarray, tau: np.ndarray
+              ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Value, first and second derivative of sum_i coefs[seg, i] tau^i, each (m, d)."""
+    c = coefs[seg]  # (m, k+1, d)
+    tau = np.asarray(tau, dtype=float)[:, None]
+    order = c.shape[1]
+    p = np.zeros((c.shape[0], c.shape[2]))
+    v = np.zeros_like(p)
+    a = np.zeros_like(p)
+    for i in range(order - 1, -1, -1):  # Horner for p and its derivatives together
+        a = a * tau + 2.0 * v
+        v = v * tau + p
+        p = p * tau + c[:, i]
+    return p, v, a
+
+
+def evaluate_plan(plan, lqr: ZmpLqr, t: np.ndarray) -> Tuple[np.ndarray, ...]:
+    """
+    COM position, velocity, acceleration u, s2 and k2 of a plan at times t.
+
+    One pass over the plan's closed form (ZmpPlan._z) when available, else
+    through the public methods (com_state, s2) with eqs. 20 and 21.
+    """
+    z = getattr(plan, '_z', None)
+    if z is not None and hasattr(lqr, 'K_s2') and hasattr(lqr, 'K_y'):
+        xbar, s2, ybar, _ = z(t)
+        k2 = s2 @ lqr.K_s2.T + ybar @ lqr.K_y.T
+        u = xbar @ lqr.K1.T + k2
+        return xbar[:, :2] + plan.zmp_final, xbar[:, 2:], u, s2, k2
+    state = np.asarray(plan.com_state(t))
+    s2 = np.asarray(plan.s2(t))
+    ybar = np.asarray(plan.zmp(t)) - plan.zmp_final
+    k2 = -(lqr.R1_inv @ (0.5 * s2 @ lqr.B - ybar @ (lqr.D.T @ lqr.Q.T)).T).T
+    xbar = state.copy()
+    xbar[:, :2] -= plan.zmp_final
+    return state[:, :2], state[:, 2:], xbar @ lqr.K1.T + k2, s2, k2
+
+
+@dataclass(frozen=True)
+class PlanLimits:
+    """Sanity limits for footstep plans."""
+
+    max_steps: int = 200
+    max_step_length: float = 1.0  # distance target <-> stance foot (m)
+
+    def __post_init__(self):
+        if int(self.max_steps) != self.max_steps or self.max_steps < 1:
+            raise ValueError('max_steps must be a positive integer, got %r' % (self.max_steps,))
+        if not (math.isfinite(self.max_step_length) and self.max_step_length > 0.0):
+            raise ValueError('max_step_length must be positive, got %r'
+                             % (self.max_step_length,))
+
+
+class WalkingSession:
+    """
+    One walk: plan, sensed feet and COM, and the held ZmpLqr (see module doc).
+
+    Configuration setters validate everything first and change nothing on a
+    ValueError; so do set_plan and replan (the last valid plan stays).
+    """
+
+    def __init__(self, com_height: float = 1.0, Q=np.eye(2), R=0.1 * np.eye(2),
+                 gravity: float = 9.81, timing: StepTiming = StepTiming(),
+                 interpolation: str = 'linear', sample_period: float = 0.05,
+                 limits: PlanLimits = PlanLimits(),
+                 default_left: Footstep = Footstep('left', 0.0, 0.13),
+                 default_right: Footstep = Footstep('right', 0.0, -0.13)):
+        """Create the session and its ZmpLqr (S1 solved here, once)."""
+        self.lqr: Optional[ZmpLqr] = None
+        self._lqr_key = None
+        self.configure_lqr(com_height, Q, R, gravity)
+        self.timing = timing
+        self.set_interpolation(interpolation)
+        self.set_sample_period(sample_period)
+        self.limits = limits
+        self.default_feet = {'left': default_left, 'right': default_right}
+        self.sensed: Dict[str, Optional[Tuple[float, float, float, float]]] = {
+            'left': None, 'right': None}
+        self.contact: Dict[str, Optional[bool]] = {'left': None, 'right': None}
+        self._lifted: Dict[str, Optional[float]] = {'left': None, 'right': None}
+        self.com_state: Optional[np.ndarray] = None
+        self.com_state_z: Optional[float] = None
+        self.sensed_touchdowns: List[Tuple[str, float, float, float, float]] = []
+        self._clear_plan()
+        self.lqr_builds = 1
+
+    # ------------------------------------------------------------ configuration
+
+    def configure_lqr(self, com_height: float, Q, R, gravity: float = 9.81) -> bool:
+        """Build a new ZmpLqr if (com_height, Q, R, gravity) changed; return True if so."""
+        Q = np.asarray(Q, dtype=float)
+        R = np.asarray(R, dtype=float)
+        key = (float(com_height), float(gravity), Q.tobytes(), Q.shape, R.tobytes(), R.shape)
+        if key == self._lqr_key:
+            return False
+        self.lqr = ZmpLqr(com_height=com_height, Q=Q, R=R, gravity=gravity)  # may raise
+        self._lqr_key = key
+        self.lqr_builds = getattr(self, 'lqr_builds', 0) + 1
+        return True
+
+    def set_interpolation(self, interpolation: str) -> None:
+        """Set 'linear' or 'cubic' ZMP interpolation."""
+        if interpolation not in ('linear', 'cubic'):
+            raise ValueError("interpolation must be 'linear' or 'cubic', got %r"
+                             % (interpolation,))
+        self.interpolation = interpolation
+
+    def set_sample_period(self, sample_period: float) -> None:
+        """Set the largest spacing of sampled points (s)."""
+        sample_period = _finite(sample_period, 'sample_period')
+        if sample_period <= 0.0:
+            raise ValueError('sample_period must be positive, got %g' % sample_period)
+        self.sample_period = sample_period
+
+    # ------------------------------------------------------------------ sensing
+
+    def update_foot_pose(self, side: str, x: float, y: float, z: float, yaw: float) -> None:
+        """Record the sensed sole-centre pose of a foot (world frame)."""
+        side = _side(side)
+        values = tuple(_finite(v, '%s foot pose' % side) for v in (x, y, z, yaw))
+        self.sensed[side] = values
+
+    def update_com_state(self, x0: Sequence[float], z: Optional[float] = None) -> None:
+        """Record the measured COM state [x, y, xd, yd] (and height z)."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (4,):
+            raise ValueError('COM state must have 4 entries [x, y, xd, yd], got shape %s'
+                             % (x0.shape,))
+        if not np.all(np.isfinite(x0)):
+            raise ValueError('COM state contains NaN or inf')
+        if z is not None:
+            z = _finite(z, 'COM height')
+        self.com_state = x0.copy()
+        self.com_state_z = z
+
+    def contact_changed(self, side: str, in_contact: bool, t: float) -> bool:
+        """
+        Record a debounced contact change of a foot at time t.
+
+        Returns True when a plan is active at t (the caller should replan).
+        A touchdown of the next step's foot after it was seen lifting off
+        completes that step (its placement becomes the sensed pose at the next
+        replan).
+        """
+        side = _side(side)
+        t = _finite(t, 'contact event time')
+        self.contact[side] = bool(in_contact)
+        if not in_contact:
+            self._lifted[side] = t
+        elif self.active(t):
+            k = self._completed
+            lifted = self._lifted[side]
+            if (k < len(self._steps) and self._steps[k].side == side and lifted is not None
+                    and lifted >= self._completed_at):
+                self._completed = k + 1
+                self._completed_at = t
+                self._just_landed.add(k)
+        return self.active(t)
+
+    # ------------------------------------------------------------------ planning
+
+    def _clear_plan(self) -> None:
+        self._steps: List[Footstep] = []
+        self._initial: Dict[str, Footstep] = {}
+        self._touchdown_times: List[Optional[float]] = []
+        self._planned_touchdowns = np.zeros(0)
+        self._t0 = 0.0
+        self._t_final = -math.inf
+        self._completed = 0
+        self._completed_at = -math.inf
+        self._just_landed = set()
+        self.last: Optional[Replan] = None
+
+    @property
+    def has_plan(self) -> bool:
+        """Return True once a plan was accepted."""
+        return self.last is not None
+
+    def active(self, now: float) -> bool:
+        """Return True when a plan is loaded and not finished at now."""
+        return self.last is not None and now < self._t_final
+
+    @property
+    def steps(self) -> List[Footstep]:
+        """Return the plan's steps with the sensed placements substituted so far."""
+        return list(self._steps)
+
+    @property
+    def initial_feet(self) -> Dict[str, Footstep]:
+        """Return the initial feet of the current plan (sensed at plan time, then updated)."""
+        return dict(self._initial)
+
+    @property
+    def t0(self) -> float:
+        """Start time of the current plan."""
+        return self._t0
+
+    def steps_taken(self, now: float) -> int:
+        """Count the steps whose touchdown was sensed or whose planned time has passed."""
+        by_time = int(np.searchsorted(self._planned_touchdowns, now, side='right'))
+        return max(self._completed, by_time)
+
+    def current_feet(self) -> Dict[str, Footstep]:
+        """Where each foot is now: sensed pose if known, else the default foot."""
+        out = {}
+        for side in SIDES:
+            s = self.sensed[side]
+            out[side] = (Footstep(side, s[0], s[1], s[3]) if s is not None
+                         else self.default_feet[side])
+        return out
+
+    def _check_steps(self, initial: Dict[str, Footstep], steps: Sequence[Footstep]) -> None:
+        if not steps:
+            raise ValueError('footstep plan is empty')
+        if len(steps) > self.limits.max_steps:
+            raise ValueError('footstep plan has %d steps, more than max_steps = %d'
+                             % (len(steps), self.limits.max_steps))
+        feet = dict(initial)
+        for i, step in enumerate(steps):
+            stance = feet['right' if step.side == 'left' else 'left']
+            d = float(np.hypot(step.x - stance.x, step.y - stance.y))
+            if d > self.limits.max_step_length:
+                raise ValueError('step %d (%s foot to (%.3f, %.3f)) is %.3f m from the stance '
+                                 'foot, more than max_step_length = %.3f m'
+                                 % (i, step.side, step.x, step.y, d,
+                                    self.limits.max_step_length))
+            feet[step.side] = step
+
+    def set_plan(self, steps: Sequence[Footstep], t0: float, now: float,
+                 touchdown_times: Optional[Sequence[Optional[float]]] = None) -> Replan:
+        """
+        Accept a new footstep plan starting at t0 and plan it at now.
+
+        The initial feet are the current sensed feet (a foot never sensed: its
+        default placement).  ValueError (nothing changed) on any invalid plan,
+        including one that has already ended at now.
+        """
+        t0 = _finite(t0, 'plan start time t0')
+        now = _finite(now, 'now')
+        steps = list(steps)
+        for i, s in enumerate(steps):
+            if not isinstance(s, Footstep):
+                raise ValueError('step %d must be a Footstep, got %s' % (i, type(s).__name__))
+        if touchdown_times is None:
+            touchdown_times = [None] * len(steps)
+        touchdown_times = [None if t is None else _finite(t, 'touchdown time of step %d' % i)
+                           for i, t in enumerate(touchdown_times)]
+        if len(touchdown_times) != len(steps):
+            raise ValueError('touchdown_times has %d entries for %d steps'
+                             % (len(touchdown_times), len(steps)))
+        initial = self.current_feet()
+        self._check_steps(initial, steps)
+        full = build_zmp_reference(initial['left'], initial['right'], steps, self.timing,
+                                   t0=t0, interpolation=self.interpolation,
+                                   touchdown_times=touchdown_times)
+        if now >= full.t_final:
+            raise ValueError('footstep plan ended at %.3f s, before now (%.3f s): stamps in '
+                             'the past?' % (full.t_final, now))
+        previous = self._snapshot()
+        self._steps = steps
+        self._initial = initial
+        self._touchdown_times = touchdown_times
+        self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
+        self._t0 = t0
+        self._t_final = full.t_final
+        self._completed = 0
+        self._completed_at = t0
+        self._just_landed = set()
+        self._lifted = {s: (t if t is not None and t >= t0 else None)
+                        for s, t in self._lifted.items()}
+        self.sensed_touchdowns = []
+        self.last = None
+        try:
+            return self.replan(now, 'new plan')
+        except ValueError:
+            self._restore(previous)
+            raise
+
+    def _snapshot(self):
+        return (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
+                self._t0, self._t_final, self._completed, self._completed_at,
+                set(self._just_landed), dict(self._lifted), list(self.sensed_touchdowns),
+                self.last)
+
+    def _restore(self, snap) -> None:
+        (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
+         self._t0, self._t_final, self._completed, self._completed_at, self._just_landed,
+         self._lifted, self.sensed_touchdowns, self.last) = snap
+
+    def replan(self, now: float, cause: str = 'replan') -> Replan:
+        """
+        Replan the current plan from now (see the module doc).
+
+        ValueError when there is no plan or it has ended at now (the last
+        replan stays).
+        """
+        now = _finite(now, 'now')
+        if not self._steps:
+            raise ValueError('no footstep plan to replan')
+        if now >= self._t_final:
+            raise ValueError('the plan has ended (t_final %.3f s <= now %.3f s)'
+                             % (self._t_final, now))
+        c0 = time.perf_counter()
+        taken = self.steps_taken(now)
+        steps = list(self._steps)
+        initial = dict(self._initial)
+        landed = []
+        for side in SIDES:
+            pose = self.sensed[side]
+            if not self.contact[side] or pose is None:
+                continue
+            sensed = Footstep(side, pose[0], pose[1], pose[3])
+            j = next((i for i in range(taken - 1, -1, -1) if steps[i].side == side), None)
+            if j is None:
+                initial[side] = sensed
+            else:
+                steps[j] = sensed
+                if j in self._just_landed:
+                    landed.append((side, now, pose[0], pose[1], pose[3]))
+        full = build_zmp_reference(initial['left'], initial['right'], steps, self.timing,
+                                   t0=self._t0, interpolation=self.interpolation,
+                                   touchdown_times=self._touchdown_times)
+        start = max(now, self._t0)
+        start_ns = int(round(start * 1e9))
+        start = start_ns * 1e-9
+        reference = full.truncated(start) if start > full.t_start else full
+        c1 = time.perf_counter()
+        x0, source = self._initial_state(start, initial, steps, taken)
+        plan = self.lqr.solve(reference.breaks, reference.coefs, x0)
+        c2 = time.perf_counter()
+        samples = self._sample(plan, reference, start_ns)
+        c3 = time.perf_counter()
+        # commit
+        self._steps = steps
+        self._initial = initial
+        for k in list(self._just_landed):
+            self._just_landed.discard(k)
+        self.sensed_touchdowns.extend(landed)
+        self.last = Replan(cause, start, plan, reference, samples, taken, len(steps) - taken,
+                           x0, source, {'spline': c1 - c0, 'solve': c2 - c1,
+                                        'sample': c3 - c2})
+        return self.last
+
+    def _initial_state(self, start: float, initial, steps, taken) -> Tuple[np.ndarray, str]:
+        if self.com_state is not None:
+            return self.com_state.copy(), 'com_state'
+        if self.last is not None:
+            return np.asarray(self.last.plan.com_state(start), dtype=float), 'previous plan'
+        feet = dict(initial)
+        for step in steps[:taken]:
+            feet[step.side] = step
+        mid = 0.5 * (feet['left'].position + feet['right'].position)
+        return np.array([mid[0], mid[1], 0.0, 0.0]), 'feet midpoint at rest'
+
+    def ground_z(self) -> float:
+        """Mean sensed sole height (0 when no foot was sensed)."""
+        zs = [s[2] for s in self.sensed.values() if s is not None]
+        return float(np.mean(zs)) if zs else 0.0
+
+    def _sample(self, plan, reference: ZmpReference, start_ns: int) -> TrajectorySamples:
+        offsets, seg = sample_grid(reference.breaks, self.sample_period, reference.coefs)
+        t = (start_ns + offsets) * 1e-9
+        zmp, zmp_v, zmp_a = poly_eval(reference.coefs, seg, t - reference.breaks[seg])
+        com, com_v, com_a, s2, k2 = evaluate_plan(plan, self.lqr, t)
+        m = t.size
+        gains = np.empty((m, 32))
+        gains[:, 0:2] = k2
+        gains[:, 2:6] = s2
+        gains[:, 6:14] = self.lqr.K1.reshape(-1)
+        gains[:, 14:30] = self.lqr.S1.reshape(-1)
+        gains[:, 30:32] = plan.zmp_final
+        ground = self.ground_z()
+        return TrajectorySamples(start_ns, offsets, t, com, com_v, com_a, zmp, zmp_v, zmp_a,
+                                 s2, k2, gains, ground + self.lqr.com_height, ground)

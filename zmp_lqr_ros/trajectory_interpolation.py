@@ -1,0 +1,168 @@
+"""
+Reconstruct a published reference between its points (pure numpy, no ROS).
+
+The planner publishes the COM and ZMP reference as points (time, position,
+velocity, acceleration) at every ZMP break and at most ``sample_period``
+apart, and the gains (k2, s2, ...) as plain values on the same grid.  A
+consumer rebuilds the continuous signals with the functions here:
+
+- COM and ZMP: quintic Hermite interpolation from position, velocity and
+  acceleration at both ends of each interval.  The interpolant matches p, v
+  and a at every point (so it is C2 across points) and reproduces every
+  polynomial of degree <= 5 exactly.  Error bound on an interval of length h
+  for a signal f that is C6 on it (Hermite remainder,
+  f - H = f^(6)(xi) / 6! * (t - t_a)^3 (t - t_b)^3):
+
+      |f(t) - H(t)| <= h^6 / 46080 * max |f^(6)|
+
+  Because the planner puts a point at every ZMP break, each interval lies
+  inside one polynomial segment of the ZMP (reproduced exactly: degree <= 3)
+  and the COM is analytic there (an exponential mode e^{Az tau} plus a
+  polynomial), so |f^(6)| <= rho^6 * (mode amplitude) with rho the spectral
+  radius of Az (about sqrt(g / z_com) ~ 3.1 1/s for Atlas): with h = 0.05 s
+  the bound is about 3e-10 m per metre of mode amplitude.
+- Gains: linear interpolation between points.  Their time derivatives are
+  not published (JointTrajectory positions only), linear interpolation never
+  overshoots or extrapolates, and k2 enters the control law additively, so
+  its error is simply the interpolation error |e| <= h^2 / 8 * max |f''|
+  (k2'' ~ lambda^2 k2 with lambda the eigenvalues of A2: well under 1 % of
+  k2 for h = 0.05 s).  A consumer that needs more can recompute s2 exactly
+  from the published ZMP reference.
+
+Outside the published time span every function evaluates at the nearest end
+point (no extrapolation).
+"""
+
+from typing import Tuple
+
+import numpy as np
+
+__all__ = [
+    'QuinticHermite', 'quintic_hermite', 'linear_interpolate', 'interval_index',
+    'quintic_error_bound', 'linear_error_bound',
+]
+
+
+def interval_index(times: np.ndarray, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Locate query times in a strictly increasing grid.
+
+    Returns (j, tau): interval index j in [0, m - 2] with times[j] <= t <
+    times[j + 1] (the last interval is closed) and tau = t - times[j], with
+    t clamped to [times[0], times[-1]].
+    """
+    times = np.asarray(times, dtype=float)
+    t = np.clip(np.asarray(t, dtype=float), times[0], times[-1])
+    j = np.searchsorted(times, t, side='right') - 1
+    j = np.clip(j, 0, times.size - 2)
+    return j, t - times[j]
+
+
+def _validate(times: np.ndarray, *arrays: np.ndarray) -> Tuple[np.ndarray, ...]:
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size < 2:
+        raise ValueError('times must be a 1-D array of at least 2 points, got shape %s'
+                         % (times.shape,))
+    if not np.all(np.isfinite(times)):
+        raise ValueError('times contain NaN or inf')
+    if np.any(np.diff(times) <= 0.0):
+        raise ValueError('times must be strictly increasing')
+    out = [times]
+    for name, a in zip(('positions', 'velocities', 'accelerations'), arrays):
+        a = np.asarray(a, dtype=float)
+        if a.ndim == 1:
+            a = a[:, None]
+        if a.ndim != 2 or a.shape[0] != times.size:
+            raise ValueError('%s must have shape (%d, d), got %s'
+                             % (name, times.size, a.shape))
+        if not np.all(np.isfinite(a)):
+            raise ValueError('%s contain NaN or inf' % name)
+        out.append(a)
+    if len(out) > 2 and any(a.shape != out[1].shape for a in out[2:]):
+        raise ValueError('positions, velocities and accelerations must have the same shape')
+    return tuple(out)
+
+
+class QuinticHermite:
+    """
+    C2 piecewise quintic through points with position, velocity, acceleration.
+
+    Coefficients of all intervals are computed once (vectorized); evaluation
+    is one searchsorted plus a Horner scheme, for any number of query times.
+    """
+
+    def __init__(self, times: np.ndarray, positions: np.ndarray,
+                 velocities: np.ndarray, accelerations: np.ndarray):
+        """Build the interpolant; arrays have shape (m,) or (m, d)."""
+        self.times, p, v, a = _validate(times, positions, velocities, accelerations)
+        self._squeeze = np.asarray(positions).ndim == 1
+        h = np.diff(self.times)[:, None]
+        p0, p1, v0, v1, a0, a1 = p[:-1], p[1:], v[:-1], v[1:], a[:-1], a[1:]
+        delta = p1 - p0 - v0 * h - 0.5 * a0 * h * h
+        dv = (v1 - v0 - a0 * h) * h
+        da = (a1 - a0) * h * h
+        c = np.empty((h.shape[0], 6, p.shape[1]))
+        c[:, 0] = p0
+        c[:, 1] = v0
+        c[:, 2] = 0.5 * a0
+        c[:, 3] = (10.0 * delta - 4.0 * dv + 0.5 * da) / h ** 3
+        c[:, 4] = (-15.0 * delta + 7.0 * dv - da) / h ** 4
+        c[:, 5] = (6.0 * delta - 3.0 * dv + 0.5 * da) / h ** 5
+        self.coefs = c  # (m - 1, 6, d): f = sum_i c[j, i] tau^i
+
+    def __call__(self, t, derivative: int = 0) -> np.ndarray:
+        """Evaluate (derivative 0, 1 or 2) at scalar or array t: shape (q, d) or (d,)."""
+        if derivative not in (0, 1, 2):
+            raise ValueError('derivative must be 0, 1 or 2, got %r' % (derivative,))
+        scalar = np.ndim(t) == 0
+        j, tau = interval_index(self.times, np.atleast_1d(t))
+        c = self.coefs[j]  # (q, 6, d)
+        tau = tau[:, None]
+        if derivative == 0:
+            factors = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+            first = 0
+        elif derivative == 1:
+            factors = (1.0, 2.0, 3.0, 4.0, 5.0)
+            first = 1
+        else:
+            factors = (2.0, 6.0, 12.0, 20.0)
+            first = 2
+        out = factors[-1] * c[:, 5]
+        for i in range(4, first - 1, -1):
+            out = out * tau + factors[i - first] * c[:, i]
+        if self._squeeze:
+            out = out[:, 0]
+        return out[0] if scalar else out
+
+
+def quintic_hermite(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
+                    accelerations: np.ndarray, t, derivative: int = 0) -> np.ndarray:
+    """Evaluate the quintic Hermite interpolant of the points at t (one-shot helper)."""
+    return QuinticHermite(times, positions, velocities, accelerations)(t, derivative)
+
+
+def linear_interpolate(times: np.ndarray, values: np.ndarray, t) -> np.ndarray:
+    """
+    Interpolate values (m,) or (m, d) linearly at t, vectorized over columns.
+
+    Outside [times[0], times[-1]] the end values are held.
+    """
+    one_dimensional = np.ndim(values) == 1
+    times, values = _validate(times, values)
+    scalar = np.ndim(t) == 0
+    j, tau = interval_index(times, np.atleast_1d(t))
+    w = (tau / (times[j + 1] - times[j]))[:, None]
+    out = values[j] * (1.0 - w) + values[j + 1] * w
+    if one_dimensional:
+        out = out[:, 0]
+    return out[0] if scalar else out
+
+
+def quintic_error_bound(h: float, max_sixth_derivative: float) -> float:
+    """Bound on the quintic Hermite error on an interval of length h."""
+    return h ** 6 / 46080.0 * max_sixth_derivative
+
+
+def linear_error_bound(h: float, max_second_derivative: float) -> float:
+    """Bound on the linear interpolation error on an interval of length h."""
+    return h * h / 8.0 * max_second_derivative
