@@ -1,0 +1,36 @@
+# Parameters of the atlas_bridge node (PyBullet Atlas closing the planner's loop).
+# Every parameter is declared with a description and range in the node; see
+# `zmp_lqr_ros/nodes/atlas_bridge.py`. Times are simulated seconds unless noted.
+atlas_bridge:
+  ros__parameters:
+    physics_rate: 1000              # Hz, fixed physics step (read-only)
+    publish_rate: 250.0             # Hz, /clock and sensing topics
+    diagnostics_rate: 2.0           # Hz
+    real_time_factor: 0.0           # speed limit, multiple of real time; 0 = as fast as possible
+    gui: false                      # PyBullet window (read-only)
+    foot_tracking_gain_scale: 1.0   # swing-foot position gains scale; 0.1 = paper Fig. 4
+    feedback_gain_scale: 1.0        # scale of K1 (x - x_nom); 0 = open-loop nominal replay
+    push_force: 0.0                 # N along world +y (negative = -y)
+    push_time: -1.0                 # s after the plan start; negative = no push
+    push_duration: 0.1              # s
+    wait_for_replan: true           # lockstep: hold sim time after a contact change until
+                                    # the planner's replan arrives
+    replan_wait_timeout: 0.5        # wall s, longest lockstep wait
+    # contact detection: the same numbers as the planner (zmp_planner)
+    contact_force_threshold: 50.0   # N
+    contact_force_hysteresis: 20.0  # N
+    contact_debounce: 0.01          # s
+    # fall detector (read-only)
+    fall_height: 0.55               # m, pelvis height
+    fall_tilt_deg: 40.0             # deg, pelvis tilt
+    # default step timing when a footstep has no touchdown stamp: as the planner
+    single_support_duration: 0.8
+    double_support_duration: 0.4
+    initial_shift_duration: 1.0
+    final_settle_duration: 1.0
+    initial_pose: [0.0, 0.0, 0.0]   # spawn stance midline x, y, yaw (read-only)
+    stance_width: 0.26              # m between the sole centres when standing (read-only)
+    world_frame: world
+    left_foot_frame: l_foot
+    right_foot_frame: r_foot
+    max_steps: 1000

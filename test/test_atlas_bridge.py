@@ -1,0 +1,335 @@
+"""
+The atlas_bridge node's ROS side, over real DDS, with a scripted robot in place of PyBullet.
+
+The closed loop with the real simulator runs in test_demo.py; here a fake
+backend produces scripted sensing (contact changes, a fall) so that the
+clock, the sensing topics, bad-input handling, lockstep and the control law
+rebuilt from the messages can be checked exactly and quickly.
+"""
+
+import threading
+import time
+
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Transform, Twist, WrenchStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
+                                 MultiDOFJointTrajectoryPoint)
+
+from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.atlas_bridge import AtlasBridge, MessagePlan
+from zmp_lqr_ros.robot.simulator import FootContact, RobotState
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+K1 = np.array([[-3.0, 0.0, -1.5, 0.0], [0.0, -3.0, 0.0, -1.5]])
+
+
+class FakeBackend:
+    """Scripted robot: left foot lifts at ``lift_at`` s; falls at ``fall_at`` s."""
+
+    def __init__(self, lift_at=None, fall_at=None):
+        self.dt = 0.001
+        self.t = 0.0
+        self.joint_names = ['j%d' % i for i in range(16)]
+        self.torques = np.zeros(16)
+        self.lift_at, self.fall_at = lift_at, fall_at
+        self.plans_seen = []
+        self.pushes = []
+        self.gain_scale = None
+
+    def sense(self):
+        lifted = self.lift_at is not None and self.t >= self.lift_at
+        contacts = {
+            'left': FootContact(np.array([0.0, 0.0, 0.0 if lifted else 850.0]),
+                                np.array([1.0, 2.0, 0.0])),
+            'right': FootContact(np.array([0.0, 0.0, 1700.0 if lifted else 850.0]),
+                                 np.zeros(3))}
+        return RobotState(
+            time=self.t, q=np.zeros(16), qd=np.zeros(16),
+            pelvis_position=np.array([0.0, 0.0, 0.84]), pelvis_rotation=np.eye(3),
+            pelvis_velocity=np.zeros(3), pelvis_angular_velocity=np.zeros(3),
+            com_position=np.array([0.01 * self.t, 0.0, 1.1]),
+            com_velocity=np.array([0.01, 0.0, 0.0]),
+            sole_positions={'left': np.array([0.0, 0.13, 0.0]),
+                            'right': np.array([0.0, -0.13, 0.0])},
+            sole_rotations={'left': np.eye(3), 'right': np.eye(3)}, contacts=contacts)
+
+    def step(self, t, plan, schedule):
+        if plan is not None and (not self.plans_seen or self.plans_seen[-1] is not plan):
+            self.plans_seen.append(plan)
+        self.t += self.dt
+
+    def push(self, force, duration):
+        self.pushes.append((self.t, tuple(force), duration))
+
+    def set_gains(self, scale):
+        self.gain_scale = scale
+
+    def fall_reason(self):
+        if self.fall_at is not None and self.t >= self.fall_at:
+            return 'scripted fall'
+        return None
+
+    def close(self):
+        pass
+
+
+def reference_msgs(stamp_ns, n=11, horizon=2.0, bad=None):
+    """Return a consistent (com_reference, lqr_gains) pair: COM x = 0.1 t^2, ZMP fixed."""
+    ref = MultiDOFJointTrajectory()
+    ref.header.frame_id = 'world'
+    ref.header.stamp = conv.ns_to_time(stamp_ns)
+    ref.joint_names = ['com', 'zmp']
+    gains = JointTrajectory()
+    gains.header = ref.header
+    gains.joint_names = list(conv.GAIN_JOINT_NAMES)
+    for i, tau in enumerate(np.linspace(0.0, horizon, n)):
+        offset = Duration(sec=int(tau), nanosec=int(round((tau % 1.0) * 1e9)))
+        p = MultiDOFJointTrajectoryPoint()
+        com, zmp = Transform(), Transform()
+        com.translation.x, com.translation.z = 0.1 * tau * tau, 1.1
+        zmp.translation.x = 0.05
+        vel, acc, zero = Twist(), Twist(), Twist()
+        vel.linear.x = 0.2 * tau
+        acc.linear.x = 0.2
+        p.transforms, p.velocities, p.accelerations = [com, zmp], [vel, zero], [acc, zero]
+        p.time_from_start = offset
+        ref.points.append(p)
+        g = JointTrajectoryPoint()
+        values = np.zeros(len(conv.GAIN_JOINT_NAMES))
+        values[0] = 0.3 - 0.1 * tau          # k2_x
+        values[6:14] = K1.ravel()
+        values[30:32] = (0.05, 0.0)
+        g.positions = values.tolist()
+        g.time_from_start = offset
+        gains.points.append(g)
+    if bad == 'nan':
+        ref.points[3].transforms[0].translation.y = float('nan')
+    elif bad == 'names':
+        gains.joint_names = ['k2_x'] + gains.joint_names[1:-1] + ['oops']
+    elif bad == 'frame':
+        ref.header.frame_id = 'map'
+    elif bad == 'order':
+        ref.points[4].time_from_start = ref.points[2].time_from_start
+    return ref, gains
+
+
+def test_message_plan_control_is_eq20():
+    ref, gains = reference_msgs(2_000_000_000)
+    plan = MessagePlan(conv.com_reference_from_msg(ref), conv.lqr_gains_from_msg(gains))
+    t = 2.7
+    x = np.array([0.3, -0.02, 0.1, 0.05])
+    k2 = np.array([0.3 - 0.1 * 0.7, 0.0])
+    expected = K1 @ (x - np.array([0.05, 0.0, 0.0, 0.0])) + k2
+    assert plan.control(t, x) == pytest.approx(expected, abs=1e-12)
+    assert plan.com(t)[0] == pytest.approx(0.1 * 0.7 ** 2, abs=1e-12)   # quintic exact
+    assert plan.com_acceleration(t)[0] == pytest.approx(0.2, abs=1e-9)
+    # feedback off: the nominal control (K1 at the nominal state + k2), whatever x is
+    plan.feedback_gain_scale = 0.0
+    x_nom = np.array([0.1 * 0.49, 0.0, 0.2 * 0.7, 0.0])
+    nominal = K1 @ (x_nom - np.array([0.05, 0.0, 0.0, 0.0])) + k2
+    assert plan.control(t, x) == pytest.approx(nominal, abs=1e-12)
+    assert plan.t_start == pytest.approx(2.0) and plan.t_final == pytest.approx(4.0)
+
+
+def test_message_plan_rejects_mismatched_stamps():
+    ref, _ = reference_msgs(1_000_000_000)
+    _, gains = reference_msgs(2_000_000_000)
+    with pytest.raises(ValueError, match='stamps'):
+        MessagePlan(conv.com_reference_from_msg(ref), conv.lqr_gains_from_msg(gains))
+
+
+class Harness:
+    """Bridge (fake backend) + a probe node in one private context."""
+
+    def __init__(self, backend, **params):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        overrides = [rclpy.parameter.Parameter(k, value=v) for k, v in params.items()]
+        self.bridge = AtlasBridge(backend=backend, context=self.context,
+                                  parameter_overrides=overrides)
+        self.probe = rclpy.create_node('probe', context=self.context)
+        self.clock, self.wrench, self.com, self.fallen, self.diag = [], [], [], [], []
+        p = self.probe
+        p.create_subscription(Clock, '/clock', lambda m: self.clock.append(
+            conv.time_to_ns(m.clock)), 100)
+        p.create_subscription(WrenchStamped, 'left_foot/wrench', self.wrench.append, 100)
+        p.create_subscription(Odometry, 'com_state', self.com.append, 100)
+        p.create_subscription(Bool, 'fallen', lambda m: self.fallen.append(m.data), LATCHED)
+        p.create_subscription(DiagnosticArray, 'diagnostics', self.diag.append, 100)
+        self.pub_ref = p.create_publisher(MultiDOFJointTrajectory, 'com_reference', LATCHED)
+        self.pub_gains = p.create_publisher(JointTrajectory, 'lqr_gains', LATCHED)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.bridge)
+        self.executor.add_node(p)
+        self.spin_thread = threading.Thread(target=self._spin, daemon=True)
+        self.spin_thread.start()
+        self.sim_thread = threading.Thread(target=self.bridge.run, daemon=True)
+
+    def _spin(self):
+        try:
+            self.executor.spin()
+        except Exception:  # noqa: B902 - executor stopping at shutdown
+            pass
+
+    def start(self):
+        self.sim_thread.start()
+
+    def wait(self, condition, timeout=10.0):
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, 'timed out'
+            time.sleep(0.005)
+
+    def publish_plan(self, stamp_ns, bad=None):
+        ref, gains = reference_msgs(stamp_ns, bad=bad)
+        self.pub_ref.publish(ref)
+        self.pub_gains.publish(gains)
+
+    def close(self):
+        self.bridge.stop()
+        if self.sim_thread.is_alive():
+            self.sim_thread.join(timeout=5.0)
+        self.executor.shutdown(timeout_sec=1.0)
+        self.bridge.destroy_node()
+        self.probe.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def harness_factory():
+    made = []
+
+    def make(backend, **params):
+        h = Harness(backend, **params)
+        made.append(h)
+        return h
+    yield make
+    for h in made:
+        h.close()
+
+
+def test_publishes_clock_and_sensing_on_sim_time(harness_factory):
+    h = harness_factory(FakeBackend(), real_time_factor=1.0, publish_rate=250.0)
+    h.start()
+    h.wait(lambda: len(h.clock) > 50 and len(h.wrench) > 20 and len(h.com) > 20)
+    clock = np.array(h.clock)
+    assert np.all(np.diff(clock) > 0)
+    assert set(np.diff(clock)) == {4_000_000}        # 250 Hz in sim time, 1 kHz physics
+    stamps = [conv.time_to_ns(m.header.stamp) for m in h.wrench]
+    assert set(stamps) <= set(h.clock)              # sensing stamped with the sim time
+    w = h.wrench[0]
+    assert w.header.frame_id == 'world'
+    assert (w.wrench.force.z, w.wrench.torque.x, w.wrench.torque.y) == (850.0, 1.0, 2.0)
+    odom = h.com[-1]
+    t = conv.time_to_ns(odom.header.stamp) * 1e-9
+    assert odom.pose.pose.position.x == pytest.approx(0.01 * t, abs=1e-9)
+    # real-time factor 1: sim time advances with the wall clock
+    sim0, wall0 = h.clock[-1], time.monotonic()
+    time.sleep(0.5)
+    rate = (h.clock[-1] - sim0) * 1e-9 / (time.monotonic() - wall0)
+    assert 0.5 < rate < 1.5
+    assert h.fallen and h.fallen[-1] is False
+
+
+def test_bad_messages_are_logged_and_ignored(harness_factory):
+    backend = FakeBackend()
+    h = harness_factory(backend, real_time_factor=2.0)
+    h.start()
+    h.wait(lambda: len(h.clock) > 10)
+    h.publish_plan(100_000_000)
+    h.wait(lambda: len(backend.plans_seen) == 1)
+    good = backend.plans_seen[0]
+    for i, bad in enumerate(('nan', 'names', 'frame', 'order')):
+        errors_before = int(h.bridge.diagnostic_values()['errors'])
+        h.publish_plan(200_000_000 + i * 10_000_000, bad=bad)
+        h.wait(lambda: int(h.bridge.diagnostic_values()['errors']) > errors_before)
+    time.sleep(0.1)
+    assert backend.plans_seen == [good]          # last valid plan kept
+    assert h.bridge._active_plan is good
+    errors = [s for m in h.diag for s in m.status if s.level == DiagnosticStatus.ERROR]
+    assert errors and any('NaN' in s.message for s in errors)
+    assert any('joint_names' in s.message for s in errors)
+    assert any('frame' in s.message for s in errors)
+    # the next valid input is accepted
+    h.publish_plan(500_000_000)
+    h.wait(lambda: len(backend.plans_seen) == 2)
+    assert backend.plans_seen[1].stamp_ns == 500_000_000
+
+
+def test_lockstep_holds_sim_time_until_the_replan(harness_factory):
+    backend = FakeBackend(lift_at=0.4)
+    h = harness_factory(backend, real_time_factor=0.0, wait_for_replan=True,
+                        replan_wait_timeout=5.0)
+    h.publish_plan(0)
+    h.start()
+    h.wait(lambda: len(backend.plans_seen) == 1)
+    # the contact change is committed after the debounce; then sim time stops
+    h.wait(lambda: h.bridge._waiting_since is not None)
+    held = h.bridge.sim_ns
+    time.sleep(0.5)
+    assert h.bridge.sim_ns == held
+    assert 0.4e9 <= held <= 0.43e9
+    h.publish_plan(held)                        # the planner's replan, stamped "now"
+    h.wait(lambda: h.bridge.sim_ns > held + 50_000_000)
+    values = h.bridge.diagnostic_values()
+    assert values['lockstep_waits'] == '1' and values['lockstep_timeouts'] == '0'
+    assert float(values['replan_lag_sim_ms_median']) == pytest.approx(0.0)
+    assert float(values['lockstep_wait_wall_ms_median']) >= 400.0
+
+
+def test_without_lockstep_the_lag_is_measured(harness_factory):
+    backend = FakeBackend(lift_at=0.2)
+    h = harness_factory(backend, real_time_factor=1.0, wait_for_replan=False)
+    h.publish_plan(0)
+    h.start()
+    h.wait(lambda: h.bridge.diagnostic_values()['contact_changes'] == '1')
+    changed_at = h.bridge.sim_ns
+    time.sleep(0.1)
+    h.publish_plan(changed_at)
+    h.wait(lambda: h.bridge.diagnostic_values()['replan_lag_sim_ms_median'] != 'nan')
+    lag = float(h.bridge.diagnostic_values()['replan_lag_sim_ms_median'])
+    assert 50.0 < lag < 1000.0
+
+
+def test_fall_is_reported(harness_factory):
+    h = harness_factory(FakeBackend(fall_at=0.3), real_time_factor=2.0)
+    h.start()
+    h.wait(lambda: True in h.fallen)
+    h.wait(lambda: any(s.level == DiagnosticStatus.ERROR and 'fell' in s.message
+                       for m in h.diag for s in m.status))
+    assert h.bridge.diagnostic_values()['fall_reason'] == 'scripted fall'
+    assert float(h.bridge.diagnostic_values()['fall_time_s']) == pytest.approx(0.3, abs=0.01)
+
+
+def test_invalid_parameter_is_rejected(harness_factory):
+    h = harness_factory(FakeBackend())
+    result = h.bridge.set_parameters([rclpy.parameter.Parameter('publish_rate', value=0.0)])
+    assert not result[0].successful
+    result = h.bridge.set_parameters([rclpy.parameter.Parameter(
+        'contact_force_hysteresis', value=80.0)])
+    assert not result[0].successful               # hysteresis must stay below the threshold
+    result = h.bridge.set_parameters([rclpy.parameter.Parameter(
+        'foot_tracking_gain_scale', value=0.1)])
+    assert result[0].successful and h.bridge.backend.gain_scale == 0.1
+
+
+def test_config_file_declares_every_parameter_with_its_type():
+    import yaml
+    from zmp_lqr_ros.nodes.atlas_bridge import PARAMETERS
+    from zmp_lqr_ros.resources import config_path
+    params = yaml.safe_load(config_path('atlas_bridge.yaml').read_text())
+    params = params['atlas_bridge']['ros__parameters']
+    assert set(params) == set(PARAMETERS)
+    for name, value in params.items():
+        assert type(value) is type(PARAMETERS[name][0]), name
+        assert value == PARAMETERS[name][0], name     # node defaults = shipped config

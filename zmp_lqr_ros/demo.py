@@ -1,0 +1,830 @@
+"""
+Main job ``zmp-lqr-demo``: walk the paper's plan closed loop through three ROS 2 processes.
+
+Starts ``atlas_bridge`` (PyBullet Atlas, publishes /clock), ``zmp_planner`` and
+``footstep_publisher`` as separate processes (their console scripts, each in its
+own process group) on a private ROS domain with localhost-only discovery, runs
+an in-process recorder node, prints progress, stops when the plan is done (plus
+a settle time), on a fall or on a timeout, shuts every process down (SIGINT,
+then SIGTERM, then SIGKILL), and writes summary.json, recording.npz and the
+plots to ``--output``. The analysis itself lives in
+:mod:`zmp_lqr_ros.walk_analysis` (pure).
+
+Exit status: 0 = walk completed without a fall (experiment: all three outcomes
+as the paper reports), 1 = fell or incomplete, 2 = the run itself failed
+(a process died, no plan arrived, timeout, bad arguments).
+"""
+
+import argparse
+from dataclasses import dataclass, field
+import json
+import math
+import os
+from pathlib import Path
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from typing import List, Optional
+
+import numpy as np
+
+from zmp_lqr_ros import resources
+from zmp_lqr_ros import walk_analysis as wa
+
+PAPER_PLAN = 'paper_walk.yaml'
+NODE_CONFIGS = {
+    'atlas_bridge': 'atlas_bridge.yaml',
+    'zmp_planner': 'planner.yaml',
+    'footstep_publisher': 'footstep_publisher.yaml',
+}
+EXPERIMENT_RUNS = (
+    ('nominal', dict(poor_foot_tracking=False, replan=True)),
+    ('poor tracking, replanning', dict(poor_foot_tracking=True, replan=True)),
+    ('poor tracking, no replanning', dict(poor_foot_tracking=True, replan=False)),
+)
+POOR_TRACKING_SCALE = 0.1
+
+
+class RunError(RuntimeError):
+    """The run itself failed (process died, no plan, timeout)."""
+
+
+@dataclass
+class WalkOptions:
+    """What one closed-loop walk runs with."""
+
+    output: Path
+    plan: Optional[Path] = None
+    gui: bool = False
+    push: float = 0.0
+    poor_foot_tracking: bool = False
+    replan: bool = True
+    timeout: float = 600.0           # wall seconds for the whole walk
+    plan_timeout: float = 120.0      # wall seconds until the first plan arrives
+    settle: float = 1.0              # sim seconds after the plan's end
+    real_time_factor: float = 0.0    # bridge limit, 0 = as fast as possible
+    feedback_gain_scale: float = 1.0
+    domain_id: Optional[int] = None
+    bridge_params: dict = field(default_factory=dict)
+    planner_params: dict = field(default_factory=dict)
+    quiet: bool = False
+
+
+# ----------------------------------------------------------------------------- processes
+
+def executable(name: str) -> List[str]:
+    """Return the command starting console script ``name`` of this venv."""
+    path = Path(sys.executable).parent / name
+    if path.is_file() and os.access(path, os.X_OK):
+        return [str(path)]
+    found = shutil.which(name)
+    if found:
+        return [found]
+    module = {'atlas_bridge': 'atlas_bridge', 'zmp_planner': 'zmp_planner',
+              'footstep_publisher': 'footstep_publisher'}[name]
+    return [sys.executable, '-c',
+            f'import sys; from zmp_lqr_ros.nodes.{module} import main; sys.exit(main())']
+
+
+def ros_param(value) -> str:
+    """Format a parameter value for ``-p name:=value`` (YAML syntax)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(ros_param(v) for v in value) + ']'
+    return str(value)
+
+
+def node_command(name: str, params: dict) -> List[str]:
+    """Return the command line of one node: params file from config/ plus overrides."""
+    cmd = executable(name) + ['--ros-args']
+    config = resources.config_path(NODE_CONFIGS[name])
+    if config.is_file():
+        cmd += ['--params-file', str(config)]
+    for key, value in params.items():
+        cmd += ['-p', f'{key}:={ros_param(value)}']
+    return cmd
+
+
+class ManagedProcess:
+    """A node process in its own process group, its output in a log file."""
+
+    def __init__(self, name: str, cmd: List[str], env: dict, log_dir: Path):
+        self.name = name
+        self.cmd = cmd
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_path = log_dir / f'{name}.log'
+        self._log = open(self.log_path, 'w')
+        self._log.write(' '.join(cmd) + '\n')
+        self._log.flush()
+        self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        """Return the process id (also its process group id)."""
+        return self.proc.pid
+
+    def poll(self) -> Optional[int]:
+        """Return the exit code, or None while running."""
+        return self.proc.poll()
+
+    def log_tail(self, lines: int = 15) -> str:
+        """Return the last lines of the process log."""
+        try:
+            return ''.join(self.log_path.read_text(errors='replace').splitlines(True)[-lines:])
+        except OSError:
+            return ''
+
+    def _signal_group(self, sig) -> None:
+        try:
+            os.killpg(self.proc.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    def stop(self, sigint_timeout: float = 5.0, sigterm_timeout: float = 3.0) -> Optional[int]:
+        """Stop the process group: SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
+        steps = ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
+                 (signal.SIGKILL, 5.0))
+        for sig, timeout in steps:
+            if self.proc.poll() is not None:
+                break
+            self._signal_group(sig)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                continue
+        # the node may have left children behind in its group: make sure none survive
+        self._signal_group(signal.SIGKILL)
+        try:
+            self.proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            pass
+        self._log.close()
+        return self.proc.returncode
+
+
+class ProcessSet:
+    """The node processes of one run; stops all of them, last started first."""
+
+    def __init__(self, env: dict, log_dir: Path):
+        self.env = env
+        self.log_dir = log_dir
+        self.procs: List[ManagedProcess] = []
+
+    def start(self, name: str, params: dict) -> ManagedProcess:
+        """Start node ``name`` with parameter overrides."""
+        proc = ManagedProcess(name, node_command(name, params), self.env, self.log_dir)
+        self.procs.append(proc)
+        return proc
+
+    def check_alive(self) -> None:
+        """Raise RunError if a node process exited."""
+        for proc in self.procs:
+            code = proc.poll()
+            if code is not None:
+                raise RunError(f'{proc.name} exited with code {code}; log {proc.log_path}:\n'
+                               f'{proc.log_tail()}')
+
+    def stop_all(self) -> dict:
+        """Stop every process; return their exit codes."""
+        codes = {}
+        for proc in reversed(self.procs):
+            codes[proc.name] = proc.stop()
+        return codes
+
+
+def private_environment(domain_id: Optional[int]) -> dict:
+    """Return the environment of a run: private domain, localhost discovery."""
+    env = dict(os.environ)
+    if domain_id is None:
+        domain_id = random.SystemRandom().randint(110, 200)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('MPLBACKEND', 'Agg')
+    return env
+
+
+# ----------------------------------------------------------------------------- plan helpers
+
+def load_plan_file(path: Optional[Path]):
+    """Load a footstep plan YAML (default: the paper's walk)."""
+    from zmp_lqr_ros.footstep_plans import load_plan
+    return load_plan(path if path is not None else resources.config_path(PAPER_PLAN))
+
+
+def push_time_for(plan) -> float:
+    """Return a push time (s after the plan start): mid single support of the middle step."""
+    timing = plan.timing
+    i = max(0, len(plan.steps) // 2 - 1)
+    return float(timing.initial_shift + i * (timing.single_support + timing.double_support)
+                 + 0.5 * timing.single_support)
+
+
+def _yaml_params(name: str) -> dict:
+    """Return the ros__parameters of ``name`` in its config YAML (empty if missing)."""
+    import yaml
+    path = resources.config_path(NODE_CONFIGS[name])
+    if not path.is_file():
+        return {}
+    data = yaml.safe_load(path.read_text()) or {}
+    for key, value in data.items():
+        if key.strip('/').split('/')[-1] in (name, '**') and isinstance(value, dict):
+            return dict(value.get('ros__parameters', {}))
+    return {}
+
+
+def plan_only(output: Path, plan_path: Optional[Path] = None, quiet: bool = False) -> dict:
+    """
+    Plan the walk with the core only (no simulation); write plan.png, plan.json.
+
+    Returns the timing numbers (solve time of the linear and cubic references).
+    """
+    from zmp_lqr_ros.lqr import ZmpLqr
+    output.mkdir(parents=True, exist_ok=True)
+    plan = load_plan_file(plan_path)
+    params = _yaml_params('zmp_planner')
+    height = float(params.get('com_height', 1.0))
+    gravity = float(params.get('gravity', 9.81))
+    q = np.asarray(params.get('zmp_weight', [1.0, 0.0, 0.0, 1.0]), float).reshape(2, 2)
+    r = np.asarray(params.get('input_weight', [0.1, 0.0, 0.0, 0.1]), float).reshape(2, 2)
+    lqr = ZmpLqr(com_height=height, Q=q, R=r, gravity=gravity)
+    mid = 0.5 * (plan.initial_left.position + plan.initial_right.position)
+    x0 = np.array([mid[0], mid[1], 0.0, 0.0])
+    result = {'plan': plan.name, 'steps': len(plan.steps), 'com_height': height}
+    solved = {}
+    for interpolation in ('linear', 'cubic'):
+        ref = plan.zmp_reference(interpolation)
+        lqr.solve(ref.breaks, ref.coefs, x0)   # warm-up
+        times = []
+        for _ in range(20):
+            start = time.perf_counter()
+            sol = lqr.solve(ref.breaks, ref.coefs, x0)
+            times.append(time.perf_counter() - start)
+        solved[interpolation] = (ref, sol)
+        result[f'{interpolation}_segments'] = int(len(ref.breaks) - 1)
+        result[f'{interpolation}_solve_ms_median'] = 1e3 * float(np.median(times))
+    try:
+        from zmp_lqr_ros import plotting
+        plotting.plot_zmp_plan(plan, solved, output / 'plan.png')
+        result['figure'] = 'plan.png'
+    except (ImportError, AttributeError, TypeError) as err:
+        result['figure_error'] = f'plan figure not written: {err}'
+    (output / 'plan.json').write_text(json.dumps(result, indent=2) + '\n')
+    if not quiet:
+        print(f"plan '{plan.name}': {result['steps']} footsteps, "
+              f"{result['linear_segments']} linear ZMP segments; "
+              f"ZmpLqr.solve median {result['linear_solve_ms_median']:.3f} ms (linear), "
+              f"{result['cubic_solve_ms_median']:.3f} ms (cubic)")
+    return result
+
+
+# ----------------------------------------------------------------------------- recorder
+
+class _Recorder:
+    """In-process node recording everything the outputs need (rclpy imported lazily)."""
+
+    def __init__(self, context, left_frame: str = 'l_foot', right_frame: str = 'r_foot',
+                 contact_threshold: float = 50.0):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped, WrenchStamped
+        from nav_msgs.msg import Odometry, Path as PathMsg
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import Bool
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        self.node = Node('walk_recorder', context=context)
+        self.frames = {left_frame: 'left', right_frame: 'right'}
+        self.threshold = contact_threshold
+        self.sim_time = None
+        self.first_clock_wall = None
+        self.first_clock_sim = None
+        self.footsteps = None           # (sides, xy, yaw)
+        self.plans: List[wa.PlanRecord] = []
+        self.fall_time = None
+        self.fallen = False
+        self.replan_times_ms: List[float] = []
+        self.bridge_diag = {}
+        self.planner_diag = {}
+        self.feet = {s: [] for s in wa.SIDES}
+        self.wrenches = {s: [] for s in wa.SIDES}
+        self.com = []
+        self.pelvis = []
+        self._contact = {s: True for s in wa.SIDES}
+        self._lifted = {s: False for s in wa.SIDES}
+        self.touchdowns = 0
+        sensing = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        n = self.node
+        n.create_subscription(Clock, '/clock', self._on_clock, 50)
+        for side in wa.SIDES:
+            n.create_subscription(PoseStamped, f'{side}_foot/pose',
+                                  lambda m, s=side: self._on_pose(s, m), sensing)
+            n.create_subscription(WrenchStamped, f'{side}_foot/wrench',
+                                  lambda m, s=side: self._on_wrench(s, m), sensing)
+        n.create_subscription(Odometry, 'com_state', self._on_com, sensing)
+        n.create_subscription(PoseStamped, 'pelvis/pose', self._on_pelvis, sensing)
+        n.create_subscription(Bool, 'fallen', self._on_fallen, latched)
+        n.create_subscription(PathMsg, 'footsteps', self._on_footsteps, latched)
+        n.create_subscription(MultiDOFJointTrajectory, 'com_reference', self._on_reference,
+                              latched)
+        n.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 50)
+
+    @staticmethod
+    def _stamp(msg) -> float:
+        return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+    def _on_clock(self, msg) -> None:
+        t = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        if self.first_clock_wall is None:
+            self.first_clock_wall, self.first_clock_sim = time.monotonic(), t
+        self.sim_time = t
+
+    def _on_pose(self, side, msg) -> None:
+        p, q = msg.pose.position, msg.pose.orientation
+        self.feet[side].append((self._stamp(msg), p.x, p.y, p.z,
+                                wa.yaw_from_quaternion(q.x, q.y, q.z, q.w)))
+
+    def _on_wrench(self, side, msg) -> None:
+        f, tau = msg.wrench.force, msg.wrench.torque
+        t = self._stamp(msg)
+        self.wrenches[side].append((t, f.x, f.y, f.z, tau.x, tau.y, tau.z))
+        # live step count (the summary recomputes it from the arrays)
+        if self.plans and t >= self.plans[0].stamp:
+            if self._contact[side] and f.z < 0.5 * self.threshold:
+                self._contact[side] = False
+                self._lifted[side] = True
+            elif not self._contact[side] and f.z > self.threshold:
+                self._contact[side] = True
+                if self._lifted[side]:
+                    self.touchdowns += 1
+        else:
+            self._contact[side] = f.z > self.threshold
+
+    def _on_com(self, msg) -> None:
+        p, v = msg.pose.pose.position, msg.twist.twist.linear
+        self.com.append((self._stamp(msg), p.x, p.y, p.z, v.x, v.y, v.z))
+
+    def _on_pelvis(self, msg) -> None:
+        p, q = msg.pose.position, msg.pose.orientation
+        self.pelvis.append((self._stamp(msg), p.x, p.y, p.z,
+                            wa.yaw_from_quaternion(q.x, q.y, q.z, q.w)))
+
+    def _on_fallen(self, msg) -> None:
+        if msg.data and not self.fallen:
+            self.fallen = True
+            self.fall_time = self.sim_time if self.sim_time is not None else 0.0
+
+    def _on_footsteps(self, msg) -> None:
+        sides, xy, yaw = [], [], []
+        for pose in msg.poses:
+            side = self.frames.get(pose.header.frame_id)
+            if side is None:
+                continue
+            p, q = pose.pose.position, pose.pose.orientation
+            sides.append(side)
+            xy.append((p.x, p.y))
+            yaw.append(wa.yaw_from_quaternion(q.x, q.y, q.z, q.w))
+        self.footsteps = (sides, np.array(xy, float).reshape(-1, 2), np.array(yaw, float))
+
+    def _on_reference(self, msg) -> None:
+        stamp = self._stamp(msg)
+        n = len(msg.points)
+        t = np.empty(n)
+        com = np.empty((n, 2))
+        zmp = np.empty((n, 2))
+        for i, point in enumerate(msg.points):
+            t[i] = point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec
+            c, z = point.transforms[0].translation, point.transforms[1].translation
+            com[i] = (c.x, c.y)
+            zmp[i] = (z.x, z.y)
+        received = self.sim_time if self.sim_time is not None else stamp
+        self.plans.append(wa.PlanRecord(stamp, max(received, stamp), stamp + t, com, zmp))
+
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            name = status.name.lower()
+            if 'bridge' in name:
+                self.bridge_diag = {'message': status.message, **values}
+            elif 'planner' in name:
+                self.planner_diag = {'message': status.message, **values}
+                for key, value in values.items():
+                    k = key.lower()
+                    if ('replan' in k or 'total' in k) and 'ms' in k and 'median' not in k:
+                        try:
+                            ms = float(value)
+                        except ValueError:
+                            continue
+                        if math.isfinite(ms) and self._new_replan_value(values):
+                            self.replan_times_ms.append(ms)
+                        break
+
+    def _new_replan_value(self, values) -> bool:
+        """Count a planner-reported time once per plan (diagnostics repeat)."""
+        marker = (len(self.plans), values.get('replans', values.get('plans', '')))
+        if getattr(self, '_last_marker', None) == marker:
+            return False
+        self._last_marker = marker
+        return True
+
+    def recording(self, wall_elapsed: float, push_time=None, push_duration=0.0):
+        """Return the recorded data as a WalkRecording."""
+        rec = wa.WalkRecording()
+        if self.footsteps is not None:
+            rec.planned_sides, rec.planned_xy, rec.planned_yaw = self.footsteps
+        for side in wa.SIDES:
+            f = np.array(self.feet[side], float).reshape(-1, 5)
+            w = np.array(self.wrenches[side], float).reshape(-1, 7)
+            f = f[np.argsort(f[:, 0], kind='stable')]
+            w = w[np.argsort(w[:, 0], kind='stable')]
+            rec.foot_t[side], rec.foot_pose[side] = f[:, 0], f[:, 1:]
+            rec.wrench_t[side], rec.wrench[side] = w[:, 0], w[:, 1:]
+        c = np.array(self.com, float).reshape(-1, 7)
+        rec.com_t, rec.com = c[:, 0], c[:, 1:]
+        p = np.array(self.pelvis, float).reshape(-1, 5)
+        rec.pelvis_t, rec.pelvis = p[:, 0], p[:, 1:]
+        rec.plans = list(self.plans)
+        rec.fall_time = self.fall_time
+        if self.first_clock_sim is not None and self.sim_time is not None:
+            rec.sim_time_elapsed = self.sim_time - self.first_clock_sim
+        rec.wall_time_elapsed = wall_elapsed
+        rec.replan_times_ms = list(self.replan_times_ms)
+        rec.push_time = push_time
+        rec.push_duration = push_duration
+        return rec
+
+
+# ----------------------------------------------------------------------------- one walk
+
+def _say(opts: WalkOptions, text: str, end: str = '\n') -> None:
+    if not opts.quiet:
+        print(text, end=end, flush=True)
+
+
+def run_walk(opts: WalkOptions) -> dict:
+    """
+    Run one closed-loop walk; write its outputs; return the summary.
+
+    Raises RunError when the run itself fails (outputs still written with an
+    ``error`` entry when anything was recorded).
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    out = opts.output
+    out.mkdir(parents=True, exist_ok=True)
+    plan = load_plan_file(opts.plan)
+    env = private_environment(opts.domain_id)
+    push_time = push_time_for(plan) if opts.push else None
+    bridge = {'use_sim_time': False, 'gui': bool(opts.gui),
+              'real_time_factor': float(opts.real_time_factor),
+              'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking
+              else 1.0,
+              'feedback_gain_scale': float(opts.feedback_gain_scale),
+              'wait_for_replan': bool(opts.replan)}
+    if opts.push:
+        bridge.update(push_force=float(opts.push), push_time=push_time, push_duration=0.1)
+    bridge.update(opts.bridge_params)
+    planner = {'use_sim_time': True, 'replan_on_contact': bool(opts.replan)}
+    planner.update(opts.planner_params)
+    publisher = {'use_sim_time': True,
+                 'plan_file': str(opts.plan or resources.config_path(PAPER_PLAN))}
+
+    procs = ProcessSet(env, out / 'logs')
+    # the recorder joins the same private domain: rclpy reads the environment at init
+    saved_env = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    recorder = None
+    executor = None
+    error = None
+    wall_start = time.monotonic()
+    summary = {}
+    interrupted = False
+    previous_term = signal.getsignal(signal.SIGTERM)
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    if previous_term is not None:
+        try:
+            signal.signal(signal.SIGTERM, on_term)
+        except ValueError:      # not the main thread
+            previous_term = None
+    try:
+        from rclpy.executors import SingleThreadedExecutor
+        recorder = _Recorder(context, contact_threshold=float(
+            _yaml_params('zmp_planner').get('contact_force_threshold', 50.0)))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(recorder.node)
+        _say(opts, f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {out / 'logs'}")
+        procs.start('atlas_bridge', bridge)
+        procs.start('zmp_planner', planner)
+        state = _Loop(opts, recorder, executor, procs, plan, wall_start)
+        state.wait_for(lambda: recorder.sim_time is not None and recorder.sim_time >= 0.5,
+                       opts.plan_timeout, 'the bridge publishing /clock')
+        procs.start('footstep_publisher', publisher)
+        state.wait_for(lambda: bool(recorder.plans), opts.plan_timeout, 'the first plan')
+        state.walk()
+    except KeyboardInterrupt:
+        interrupted = True
+        error = 'interrupted'
+        _say(opts, '\ninterrupted: stopping the nodes')
+    except RunError as err:
+        error = str(err)
+        _say(opts, f'\nrun failed: {err}')
+    finally:
+        wall = time.monotonic() - wall_start
+        codes = procs.stop_all()
+        if recorder is not None:
+            try:
+                rec = recorder.recording(wall, push_time=None if push_time is None else
+                                         (recorder.plans[0].stamp + push_time
+                                          if recorder.plans else None),
+                                         push_duration=0.1 if opts.push else 0.0)
+                summary = _write_outputs(out, rec, recorder, opts, plan, codes, error)
+            except Exception as err:    # noqa: B902 - outputs are best effort on failure
+                if error is None:
+                    raise
+                summary = {'error': error, 'output_error': repr(err)}
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if recorder is not None:
+            recorder.node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for key, value in saved_env.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
+    if interrupted:
+        raise KeyboardInterrupt
+    if error is not None:
+        raise RunError(error)
+    return summary
+
+
+class _Loop:
+    """Spin the recorder, watch the nodes, print progress, decide when the walk ends."""
+
+    def __init__(self, opts, recorder, executor, procs, plan, wall_start):
+        self.opts = opts
+        self.rec = recorder
+        self.executor = executor
+        self.procs = procs
+        self.plan = plan
+        self.wall_start = wall_start
+        self._last_print = 0.0
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.02)
+        for _ in range(200):   # drain what is ready without blocking
+            before = self.rec.sim_time, len(self.rec.plans)
+            self.executor.spin_once(timeout_sec=0.0)
+            if (self.rec.sim_time, len(self.rec.plans)) == before:
+                break
+        self.procs.check_alive()
+        self.progress()
+
+    def wait_for(self, condition, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                raise RunError(f'timed out after {timeout:.0f} s waiting for {what}')
+            self.spin()
+
+    def walk(self) -> None:
+        rec = self.rec
+        deadline = self.wall_start + self.opts.timeout
+        fall_seen = None
+        while True:
+            self.spin()
+            now = rec.sim_time or 0.0
+            if rec.fallen:
+                if fall_seen is None:
+                    fall_seen = now
+                if now >= fall_seen + 0.5:
+                    break
+            t_end = rec.plans[-1].t_final + self.opts.settle
+            steps = len(rec.footsteps[0]) if rec.footsteps else len(self.plan.steps)
+            if now >= t_end and rec.touchdowns >= steps:
+                break
+            if now >= t_end + 5.0:       # plan over but steps missing: give up waiting
+                break
+            if time.monotonic() > deadline:
+                raise RunError(f'walk timed out after {self.opts.timeout:.0f} s wall')
+        self.progress(final=True)
+
+    def progress(self, final: bool = False) -> None:
+        if self.opts.quiet:
+            return
+        wall = time.monotonic()
+        if not final and wall - self._last_print < 1.0:
+            return
+        self._last_print = wall
+        rec = self.rec
+        sim = rec.sim_time or 0.0
+        rtf = 0.0
+        if rec.first_clock_wall is not None and wall > rec.first_clock_wall:
+            rtf = (sim - rec.first_clock_sim) / (wall - rec.first_clock_wall)
+        steps = len(rec.footsteps[0]) if rec.footsteps else len(self.plan.steps)
+        text = (f'  steps {min(rec.touchdowns, steps)}/{steps}  sim {sim:6.2f} s  '
+                f'RTF {rtf:4.2f}  replans {max(0, len(rec.plans) - 1)}'
+                + ('  FALLEN' if rec.fallen else ''))
+        end = '\n' if final or not sys.stdout.isatty() else '\r'
+        print(text, end=end, flush=True)
+
+
+def _write_outputs(out: Path, rec: wa.WalkRecording, recorder: _Recorder, opts: WalkOptions,
+                   plan, codes: dict, error: Optional[str]) -> dict:
+    np.savez_compressed(out / 'recording.npz', **rec.to_arrays())
+    summary = wa.summarize(rec, recorder.threshold)
+    summary['plan'] = plan.name
+    summary['options'] = {
+        'plan': str(opts.plan or resources.config_path(PAPER_PLAN)),
+        'push_newtons': opts.push, 'poor_foot_tracking': opts.poor_foot_tracking,
+        'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking else 1.0,
+        'replan_on_contact': opts.replan, 'feedback_gain_scale': opts.feedback_gain_scale,
+        'real_time_factor_limit': opts.real_time_factor}
+    summary['completed'] = (summary['steps_completed'] == summary['steps_planned']
+                            and not summary['fell'] and error is None)
+    summary['bridge_diagnostics'] = recorder.bridge_diag
+    summary['planner_diagnostics'] = recorder.planner_diag
+    summary['exit_codes'] = codes
+    summary['error'] = error
+    steps = summary.pop('steps')
+    (out / 'summary.json').write_text(json.dumps(_jsonable(summary), indent=2) + '\n')
+    (out / 'steps.json').write_text(json.dumps(_jsonable(steps), indent=2) + '\n')
+    summary['steps'] = steps
+    if rec.plans:
+        wa.plot_walk(rec, summary, out / 'walk.png')
+        wa.plot_foot_tracking(rec, summary, out / 'foot_tracking.png')
+    return summary
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def print_summary(summary: dict) -> None:
+    """Print the headline numbers of one walk."""
+    keys = ('steps_planned', 'steps_completed', 'fell', 'final_position_error_m',
+            'final_yaw_error_deg', 'foot_placement_error_mean_m', 'foot_placement_error_max_m',
+            'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor')
+    for key in keys:
+        value = summary.get(key)
+        if isinstance(value, float):
+            value = f'{value:.4g}'
+        print(f'  {key:30s} {value}')
+
+
+# ----------------------------------------------------------------------------- experiment
+
+def run_experiment(base: WalkOptions) -> dict:
+    """Run nominal, poor tracking with and without replanning; write the report."""
+    out = base.output
+    runs = []
+    results = {}
+    for name, variant in EXPERIMENT_RUNS:
+        sub = out / name.replace(', ', '_').replace(' ', '_')
+        opts = WalkOptions(**{**base.__dict__, 'output': sub,
+                              'poor_foot_tracking': variant['poor_foot_tracking'],
+                              'replan': variant['replan']})
+        _say(base, f'== {name} -> {sub}')
+        try:
+            summary = run_walk(opts)
+        except RunError as err:
+            summary = {'error': str(err)}
+        results[name] = {k: v for k, v in summary.items() if k != 'steps'}
+        if (sub / 'recording.npz').is_file() and 'steps_planned' in summary:
+            rec = wa.WalkRecording.from_arrays(np.load(sub / 'recording.npz'))
+            runs.append((name, rec, summary))
+        if not base.quiet and 'steps_planned' in summary:
+            print_summary(summary)
+    nominal = results.get('nominal', {})
+    replan = results.get('poor tracking, replanning', {})
+    no_replan = results.get('poor tracking, no replanning', {})
+    checks = {
+        'nominal_completed_no_fall': bool(nominal.get('completed')),
+        'poor_tracking_replanning_completed_no_fall': bool(replan.get('completed')),
+        'poor_tracking_replanning_foot_error_ge_5cm':
+            (replan.get('foot_placement_error_mean_m') or 0.0) >= 0.05,
+        'poor_tracking_no_replanning_fell': bool(no_replan.get('fell')),
+    }
+    report = {'runs': results, 'checks': checks, 'reproduced': all(checks.values())}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'experiment.json').write_text(json.dumps(_jsonable(report), indent=2) + '\n')
+    if runs:
+        wa.plot_experiment(runs, out / 'experiment.png')
+    return report
+
+
+# ----------------------------------------------------------------------------- CLI
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Parse the command line."""
+    p = argparse.ArgumentParser(
+        prog='zmp-lqr-demo',
+        description='Walk a footstep plan (default: the paper\'s 16 steps, 2 m, 90 deg left) '
+                    'with the ZMP LQR planner and the PyBullet Atlas bridge, closed loop over '
+                    'ROS 2, and write summary.json and plots.')
+    p.add_argument('--output', type=Path, default=Path('demo_output'),
+                   help='output directory (default: demo_output)')
+    p.add_argument('--plan', type=Path, default=None,
+                   help='footstep plan YAML (footstep_publisher format; default: the paper walk)')
+    p.add_argument('--gui', action='store_true', help='open the PyBullet window')
+    p.add_argument('--push', type=float, default=0.0, metavar='NEWTONS',
+                   help='lateral push (+y) of this force for 0.1 s in mid single support')
+    p.add_argument('--poor-foot-tracking', action='store_true',
+                   help='foot tracking gains x0.1 (the paper\'s Fig. 4 experiment)')
+    p.add_argument('--no-replan', action='store_true',
+                   help='planner does not replan on contact changes')
+    p.add_argument('--feedback-gain-scale', type=float, default=1.0,
+                   help='scale of the LQR feedback K1 in the bridge (0 = open loop replay)')
+    p.add_argument('--experiment', action='store_true',
+                   help='run nominal, poor tracking with and without replanning; write '
+                        'experiment.json and experiment.png')
+    p.add_argument('--plan-only', action='store_true',
+                   help='plan with the core only (no simulation): solve time and plan.png')
+    p.add_argument('--real-time-factor', type=float, default=None,
+                   help='bridge real-time limit (0 = as fast as possible; default 0, '
+                        'or 1 with --gui)')
+    p.add_argument('--timeout', type=float, default=600.0, help='wall seconds per walk')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS_DOMAIN_ID of the run (default: a random private one)')
+    p.add_argument('--quiet', action='store_true', help='no progress output')
+    args = p.parse_args(argv)
+    if args.push < 0 or not math.isfinite(args.push):
+        p.error('--push must be a finite force >= 0')
+    if args.timeout <= 0:
+        p.error('--timeout must be > 0')
+    if args.plan is not None and not args.plan.is_file():
+        p.error(f'--plan {args.plan}: no such file')
+    return args
+
+
+def main(argv=None) -> int:
+    """Run the demo; see the module docstring for the exit status."""
+    args = parse_args(argv)
+    out = args.output
+    try:
+        plan_result = plan_only(out, args.plan, quiet=args.quiet)
+    except (ImportError, ValueError, OSError) as err:
+        print(f'plan-only step failed: {err}', file=sys.stderr)
+        if args.plan_only:
+            return 2
+        plan_result = None
+    if args.plan_only:
+        return 0 if plan_result else 2
+    rtf = args.real_time_factor
+    if rtf is None:
+        rtf = 1.0 if args.gui else 0.0
+    opts = WalkOptions(output=out, plan=args.plan, gui=args.gui, push=args.push,
+                       poor_foot_tracking=args.poor_foot_tracking, replan=not args.no_replan,
+                       timeout=args.timeout, real_time_factor=rtf,
+                       feedback_gain_scale=args.feedback_gain_scale,
+                       domain_id=args.domain_id, quiet=args.quiet)
+    try:
+        if args.experiment:
+            report = run_experiment(opts)
+            print(f"experiment: reproduced={report['reproduced']} {report['checks']}; "
+                  f"{out / 'experiment.json'}, {out / 'experiment.png'}")
+            return 0 if report['reproduced'] else 1
+        summary = run_walk(opts)
+    except KeyboardInterrupt:
+        print('interrupted; every node stopped', file=sys.stderr)
+        return 130
+    except RunError as err:
+        print(f'zmp-lqr-demo: {err}', file=sys.stderr)
+        return 2
+    print(f'walk finished; outputs in {out}:')
+    print_summary(summary)
+    return 0 if summary.get('completed') else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

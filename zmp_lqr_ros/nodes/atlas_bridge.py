@@ -1,0 +1,730 @@
+"""
+ROS 2 node ``atlas_bridge``: the PyBullet Atlas simulation closing the planner's loop.
+
+The node owns simulated time: a loop steps the physics at ``physics_rate``
+(1 kHz) and every ``1 / publish_rate`` s publishes ``/clock`` and the sensing
+(``joint_states``, ``left_foot/pose``, ``right_foot/pose``, ``left_foot/wrench``,
+``right_foot/wrench``, ``com_state``, ``pelvis/pose``), ``fallen`` on change
+and ``diagnostics`` at ``diagnostics_rate``. ``real_time_factor`` limits the
+speed (0 = as fast as possible).
+
+It subscribes to ``com_reference``, ``lqr_gains`` and ``footsteps`` and uses
+only what they carry: the reference between points is rebuilt with
+:mod:`zmp_lqr_ros.trajectory_interpolation` (quintic Hermite for COM/ZMP,
+linear for the gains), the contact schedule with
+:func:`zmp_lqr_ros.footsteps.build_zmp_reference` and the same timing
+parameters as the planner. The walking controller applies
+
+    u = K1 (x_nom - [zmp_final; 0]) + k2(t) + feedback_gain_scale * K1 (x - x_nom)
+
+which is eq. 20, u = K1 (x - [zmp_final; 0]) + k2(t), for the default scale 1
+and the open-loop replay of the nominal COM acceleration for scale 0.
+
+Lockstep (``wait_for_replan``, default true): on a contact change in the
+published wrenches (same threshold and hysteresis as the planner) the bridge
+publishes the sensing and then holds simulated time until the planner's
+replan (a plan stamped at or after the change) arrives, at most
+``replan_wait_timeout`` wall seconds; the planner's latency in simulated time
+is then zero and runs are repeatable. Without lockstep the sim keeps stepping
+and the measured lag (sim time between the contact change and the new plan
+taking effect) is reported in diagnostics.
+
+Wrench convention: force and torque in world axes, torque about the sole
+centre published on ``<side>_foot/pose`` (so the centre of pressure of one
+foot is (px - tau_y / fz, py + tau_x / fz)); header.frame_id = world frame.
+
+Bad messages (NaN, wrong names, frames or shapes, mismatched grids) are
+logged, reported as an ERROR diagnostic and ignored; the last valid plan and
+schedule stay in force.
+"""
+
+import math
+import threading
+import time
+from typing import Dict, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
+from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.replanning import ContactDetector
+from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
+from zmp_lqr_ros.trajectory_interpolation import linear_interpolate, QuinticHermite
+
+NS = 1_000_000_000
+SIDES = ('left', 'right')
+
+
+# ----------------------------------------------------------------------------- plan
+
+class MessagePlan:
+    """
+    A plan rebuilt from one ``com_reference`` + ``lqr_gains`` pair (only their content).
+
+    Same query methods as the core's plan (com, com_velocity, com_acceleration,
+    zmp, k2, s2, control, K1, S1, zmp_final, t_start, t_final); times absolute.
+    """
+
+    def __init__(self, ref: dict, gains: dict, feedback_gain_scale: float = 1.0):
+        """Build the interpolants; ValueError if the two messages do not belong together."""
+        if ref['stamp_ns'] != gains['stamp_ns']:
+            raise ValueError('com_reference and lqr_gains stamps differ')
+        t_ref = ref['offsets_ns'].astype(float) * 1e-9
+        t_gain = gains['offsets_ns'].astype(float) * 1e-9
+        for name, t in (('com_reference', t_ref), ('lqr_gains', t_gain)):
+            if len(t) < 2:
+                raise ValueError(f'{name} needs at least 2 points, got {len(t)}')
+            if np.any(np.diff(t) <= 0.0):
+                raise ValueError(f'{name} time_from_start is not strictly increasing')
+        for key in ('com', 'com_velocity', 'com_acceleration', 'zmp', 'zmp_velocity',
+                    'zmp_acceleration'):
+            if not np.all(np.isfinite(ref[key])):
+                raise ValueError(f'com_reference {key} contains NaN or inf')
+        if not np.all(np.isfinite(gains['values'])):
+            raise ValueError('lqr_gains contains NaN or inf')
+        self.stamp_ns = int(ref['stamp_ns'])
+        self.t_start = self.stamp_ns * 1e-9
+        self.times = self.t_start + t_ref
+        self.t_final = float(self.times[-1])
+        self.com_height = float(ref['com'][0, 2])
+        self._com = QuinticHermite(self.times, ref['com'][:, :2], ref['com_velocity'][:, :2],
+                                   ref['com_acceleration'][:, :2])
+        self._zmp = QuinticHermite(self.times, ref['zmp'][:, :2], ref['zmp_velocity'][:, :2],
+                                   ref['zmp_acceleration'][:, :2])
+        self._gain_t = self.t_start + t_gain
+        self._k2 = np.asarray(gains['k2'], float)
+        self._s2 = np.asarray(gains['s2'], float)
+        self.K1 = np.asarray(gains['K1'], float)
+        self.S1 = np.asarray(gains['S1'], float)
+        self.zmp_final = np.asarray(gains['zmp_final'], float)
+        self.feedback_gain_scale = float(feedback_gain_scale)
+
+    def com(self, t):
+        """Return the nominal COM position (2,) or (m, 2)."""
+        return self._com(t)
+
+    def com_velocity(self, t):
+        """Return the nominal COM velocity."""
+        return self._com(t, 1)
+
+    def com_acceleration(self, t):
+        """Return the nominal COM acceleration."""
+        return self._com(t, 2)
+
+    def zmp(self, t, derivative: int = 0):
+        """Return the desired ZMP y_d (or a derivative)."""
+        return self._zmp(t, derivative)
+
+    def k2(self, t):
+        """Return k2 at t (eq. 21), linearly interpolated (end values held, zero at t_f)."""
+        return linear_interpolate(self._gain_t, self._k2, t)
+
+    def s2(self, t):
+        """Return s2 at t (eq. 22), linearly interpolated."""
+        return linear_interpolate(self._gain_t, self._s2, t)
+
+    def control(self, t: float, x) -> np.ndarray:
+        """
+        Return the COM acceleration command u (2,) for the measured state x = [x, y, xd, yd].
+
+        u = K1 (x_nom - [y_f; 0]) + k2 + scale K1 (x - x_nom): eq. 20 for scale 1.
+        """
+        x = np.asarray(x, float)
+        x_nom = np.concatenate([self.com(t), self.com_velocity(t)])
+        xbar_nom = x_nom - np.concatenate([self.zmp_final, [0.0, 0.0]])
+        u = self.K1 @ xbar_nom + self.k2(t)
+        return u + self.feedback_gain_scale * (self.K1 @ (x - x_nom))
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _yaw(rotation) -> float:
+    return math.atan2(rotation[1, 0], rotation[0, 0])
+
+
+def _descriptor(description: str, lo=None, hi=None, read_only=False, integer=False):
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                         to_value=float(hi), step=0.0)]
+    return d
+
+
+PARAMETERS = {
+    # name: (default, description, lo, hi, read_only)
+    'physics_rate': (1000, 'physics steps per simulated second (Hz)', 100, 5000, True),
+    'publish_rate': (250.0, '/clock and sensing publication rate in sim time (Hz)',
+                     10.0, 1000.0, False),
+    'diagnostics_rate': (2.0, 'diagnostics rate in sim time (Hz)', 0.1, 100.0, False),
+    'real_time_factor': (0.0, 'speed limit as a multiple of real time (0 = as fast as '
+                              'possible)', 0.0, 100.0, False),
+    'gui': (False, 'open the PyBullet GUI window', None, None, True),
+    'foot_tracking_gain_scale': (1.0, 'scale of the swing-foot position tracking gains '
+                                      '(0.1 = the paper\'s poor tracking)', 0.0, 10.0, False),
+    'feedback_gain_scale': (1.0, 'scale of the LQR feedback K1 (x - x_nom); 0 = replay the '
+                                 'nominal COM acceleration open loop', 0.0, 10.0, False),
+    'push_force': (0.0, 'lateral push force along world +y (N, negative = -y)', -5000.0,
+                   5000.0, False),
+    'push_time': (-1.0, 'push start, s after the plan start (negative = no push)', -1.0,
+                  1e6, False),
+    'push_duration': (0.1, 'push duration (s)', 0.0, 10.0, False),
+    'wait_for_replan': (True, 'lockstep: hold sim time after a contact change until the '
+                              'replan arrives', None, None, False),
+    'replan_wait_timeout': (0.5, 'longest wall-clock wait for a replan in lockstep (s)', 0.0,
+                            10.0, False),
+    'contact_force_threshold': (50.0, 'contact when the normal force exceeds this (N)', 0.0,
+                                5000.0, False),
+    'contact_force_hysteresis': (20.0, 'contact ends below threshold - hysteresis (N)', 0.0,
+                                 5000.0, False),
+    'contact_debounce': (0.01, 'a contact change counts once held this long (s)', 0.0, 1.0,
+                         False),
+    'fall_height': (0.55, 'fallen when the pelvis is below this height (m)', 0.0, 2.0, True),
+    'fall_tilt_deg': (40.0, 'fallen when the pelvis tilts more than this (deg)', 0.0, 180.0,
+                      True),
+    'stance_width': (0.26, 'distance between the sole centres when standing (m)', 0.1, 0.6,
+                     True),
+    'single_support_duration': (0.8, 'default single support (s), as the planner', 0.01,
+                                100.0, False),
+    'double_support_duration': (0.4, 'default double support (s), as the planner', 0.01,
+                                100.0, False),
+    'initial_shift_duration': (1.0, 'initial weight shift (s), as the planner', 0.01, 100.0,
+                               False),
+    'final_settle_duration': (1.0, 'final settle (s), as the planner', 0.01, 100.0, False),
+    'initial_pose': ([0.0, 0.0, 0.0], 'spawn pose of the stance midline [x, y, yaw]', None,
+                     None, True),
+    'world_frame': ('world', 'world frame id', None, None, False),
+    'left_foot_frame': ('l_foot', 'frame id naming the left foot in footsteps', None, None,
+                        False),
+    'right_foot_frame': ('r_foot', 'frame id naming the right foot in footsteps', None, None,
+                         False),
+    'max_steps': (1000, 'largest footstep plan accepted', 1, 100000, False),
+}
+
+
+# ----------------------------------------------------------------------------- node
+
+class AtlasBridge(Node):
+    """
+    The bridge node: parameters, topics, the simulation loop.
+
+    ``backend`` (for tests) replaces the PyBullet robot; it must provide
+    ``dt``, ``joint_names``, ``torques``, ``sense()`` (a simulator RobotState),
+    ``step(t, plan, schedule)``, ``push(force_xyz, duration)``,
+    ``set_gains(foot_tracking_gain_scale)``, ``fall_reason()`` and ``close()``
+    (see :class:`PyBulletBackend`).
+    """
+
+    def __init__(self, backend=None, **node_kwargs):
+        """Declare parameters, create the simulation, publishers and subscriptions."""
+        super().__init__('atlas_bridge', **node_kwargs)
+        for name, (default, text, lo, hi, read_only) in PARAMETERS.items():
+            integer = isinstance(default, int) and not isinstance(default, bool)
+            self.declare_parameter(name, default, _descriptor(text, lo, hi, read_only,
+                                                              integer))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._lock = threading.Lock()
+        self._errors = 0
+        self._last_error = ''
+        self._last_error_stamp = 0.0
+        self._plan: Optional[MessagePlan] = None
+        self._pending_ref = None
+        self._pending_gains = None
+        self._steps = None              # conv.PathSteps waiting for its plan start
+        self._steps_received_ns = 0
+        self._active_plan = None
+        self._stop = threading.Event()
+        self._schedule = None
+        self._schedule_t0 = None
+        self._plans_received = 0
+        self._plans_applied = 0
+        self._fallen = False
+        self._fall_time = None
+        self._fall_reason = ''
+        self._waiting_since = None      # wall time the lockstep wait began
+        self._wait_contact_ns = 0
+        self._wait_timeouts = 0
+        self._wait_wall_ms = []
+        self._lag_pending_ns = None     # contact change not yet answered by a plan
+        self._lag_sim_ms = []
+        self._contact_changes = 0
+        self._push_done = False
+        self._push_start = None
+        self.backend = backend if backend is not None else self._make_backend()
+        self.dt = float(self.backend.dt)
+        self._step_ns = int(round(self.dt * NS))
+        self.sim_ns = 0
+        self._contacts = {side: self._detector() for side in SIDES}
+        self.backend.set_gains(self._p('foot_tracking_gain_scale'))
+
+        sensing = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', sensing)
+        self.pub_pose = {s: self.create_publisher(PoseStamped, f'{s}_foot/pose', sensing)
+                         for s in SIDES}
+        self.pub_wrench = {s: self.create_publisher(WrenchStamped, f'{s}_foot/wrench', sensing)
+                           for s in SIDES}
+        self.pub_com = self.create_publisher(Odometry, 'com_state', sensing)
+        self.pub_pelvis = self.create_publisher(PoseStamped, 'pelvis/pose', sensing)
+        self.pub_fallen = self.create_publisher(Bool, 'fallen', latched)
+        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(MultiDOFJointTrajectory, 'com_reference',
+                                 self._on_reference, latched)
+        self.create_subscription(JointTrajectory, 'lqr_gains', self._on_gains, latched)
+        self.create_subscription(Path, 'footsteps', self._on_footsteps, latched)
+        self.pub_fallen.publish(Bool(data=False))
+        self._joint_msg = JointState()
+        self._joint_msg.name = list(self.backend.joint_names)
+        self.get_logger().info(
+            f'atlas_bridge: physics {1.0 / self.dt:.0f} Hz, publish '
+            f'{self._p("publish_rate"):.0f} Hz, real-time factor limit '
+            f'{self._p("real_time_factor")} (0 = unlimited), lockstep '
+            f'{self._p("wait_for_replan")}')
+
+    # -- parameters
+    def _p(self, name: str):
+        return self.get_parameter(name).value
+
+    def _detector(self) -> ContactDetector:
+        return ContactDetector(self._p('contact_force_threshold'),
+                               self._p('contact_force_hysteresis'), self._p('contact_debounce'))
+
+    def _make_backend(self):
+        return PyBulletBackend(gui=self._p('gui'), rate=self._p('physics_rate'),
+                               initial_pose=list(self._p('initial_pose')),
+                               stance_width=self._p('stance_width'),
+                               fall_height=self._p('fall_height'),
+                               fall_tilt=math.radians(self._p('fall_tilt_deg')))
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.type_ == Parameter.Type.DOUBLE and not math.isfinite(p.value):
+                return SetParametersResult(successful=False, reason=f'{p.name} must be finite')
+            if p.name in ('publish_rate', 'diagnostics_rate') and p.value <= 0:
+                return SetParametersResult(successful=False, reason=f'{p.name} must be > 0')
+        for p in params:
+            if p.name == 'foot_tracking_gain_scale' and hasattr(self, 'backend'):
+                self.backend.set_gains(float(p.value))
+            elif p.name == 'feedback_gain_scale' and self._plan is not None:
+                self._plan.feedback_gain_scale = float(p.value)
+        names = {p.name: p.value for p in params}
+        keys = ('contact_force_threshold', 'contact_force_hysteresis', 'contact_debounce')
+        if hasattr(self, '_contacts') and any(k in names for k in keys):
+            values = [names.get(k, self._p(k)) for k in keys]
+            try:
+                for detector in self._contacts.values():
+                    detector.configure(*values)
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    # -- errors
+    def _reject(self, what: str, err: Exception) -> None:
+        self._errors += 1
+        self._last_error = f'{what}: {err}'
+        self.get_logger().error(f'ignored {what}: {err}')
+        self._publish_diagnostics(force_error=True)
+
+    # -- subscriptions (executor thread)
+    def _on_reference(self, msg) -> None:
+        try:
+            if msg.header.frame_id != self._p('world_frame'):
+                raise ValueError(f'frame_id {msg.header.frame_id!r} is not the world frame '
+                                 f'{self._p("world_frame")!r}')
+            ref = conv.com_reference_from_msg(msg)
+            if len(ref['offsets_ns']) < 2:
+                raise ValueError('needs at least 2 points')
+        except (ValueError, IndexError, AttributeError) as err:
+            self._reject('com_reference', err)
+            return
+        with self._lock:
+            self._pending_ref = ref
+        self._try_pair()
+
+    def _on_gains(self, msg) -> None:
+        try:
+            gains = conv.lqr_gains_from_msg(msg)
+        except (ValueError, IndexError, AttributeError) as err:
+            self._reject('lqr_gains', err)
+            return
+        with self._lock:
+            self._pending_gains = gains
+        self._try_pair()
+
+    def _try_pair(self) -> None:
+        with self._lock:
+            ref, gains = self._pending_ref, self._pending_gains
+            if ref is None or gains is None or ref['stamp_ns'] != gains['stamp_ns']:
+                return
+            self._pending_ref = self._pending_gains = None
+        try:
+            plan = MessagePlan(ref, gains, self._p('feedback_gain_scale'))
+        except ValueError as err:
+            self._reject('plan (com_reference + lqr_gains)', err)
+            return
+        with self._lock:
+            self._plan = plan
+            self._plans_received += 1
+
+    def _on_footsteps(self, msg) -> None:
+        try:
+            steps = conv.path_to_steps(msg, self._p('world_frame'), self._p('left_foot_frame'),
+                                       self._p('right_foot_frame'), self._p('max_steps'))
+            [Footstep(s, float(p[0]), float(p[1]), float(p[3]))
+             for s, p in zip(steps.sides, steps.poses)]
+        except (ValueError, IndexError, AttributeError) as err:
+            self._reject('footsteps', err)
+            return
+        with self._lock:
+            self._steps = steps
+            self._steps_received_ns = self.sim_ns
+
+    # -- schedule
+    def _timing(self) -> StepTiming:
+        return StepTiming(single_support=self._p('single_support_duration'),
+                          double_support=self._p('double_support_duration'),
+                          initial_shift=self._p('initial_shift_duration'),
+                          final_settle=self._p('final_settle_duration'))
+
+    def _build_schedule(self, steps, t0_ns: int, sensing) -> None:
+        feet = {s: Footstep(s, float(sensing.sole_positions[s][0]),
+                            float(sensing.sole_positions[s][1]),
+                            _yaw(sensing.sole_rotations[s])) for s in SIDES}
+        footsteps = [Footstep(s, float(p[0]), float(p[1]), float(p[3]))
+                     for s, p in zip(steps.sides, steps.poses)]
+        touchdowns = [ns * 1e-9 if ns else None for ns in steps.touchdown_ns]
+        if all(t is None for t in touchdowns):
+            touchdowns = None
+        try:
+            ref = build_zmp_reference(feet['left'], feet['right'], footsteps, self._timing(),
+                                      t0=t0_ns * 1e-9, touchdown_times=touchdowns)
+        except ValueError as err:
+            self._reject('footsteps (schedule)', err)
+            return
+        self._schedule = ref.schedule
+        self._schedule_t0 = t0_ns * 1e-9
+        self.get_logger().info(f'new footstep plan: {len(footsteps)} steps from t0 = '
+                               f'{t0_ns * 1e-9:.3f} s, ends {ref.schedule.t_final:.3f} s')
+
+    def _adopt_messages(self, sensing) -> bool:
+        """Take over a new plan / footstep list (sim thread); return True if a plan arrived."""
+        with self._lock:
+            plan, steps = self._plan, self._steps
+            new_plan = plan is not None and self._plans_applied != self._plans_received
+            self._plans_applied = self._plans_received
+            steps_received_ns = self._steps_received_ns
+        if new_plan:
+            self._active_plan = plan
+            if self._lag_pending_ns is not None and plan.stamp_ns >= self._lag_pending_ns - 1:
+                self._lag_sim_ms.append((self.sim_ns - self._lag_pending_ns) * 1e-6)
+                self._lag_pending_ns = None
+        active = self._active_plan
+        if steps is not None and active is not None:
+            # a new footstep list starts at its stamp, or else at its first plan's stamp
+            if steps.t0_ns or active.stamp_ns >= steps_received_ns - NS:
+                with self._lock:
+                    if self._steps is steps:
+                        self._steps = None
+                self._build_schedule(steps, steps.t0_ns or active.stamp_ns, sensing)
+        return new_plan
+
+    # -- the loop (main thread)
+    def run(self) -> None:
+        """Step the simulation until shutdown."""
+        publish_every = max(1, int(round(1.0 / (self._p('publish_rate') * self.dt))))
+        diag_every = max(1, int(round(1.0 / (self._p('diagnostics_rate') * self.dt))))
+        sensing = self.backend.sense()
+        self._publish(sensing)
+        wall0 = time.monotonic()
+        sim0 = self.sim_ns
+        tick = 0
+        while rclpy.ok(context=self.context) and not self._stop.is_set():
+            if self._waiting_since is not None and not self._lockstep_done():
+                time.sleep(0.0002)
+                continue
+            self._adopt_messages(sensing)
+            self._apply_push()
+            self.backend.step(self.sim_ns * 1e-9, self._active_plan, self._schedule)
+            self.sim_ns += self._step_ns
+            tick += 1
+            if tick % publish_every == 0:
+                sensing = self.backend.sense()
+                self._check_fall()
+                changed = self._publish(sensing)
+                if changed:
+                    self._on_contact_change()
+            if tick % diag_every == 0:
+                self._publish_diagnostics()
+            rtf = self._p('real_time_factor')
+            if rtf > 0 and tick % 10 == 0:
+                ahead = (self.sim_ns - sim0) * 1e-9 / rtf - (time.monotonic() - wall0)
+                if ahead > 0.0005:
+                    time.sleep(ahead)
+            if rtf <= 0:
+                wall0, sim0 = time.monotonic(), self.sim_ns
+
+    def stop(self) -> None:
+        """Make :meth:`run` return (from another thread)."""
+        self._stop.set()
+
+    def _on_contact_change(self) -> None:
+        self._contact_changes += 1
+        plan = self._active_plan
+        if plan is None or self.sim_ns * 1e-9 > plan.t_final:
+            return
+        self._lag_pending_ns = self.sim_ns
+        if self._p('wait_for_replan') and not self._fallen:
+            self._waiting_since = time.monotonic()
+            self._wait_contact_ns = self.sim_ns
+
+    def _lockstep_done(self) -> bool:
+        with self._lock:
+            plan = self._plan
+            new = self._plans_applied != self._plans_received
+        if new and plan is not None and plan.stamp_ns >= self._wait_contact_ns - 1:
+            self._wait_wall_ms.append((time.monotonic() - self._waiting_since) * 1e3)
+            self._waiting_since = None
+            return True
+        if time.monotonic() - self._waiting_since > self._p('replan_wait_timeout'):
+            self._wait_timeouts += 1
+            self._waiting_since = None
+            return True
+        return False
+
+    def _apply_push(self) -> None:
+        """Start the configured push once, ``push_time`` s after the plan start."""
+        if self._push_done or self._schedule_t0 is None:
+            return
+        t_push, force = self._p('push_time'), self._p('push_force')
+        if t_push < 0.0 or force == 0.0 or self._p('push_duration') <= 0.0:
+            return
+        if self.sim_ns * 1e-9 >= self._schedule_t0 + t_push:
+            self._push_done = True
+            self.backend.push((0.0, force, 0.0), self._p('push_duration'))
+            self._push_start = self.sim_ns * 1e-9
+            self.get_logger().info(f'push {force:.0f} N along y for '
+                                   f'{self._p("push_duration"):.3f} s at {self._push_start:.3f} s')
+
+    def _check_fall(self) -> None:
+        if self._fallen:
+            return
+        reason = self.backend.fall_reason()
+        if reason:
+            self._fallen = True
+            self._fall_time = self.sim_ns * 1e-9
+            self._fall_reason = reason
+            self._waiting_since = None
+            self.pub_fallen.publish(Bool(data=True))
+            self.get_logger().error(f'robot fell at t = {self._fall_time:.3f} s: {reason}')
+            self._publish_diagnostics()
+
+    # -- publishing
+    def _publish(self, s) -> bool:
+        """Publish clock and sensing; wrenches last, so a contact change sees fresh state."""
+        stamp = conv.ns_to_time(self.sim_ns)
+        self.pub_clock.publish(Clock(clock=stamp))
+        world = self._p('world_frame')
+        js = self._joint_msg
+        js.header.stamp = stamp
+        js.position = s.q.tolist()
+        js.velocity = s.qd.tolist()
+        js.effort = [float(v) for v in self.backend.torques]
+        self.pub_joints.publish(js)
+        pelvis = PoseStamped()
+        pelvis.header.stamp = stamp
+        pelvis.header.frame_id = world
+        _fill_pose(pelvis.pose, s.pelvis_position, s.pelvis_rotation)
+        self.pub_pelvis.publish(pelvis)
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = world
+        odom.child_frame_id = 'com'
+        c, v = s.com_position, s.com_velocity
+        odom.pose.pose.position.x, odom.pose.pose.position.y, odom.pose.pose.position.z = (
+            float(c[0]), float(c[1]), float(c[2]))
+        odom.pose.pose.orientation.w = 1.0
+        odom.twist.twist.linear.x, odom.twist.twist.linear.y, odom.twist.twist.linear.z = (
+            float(v[0]), float(v[1]), float(v[2]))
+        self.pub_com.publish(odom)
+        for side in SIDES:
+            pose = PoseStamped()
+            pose.header.stamp = stamp
+            pose.header.frame_id = world
+            _fill_pose(pose.pose, s.sole_positions[side], s.sole_rotations[side])
+            self.pub_pose[side].publish(pose)
+        changed = False
+        t = self.sim_ns * 1e-9
+        for side in SIDES:
+            f, tau = s.contacts[side].force, s.contacts[side].torque
+            w = WrenchStamped()
+            w.header.stamp = stamp
+            w.header.frame_id = world
+            w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = (float(v) for v in f)
+            w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = (float(v) for v in tau)
+            self.pub_wrench[side].publish(w)
+            if self._contacts[side].update(float(f[2]), t) is not None:
+                changed = True
+        return changed
+
+    def diagnostic_values(self) -> Dict[str, str]:
+        """Return the diagnostic key/values (also for tests)."""
+        lag = np.asarray(self._lag_sim_ms, float)
+        wait = np.asarray(self._wait_wall_ms, float)
+
+        def stat(a, f):
+            return f'{f(a):.3f}' if len(a) else 'nan'
+        return {
+            'sim_time_s': f'{self.sim_ns * 1e-9:.3f}',
+            'fallen': str(self._fallen),
+            'fall_time_s': 'nan' if self._fall_time is None else f'{self._fall_time:.3f}',
+            'fall_reason': self._fall_reason,
+            'plans_received': str(self._plans_received),
+            'contact_changes': str(self._contact_changes),
+            'replan_lag_sim_ms_median': stat(lag, np.median),
+            'replan_lag_sim_ms_max': stat(lag, np.max),
+            'lockstep_wait_wall_ms_median': stat(wait, np.median),
+            'lockstep_wait_wall_ms_max': stat(wait, np.max),
+            'lockstep_waits': str(len(wait)),
+            'lockstep_timeouts': str(self._wait_timeouts),
+            'push_start_s': 'nan' if self._push_start is None else f'{self._push_start:.3f}',
+            'schedule_t0_s': 'nan' if self._schedule_t0 is None else f'{self._schedule_t0:.3f}',
+            'errors': str(self._errors),
+            'last_error': self._last_error,
+        }
+
+    def _publish_diagnostics(self, force_error: bool = False) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = conv.ns_to_time(self.sim_ns)
+        status = DiagnosticStatus()
+        status.name = 'atlas_bridge: simulation'
+        status.hardware_id = 'pybullet_atlas'
+        if self._fallen:
+            status.level, status.message = DiagnosticStatus.ERROR, 'robot fell'
+        elif force_error:
+            status.level, status.message = DiagnosticStatus.ERROR, self._last_error
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = 'walking' if self._active_plan is not None else 'standing'
+        status.values = [KeyValue(key=k, value=v) for k, v in self.diagnostic_values().items()]
+        msg.status = [status]
+        self.pub_diag.publish(msg)
+
+
+def _fill_pose(pose, position, rotation) -> None:
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in position)
+    (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+     pose.orientation.w) = (float(v) for v in matrix_to_quat(np.asarray(rotation)))
+
+
+# ----------------------------------------------------------------------------- backend
+
+class PyBulletBackend:
+    """The PyBullet robot and walking controller of :mod:`zmp_lqr_ros.robot`."""
+
+    def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
+                 stance_width: float = 0.26, fall_height: float = 0.55,
+                 fall_tilt: float = math.radians(40.0)):
+        """Create the simulator (robot standing at ``initial_pose``) and the controller."""
+        from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
+        from zmp_lqr_ros.robot.simulator import Simulator
+        self.dt = 1.0 / float(rate)
+        self.sim = Simulator(gui=gui, time_step=self.dt, fall_pelvis_height=fall_height,
+                             fall_tilt=fall_tilt)
+        x, y, yaw = (float(v) for v in initial_pose)
+        half = 0.5 * stance_width
+        left = (x - half * math.sin(yaw), y + half * math.cos(yaw), yaw)
+        right = (x + half * math.sin(yaw), y - half * math.cos(yaw), yaw)
+        self.state = self.sim.reset_standing(left, right)
+        self.joint_names = list(ACTUATED_JOINTS)
+        self.torques = np.zeros(len(self.joint_names))
+        self._gain_scale = 1.0
+        self.controller = self._make_controller()
+
+    def _make_controller(self):
+        raise NotImplementedError('walking controller not available yet')
+
+    def set_gains(self, foot_tracking_gain_scale: float) -> None:
+        """Scale the swing-foot position tracking gains."""
+        self._gain_scale = float(foot_tracking_gain_scale)
+
+    def sense(self):
+        """Return the sensed RobotState."""
+        return self.sim.state()
+
+    def step(self, t: float, plan, schedule) -> None:
+        """Run the controller on the sensed state, then one physics step."""
+        raise NotImplementedError
+
+    def push(self, force, duration: float) -> None:
+        """Push the pelvis with a world-frame force for ``duration`` s."""
+        self.sim.push(force, duration)
+
+    def fall_reason(self):
+        """Return why the robot fell, or None."""
+        return self.sim.fall_reason()
+
+    def close(self) -> None:
+        """Disconnect PyBullet."""
+        self.sim.close()
+
+
+# ----------------------------------------------------------------------------- main
+
+def main(args=None) -> int:
+    """Run the bridge: executor in a thread, the simulation loop in the main thread."""
+    rclpy.init(args=args)
+    node = None
+    executor = None
+    spin_thread = None
+    try:
+        node = AtlasBridge()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        spin_thread = threading.Thread(target=_spin, args=(executor,), daemon=True)
+        spin_thread.start()
+        node.run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            try:
+                node.backend.close()
+            except Exception:  # noqa: B902 - best effort at exit
+                pass
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _spin(executor) -> None:
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:  # noqa: B902 - executor stopping during shutdown
+        if rclpy.ok():
+            raise
+
+
+if __name__ == '__main__':
+    main()
