@@ -184,3 +184,17 @@ def test_push_metrics_present():
 def test_sole_corners_rotate():
     c = wa.sole_corners(1.0, 2.0, math.pi / 2, length=0.2, width=0.1)
     assert c[0] == pytest.approx([1.0 - 0.05, 2.0 + 0.1])
+
+
+def test_replan_lag_per_touchdown():
+    rec = synthetic_walk()
+    base = rec.plans[0]
+    tds = wa.sensed_touchdowns(rec, base.stamp)
+    rec.plans = [base] + [wa.PlanRecord(td.time + 0.01, td.time + 0.014, base.t, base.com,
+                                        base.zmp) for td in tds]
+    s = wa.summarize(rec)
+    assert s['replans'] == 4
+    assert s['replan_lag_sim_ms_median'] == pytest.approx(14.0)
+    assert s['replan_lag_sim_ms_max'] == pytest.approx(14.0)
+    rec.plans = [base]
+    assert wa.summarize(rec)['replan_lag_sim_ms_median'] is None

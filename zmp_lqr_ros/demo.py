@@ -165,8 +165,21 @@ class ManagedProcess:
             self.proc.wait(timeout=5.0)
         except subprocess.TimeoutExpired:
             pass
+        deadline = time.monotonic() + 5.0
+        while self.group_alive() and time.monotonic() < deadline:
+            time.sleep(0.01)
         self._log.close()
         return self.proc.returncode
+
+    def group_alive(self) -> bool:
+        """Tell whether any process of the group still exists."""
+        try:
+            os.killpg(self.proc.pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
 
 
 class ProcessSet:
@@ -181,6 +194,8 @@ class ProcessSet:
         """Start node ``name`` with parameter overrides."""
         proc = ManagedProcess(name, node_command(name, params), self.env, self.log_dir)
         self.procs.append(proc)
+        pids = {p.name: p.pid for p in self.procs}
+        (self.log_dir / 'pids.json').write_text(json.dumps(pids) + '\n')
         return proc
 
     def check_alive(self) -> None:

@@ -339,6 +339,24 @@ def plan_start(rec: WalkRecording) -> float:
     return rec.plans[0].stamp if rec.plans else math.inf
 
 
+def replan_lags(rec: WalkRecording, touchdowns: Sequence[Touchdown],
+                tolerance: float = 0.05) -> list:
+    """
+    Return, per touchdown, the sim time (ms) until the next plan reached the recorder.
+
+    Only plans stamped within ``tolerance`` s after the touchdown count as its
+    replan (none with replanning off): that is the planner's latency in
+    simulated time (zero in lockstep up to the contact debounce).
+    """
+    lags = []
+    for td in touchdowns:
+        for plan in rec.plans:
+            if td.time - 1e-9 <= plan.stamp <= td.time + tolerance:
+                lags.append(1e3 * (plan.received - td.time))
+                break
+    return lags
+
+
 def _finite_stats(values) -> tuple:
     values = np.asarray(values, float)
     values = values[np.isfinite(values)]
@@ -399,6 +417,9 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
     summary['foot_yaw_error_mean_deg'] = _finite_stats(yaw_errors)[0]
     summary['replans'] = max(0, len(rec.plans) - 1)
     summary['replan_time_ms_median'] = _finite_stats(rec.replan_times_ms)[2]
+    lags = replan_lags(rec, tds)
+    summary['replan_lag_sim_ms_median'] = _finite_stats(lags)[2]
+    summary['replan_lag_sim_ms_max'] = _finite_stats(lags)[1]
     summary['real_time_factor'] = (float(rec.sim_time_elapsed / rec.wall_time_elapsed)
                                    if rec.wall_time_elapsed > 0 else None)
     summary['sim_time_s'] = float(rec.sim_time_elapsed)

@@ -1,0 +1,72 @@
+"""
+Launch the closed-loop walk: atlas_bridge, zmp_planner and footstep_publisher.
+
+For a full ROS 2 Jazzy install (after ``colcon build``)::
+
+    ros2 launch zmp_lqr_ros walk.launch.py
+    ros2 launch zmp_lqr_ros walk.launch.py plan_file:=/path/plan.yaml gui:=true \
+        foot_tracking_gain_scale:=0.1 replan_on_contact:=false push_force:=150.0
+
+The same three nodes with the same parameter files as ``zmp-lqr-demo``
+(which starts them as processes on machines without ``ros2 launch``); all
+nodes but the bridge run on the simulated time the bridge publishes on
+``/clock``. Nothing is recorded here: use ``zmp-lqr-demo`` for the outputs.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+PACKAGE = 'zmp_lqr_ros'
+
+
+def generate_launch_description():
+    """Return the launch description of the walk."""
+    share = get_package_share_directory(PACKAGE)
+    config = os.path.join(share, 'config')
+    args = {
+        'plan_file': os.path.join(config, 'paper_walk.yaml'),
+        'gui': 'false',
+        'real_time_factor': '1.0',
+        'foot_tracking_gain_scale': '1.0',
+        'feedback_gain_scale': '1.0',
+        'replan_on_contact': 'true',
+        'push_force': '0.0',
+        'push_time': '-1.0',
+    }
+    declared = [DeclareLaunchArgument(name, default_value=value) for name, value in args.items()]
+
+    def arg(name, value_type):
+        return ParameterValue(LaunchConfiguration(name), value_type=value_type)
+
+    bridge = Node(
+        package=PACKAGE, executable='atlas_bridge', name='atlas_bridge', output='screen',
+        parameters=[os.path.join(config, 'atlas_bridge.yaml'), {
+            'use_sim_time': False,
+            'gui': arg('gui', bool),
+            'real_time_factor': arg('real_time_factor', float),
+            'foot_tracking_gain_scale': arg('foot_tracking_gain_scale', float),
+            'feedback_gain_scale': arg('feedback_gain_scale', float),
+            'wait_for_replan': arg('replan_on_contact', bool),
+            'push_force': arg('push_force', float),
+            'push_time': arg('push_time', float),
+        }])
+    planner = Node(
+        package=PACKAGE, executable='zmp_planner', name='zmp_planner', output='screen',
+        parameters=[os.path.join(config, 'planner.yaml'), {
+            'use_sim_time': True,
+            'replan_on_contact': arg('replan_on_contact', bool),
+        }])
+    publisher = Node(
+        package=PACKAGE, executable='footstep_publisher', name='footstep_publisher',
+        output='screen',
+        parameters=[os.path.join(config, 'footstep_publisher.yaml'), {
+            'use_sim_time': True,
+            'plan_file': LaunchConfiguration('plan_file'),
+        }])
+    return LaunchDescription(declared + [bridge, planner, publisher])
