@@ -348,6 +348,35 @@ class WalkingSession:
             raise ValueError('sample_period must be positive, got %g' % sample_period)
         self.sample_period = sample_period
 
+    def set_timing(self, timing: StepTiming) -> None:
+        """
+        Change the default timing; the current plan's schedule follows.
+
+        ValueError (nothing changed) if the current plan is infeasible with it
+        (an explicit touchdown time leaving no single support).
+        """
+        if not isinstance(timing, StepTiming):
+            raise ValueError('timing must be a StepTiming, got %s' % type(timing).__name__)
+        if self._steps:
+            full = build_zmp_reference(self._initial['left'], self._initial['right'],
+                                       self._steps, timing, t0=self._t0,
+                                       interpolation=self.interpolation,
+                                       touchdown_times=self._touchdown_times)
+            self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
+            self._t_final = full.t_final
+        self.timing = timing
+
+    def set_limits(self, limits: PlanLimits) -> None:
+        """Set the sanity limits applied to the next plans."""
+        if not isinstance(limits, PlanLimits):
+            raise ValueError('limits must be a PlanLimits, got %s' % type(limits).__name__)
+        self.limits = limits
+
+    @property
+    def t_final(self) -> float:
+        """Return the end of the current plan (settle included), -inf without a plan."""
+        return self._t_final
+
     # ------------------------------------------------------------------ sensing
 
     def update_foot_pose(self, side: str, x: float, y: float, z: float, yaw: float) -> None:

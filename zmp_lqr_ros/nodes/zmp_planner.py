@@ -1,0 +1,524 @@
+"""
+ROS 2 node ``zmp_planner``: footstep plans and sensed contacts in, COM reference and gains out.
+
+Subscribes (relative names): ``footsteps`` (nav_msgs/Path, reliable +
+transient local), ``left_foot/pose``, ``right_foot/pose``
+(geometry_msgs/PoseStamped), ``left_foot/wrench``, ``right_foot/wrench``
+(geometry_msgs/WrenchStamped), ``com_state`` (nav_msgs/Odometry); sensor
+topics use the sensor-data QoS (best effort, keep last), which matches
+reliable and best-effort publishers alike.
+
+Publishes (reliable, transient local, depth 1): ``com_reference``
+(trajectory_msgs/MultiDOFJointTrajectory), ``lqr_gains``
+(trajectory_msgs/JointTrajectory), ``footstep_markers``
+(visualization_msgs/MarkerArray); and ``diagnostics``
+(diagnostic_msgs/DiagnosticArray).  See the README for every field.
+
+A new plan is planned at once from the current COM state and feet; every
+debounced contact change (touchdown or lift-off) replans from now with the
+sensed feet (S1 is never re-solved; only changing com_height, gravity,
+zmp_weight or input_weight builds a new ZmpLqr).  All logic lives in
+:mod:`zmp_lqr_ros.replanning`; this node converts messages and publishes.
+"""
+
+import math
+import time
+from typing import Dict, List, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
+                       ReliabilityPolicy)
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from zmp_lqr_ros.footsteps import Footstep, StepTiming
+from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.replanning import ContactDetector, PlanLimits, Replan, WalkingSession
+
+NODE_NAME = 'zmp_planner'
+SIDES = ('left', 'right')
+
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _float_range(lo: float, hi: float) -> List[FloatingPointRange]:
+    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
+def _int_range(lo: int, hi: int) -> List[IntegerRange]:
+    return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+
+
+# name: (default, description, range or None); ranges are also checked by rclpy
+PARAMETERS = {
+    'com_height': (1.0, 'COM height above the ground (m) of the LIPM; changing it '
+                        'recomputes S1 once and replans', _float_range(0.05, 5.0)),
+    'gravity': (9.81, 'Gravitational acceleration (m/s^2)', _float_range(0.1, 100.0)),
+    'zmp_weight': ([1.0, 0.0, 0.0, 1.0],
+                   'Q: ZMP tracking weight, 2x2 row-major, symmetric positive definite', None),
+    'input_weight': ([0.1, 0.0, 0.0, 0.1],
+                     'R: COM acceleration weight, 2x2 row-major, symmetric positive definite',
+                     None),
+    'single_support_duration': (0.8, 'Default single support duration (s), used for steps '
+                                     'whose pose stamp is zero', _float_range(0.01, 30.0)),
+    'double_support_duration': (0.4, 'Double support duration after each touchdown (s)',
+                                _float_range(0.01, 30.0)),
+    'initial_shift_duration': (1.0, 'Initial double support shifting the ZMP onto the first '
+                                    'stance foot (s)', _float_range(0.01, 30.0)),
+    'final_settle_duration': (1.0, 'Hold at the final feet midpoint at the end of a plan (s)',
+                              _float_range(0.01, 30.0)),
+    'interpolation': ('linear', "ZMP reference through the sole centres: 'linear' or "
+                                "'cubic'", None),
+    'sample_period': (0.05, 'Largest spacing (s) of published trajectory points (a point is '
+                            'also put at every ZMP break)', _float_range(0.001, 1.0)),
+    'world_frame': ('world', 'Frame of the footstep plan, foot poses, COM state and outputs',
+                    None),
+    'left_foot_frame': ('l_foot', "Pose frame_id naming the left foot in a footstep Path",
+                        None),
+    'right_foot_frame': ('r_foot', "Pose frame_id naming the right foot in a footstep Path",
+                         None),
+    'contact_force_threshold': (50.0, 'Normal force (N) above which a foot is in contact',
+                                _float_range(0.1, 1.0e5)),
+    'contact_force_hysteresis': (20.0, 'Contact ends below threshold - hysteresis (N)',
+                                 _float_range(0.0, 1.0e5)),
+    'contact_debounce': (0.01, 'A contact change must hold this long (s) before it counts',
+                         _float_range(0.0, 1.0)),
+    'replan_on_contact': (True, 'Replan on every touchdown and lift-off', None),
+    'max_steps': (200, 'Largest number of footsteps accepted in a plan', _int_range(1, 100000)),
+    'max_step_length': (1.0, 'Largest distance (m) of a step target from the stance foot',
+                        _float_range(0.01, 10.0)),
+    'default_left_foot': ([0.0, 0.13, 0.0],
+                          'Left sole x, y, yaw used until a left foot pose is received', None),
+    'default_right_foot': ([0.0, -0.13, 0.0],
+                           'Right sole x, y, yaw used until a right foot pose is received',
+                           None),
+    'diagnostics_period': (1.0, 'Period (s) of the diagnostics status', _float_range(0.01, 60.0)),
+    'markers_period': (0.5, 'Smallest period (s) between footstep_markers updates',
+                       _float_range(0.01, 60.0)),
+}
+
+LQR_PARAMETERS = ('com_height', 'gravity', 'zmp_weight', 'input_weight')
+TIMING_PARAMETERS = ('single_support_duration', 'double_support_duration',
+                     'initial_shift_duration', 'final_settle_duration')
+
+
+def _matrix(values, name: str) -> np.ndarray:
+    values = [float(v) for v in values]
+    if len(values) != 4:
+        raise ValueError('%s must have 4 entries (2x2 row-major), got %d' % (name, len(values)))
+    m = np.array(values).reshape(2, 2)
+    if not np.all(np.isfinite(m)):
+        raise ValueError('%s contains NaN or inf' % name)
+    if not np.allclose(m, m.T, rtol=0.0, atol=1e-12 * (1.0 + np.abs(m).max())):
+        raise ValueError('%s must be symmetric, got %s' % (name, values))
+    if np.linalg.eigvalsh(m).min() <= 0.0:
+        raise ValueError('%s must be positive definite, got %s' % (name, values))
+    return m
+
+
+def validate_config(cfg: Dict[str, object]) -> None:
+    """Check one full parameter set; ValueError naming the first problem."""
+    for name, (_, _, rng) in PARAMETERS.items():
+        value = cfg[name]
+        if rng and isinstance(rng[0], FloatingPointRange):
+            if not (math.isfinite(value) and rng[0].from_value <= value <= rng[0].to_value):
+                raise ValueError('%s = %r outside [%g, %g]'
+                                 % (name, value, rng[0].from_value, rng[0].to_value))
+    _matrix(cfg['zmp_weight'], 'zmp_weight')
+    _matrix(cfg['input_weight'], 'input_weight')
+    if cfg['interpolation'] not in ('linear', 'cubic'):
+        raise ValueError("interpolation must be 'linear' or 'cubic', got %r"
+                         % (cfg['interpolation'],))
+    for name in ('world_frame', 'left_foot_frame', 'right_foot_frame'):
+        if not cfg[name]:
+            raise ValueError('%s must not be empty' % name)
+    if cfg['left_foot_frame'] == cfg['right_foot_frame']:
+        raise ValueError('left_foot_frame and right_foot_frame must differ')
+    if cfg['contact_force_hysteresis'] >= cfg['contact_force_threshold']:
+        raise ValueError('contact_force_hysteresis (%g) must be below contact_force_threshold '
+                         '(%g)' % (cfg['contact_force_hysteresis'],
+                                   cfg['contact_force_threshold']))
+    for name in ('default_left_foot', 'default_right_foot'):
+        v = [float(x) for x in cfg[name]]
+        if len(v) != 3 or not all(math.isfinite(x) for x in v):
+            raise ValueError('%s must be 3 finite numbers [x, y, yaw], got %r' % (name, v))
+
+
+class ZmpPlannerNode(Node):
+    """The planner node (see the module docstring)."""
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        """Declare parameters, build the session, create topics and timers."""
+        super().__init__(node_name, **kwargs)
+        for name, (default, description, rng) in PARAMETERS.items():
+            descriptor = ParameterDescriptor(description=description)
+            if rng and isinstance(rng[0], FloatingPointRange):
+                descriptor.floating_point_range = rng
+            elif rng:
+                descriptor.integer_range = rng
+            if isinstance(default, list):
+                descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+            self.declare_parameter(name, default, descriptor)
+        self.cfg = {name: self.get_parameter(name).value for name in PARAMETERS}
+        validate_config(self.cfg)  # an invalid params file stops the node here
+        self.session = WalkingSession(
+            com_height=self.cfg['com_height'], Q=_matrix(self.cfg['zmp_weight'], 'zmp_weight'),
+            R=_matrix(self.cfg['input_weight'], 'input_weight'), gravity=self.cfg['gravity'],
+            timing=self._timing(self.cfg), interpolation=self.cfg['interpolation'],
+            sample_period=self.cfg['sample_period'], limits=self._limits(self.cfg),
+            **self._default_feet(self.cfg))
+        self.detectors = {side: ContactDetector(self.cfg['contact_force_threshold'],
+                                                self.cfg['contact_force_hysteresis'],
+                                                self.cfg['contact_debounce'])
+                          for side in SIDES}
+        mismatch = conv.cdr_self_test()
+        self.fast_serialization = mismatch is None
+        if mismatch:
+            self.get_logger().warn('CDR fast path disabled (%s): publishing message objects'
+                                   % mismatch)
+        self._epoch_ns: Optional[int] = None
+        self.replans = 0
+        self.errors = 0
+        self.last_error = ''
+        self.last_error_ns = 0
+        self.last_cause = ''
+        self.last_latency: Dict[str, float] = {}
+        self.latencies: List[float] = []  # bounded (see _record_latency)
+        self.warnings: Dict[str, str] = {}
+        self._markers_dirty = False
+        self._last_markers = -math.inf
+        self._diag_error_wall = -math.inf
+        self._publishing = True
+
+        self.pub_com = self.create_publisher(MultiDOFJointTrajectory, 'com_reference',
+                                             LATCHED_QOS)
+        self.pub_gains = self.create_publisher(JointTrajectory, 'lqr_gains', LATCHED_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, 'footstep_markers', LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(Path, 'footsteps', self._on_footsteps, LATCHED_QOS)
+        for side in SIDES:
+            self.create_subscription(PoseStamped, '%s_foot/pose' % side,
+                                     lambda m, s=side: self._on_pose(s, m),
+                                     qos_profile_sensor_data)
+            self.create_subscription(WrenchStamped, '%s_foot/wrench' % side,
+                                     lambda m, s=side: self._on_wrench(s, m),
+                                     qos_profile_sensor_data)
+        self.create_subscription(Odometry, 'com_state', self._on_com_state,
+                                 qos_profile_sensor_data)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._diag_timer = self.create_timer(self.cfg['diagnostics_period'],
+                                             self._publish_diagnostics)
+        self._marker_timer = self.create_timer(self.cfg['markers_period'],
+                                               self._publish_markers_if_dirty)
+        self.get_logger().info(
+            'zmp_planner ready: com_height %.3f m, sample_period %.3f s, %s ZMP, %s'
+            % (self.cfg['com_height'], self.cfg['sample_period'], self.cfg['interpolation'],
+               'CDR fast path' if self.fast_serialization else 'message objects'))
+
+    # ------------------------------------------------------------- helpers
+
+    @staticmethod
+    def _timing(cfg) -> StepTiming:
+        return StepTiming(single_support=cfg['single_support_duration'],
+                          double_support=cfg['double_support_duration'],
+                          initial_shift=cfg['initial_shift_duration'],
+                          final_settle=cfg['final_settle_duration'])
+
+    @staticmethod
+    def _limits(cfg) -> PlanLimits:
+        return PlanLimits(max_steps=int(cfg['max_steps']),
+                          max_step_length=float(cfg['max_step_length']))
+
+    @staticmethod
+    def _default_feet(cfg) -> Dict[str, Footstep]:
+        left = [float(v) for v in cfg['default_left_foot']]
+        right = [float(v) for v in cfg['default_right_foot']]
+        return {'default_left': Footstep('left', left[0], left[1], left[2]),
+                'default_right': Footstep('right', right[0], right[1], right[2])}
+
+    def now_ns(self) -> int:
+        """Return the node clock's time in ns (simulated time with use_sim_time)."""
+        return self.get_clock().now().nanoseconds
+
+    def _t(self, ns: int) -> float:
+        """Seconds on the session's time axis (relative to the node's epoch)."""
+        if self._epoch_ns is None:
+            self._epoch_ns = int(ns)
+        return (int(ns) - self._epoch_ns) * 1e-9
+
+    def _ns(self, t: float) -> int:
+        return self._epoch_ns + int(round(t * 1e9))
+
+    def _error(self, what: str, error: Exception) -> None:
+        """Log a bad input, count it, publish an ERROR diagnostic (at most 20/s)."""
+        self.errors += 1
+        self.last_error = '%s: %s' % (what, error)
+        self.last_error_ns = self.now_ns()
+        self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
+        wall = time.monotonic()
+        if wall - self._diag_error_wall >= 0.05:
+            self._diag_error_wall = wall
+            self._publish_diagnostics(level='ERROR', message=self.last_error)
+
+    # ------------------------------------------------------------ callbacks
+
+    def _on_footsteps(self, msg: Path) -> None:
+        received = time.perf_counter()
+        now_ns = self.now_ns()
+        try:
+            decoded = conv.path_to_steps(msg, self.cfg['world_frame'],
+                                         self.cfg['left_foot_frame'],
+                                         self.cfg['right_foot_frame'],
+                                         int(self.cfg['max_steps']))
+            steps = [Footstep(side, p[0], p[1], p[3])
+                     for side, p in zip(decoded.sides, decoded.poses)]
+            t0_ns = decoded.t0_ns or now_ns
+            now = self._t(now_ns)
+            touchdown = [self._t(ns) if ns else None for ns in decoded.touchdown_ns]
+            self._update_feet_warnings()
+            replan = self.session.set_plan(steps, self._t(t0_ns), now, touchdown)
+        except ValueError as e:
+            self._error('rejected footstep plan', e)
+            return
+        self.get_logger().info('new footstep plan: %d steps, start %.3f s, %d points'
+                               % (len(steps), t0_ns * 1e-9, replan.samples.offsets_ns.size))
+        self._publish(replan, received)
+        self._publish_diagnostics()
+
+    def _update_feet_warnings(self) -> None:
+        missing = [s for s in SIDES if self.session.sensed[s] is None]
+        if missing:
+            text = ('no pose received yet for the %s foot: planning from the default '
+                    'placement (parameters default_*_foot)' % ' and '.join(missing))
+            if self.warnings.get('feet') != text:
+                self.get_logger().warn(text)
+            self.warnings['feet'] = text
+        else:
+            self.warnings.pop('feet', None)
+
+    def _on_pose(self, side: str, msg: PoseStamped) -> None:
+        try:
+            x, y, z, yaw = conv.pose_from_msg(msg, self.cfg['world_frame'], '%s_foot/pose' % side)
+            self.session.update_foot_pose(side, x, y, z, yaw)
+        except ValueError as e:
+            self._error('ignored %s foot pose' % side, e)
+
+    def _on_com_state(self, msg: Odometry) -> None:
+        try:
+            x0, z = conv.com_state_from_msg(msg, self.cfg['world_frame'])
+            self.session.update_com_state(x0, z)
+        except ValueError as e:
+            self._error('ignored com_state', e)
+
+    def _on_wrench(self, side: str, msg: WrenchStamped) -> None:
+        received = time.perf_counter()
+        try:
+            force = conv.normal_force_from_msg(msg, '%s_foot/wrench' % side)
+        except ValueError as e:
+            self._error('ignored %s foot wrench' % side, e)
+            return
+        stamp_ns = conv.time_to_ns(msg.header.stamp) or self.now_ns()
+        detector = self.detectors[side]
+        event = detector.update(force, self._t(stamp_ns))
+        if event is None:
+            if self.session.contact[side] is None:
+                self.session.contact[side] = detector.in_contact  # first sample: no event
+            return
+        in_contact, t_event = event
+        now_ns = self.now_ns()
+        now = self._t(now_ns)
+        active = self.session.contact_changed(side, in_contact, min(t_event, now))
+        if not (active and self.cfg['replan_on_contact']):
+            return
+        cause = '%s %s' % (side, 'touchdown' if in_contact else 'lift-off')
+        try:
+            replan = self.session.replan(now, cause)
+        except ValueError as e:
+            self._error('replan after %s failed' % cause, e)
+            return
+        self._publish(replan, received)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        cfg = dict(self.cfg)
+        for p in params:
+            if p.name in cfg:
+                value = p.value
+                if isinstance(PARAMETERS[p.name][0], list) and value is not None:
+                    value = list(value)
+                cfg[p.name] = value
+        try:
+            validate_config(cfg)
+            changed = {k for k in cfg if cfg[k] != self.cfg[k]}
+            self._apply(cfg, changed)
+        except (ValueError, TypeError) as e:
+            reason = 'invalid parameters: %s' % e
+            self._error('rejected parameter update', e)
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _apply(self, cfg, changed) -> None:
+        """Apply a validated configuration (ValueError leaves everything unchanged)."""
+        s = self.session
+        replan_needed = False
+        if changed & set(TIMING_PARAMETERS):
+            s.set_timing(self._timing(cfg))  # the only step that can still fail
+            replan_needed = True
+        if changed & set(LQR_PARAMETERS):
+            s.configure_lqr(cfg['com_height'], _matrix(cfg['zmp_weight'], 'zmp_weight'),
+                            _matrix(cfg['input_weight'], 'input_weight'), cfg['gravity'])
+            replan_needed = True
+        if 'interpolation' in changed:
+            s.set_interpolation(cfg['interpolation'])
+            replan_needed = True
+        if 'sample_period' in changed:
+            s.set_sample_period(cfg['sample_period'])
+            replan_needed = True
+        s.set_limits(self._limits(cfg))
+        feet = self._default_feet(cfg)
+        s.default_feet = {'left': feet['default_left'], 'right': feet['default_right']}
+        for d in self.detectors.values():
+            d.configure(cfg['contact_force_threshold'], cfg['contact_force_hysteresis'],
+                        cfg['contact_debounce'])
+        self.cfg = cfg
+        if 'diagnostics_period' in changed:
+            self._diag_timer.cancel()
+            self._diag_timer = self.create_timer(cfg['diagnostics_period'],
+                                                 self._publish_diagnostics)
+        if 'markers_period' in changed:
+            self._marker_timer.cancel()
+            self._marker_timer = self.create_timer(cfg['markers_period'],
+                                                   self._publish_markers_if_dirty)
+        if replan_needed and s.has_plan:
+            now = self._t(self.now_ns())
+            if s.active(now):
+                received = time.perf_counter()
+                try:
+                    replan = s.replan(now, 'parameters: ' + ', '.join(sorted(changed)))
+                except ValueError as e:
+                    self._error('replan after parameter change failed', e)
+                    return
+                self._publish(replan, received)
+
+    # ------------------------------------------------------------ publishing
+
+    def _arrays(self, replan: Replan) -> conv.TrajectoryArrays:
+        s = replan.samples
+        return conv.TrajectoryArrays(
+            self._epoch_ns + s.start_ns, s.offsets_ns, s.com, s.com_velocity,
+            s.com_acceleration, s.zmp, s.zmp_velocity, s.zmp_acceleration, s.com_z, s.gains,
+            zmp_z=s.ground_z)
+
+    def _publish(self, replan: Replan, received: float) -> None:
+        """Publish com_reference and lqr_gains of a replan; record the latency."""
+        c0 = time.perf_counter()
+        arrays = self._arrays(replan)
+        frame = self.cfg['world_frame']
+        if self.fast_serialization:
+            com = conv.com_reference_to_cdr(arrays, frame)
+            gains = conv.lqr_gains_to_cdr(arrays, frame)
+        else:
+            com = conv.com_reference_to_msg(arrays, frame)
+            gains = conv.lqr_gains_to_msg(arrays, frame)
+        c1 = time.perf_counter()
+        self.pub_com.publish(com)
+        self.pub_gains.publish(gains)
+        c2 = time.perf_counter()
+        self.replans += 1
+        self.last_cause = replan.cause
+        latency = dict(replan.durations)
+        latency['message'] = c1 - c0
+        latency['publish'] = c2 - c1
+        latency['total'] = c2 - received
+        self.last_latency = latency
+        self.latencies.append(latency['total'])
+        if len(self.latencies) > 10000:
+            del self.latencies[:5000]
+        self._markers_dirty = True
+
+    def _publish_markers_if_dirty(self) -> None:
+        if self._markers_dirty:
+            self.publish_markers()
+
+    def publish_markers(self) -> None:
+        """Publish footstep_markers for the last replan."""
+        last = self.session.last
+        if last is None:
+            return
+        self._markers_dirty = False
+        s = self.session
+        taken = last.steps_taken
+        steps = s.steps[taken:]
+        planned = np.array([[f.x, f.y, f.yaw] for f in steps]).reshape(-1, 3)
+        sensed = np.array([[x, y, yaw] for _, _, x, y, yaw in s.sensed_touchdowns])
+        stride = max(1, last.samples.times.size // 200)
+        msg = conv.footstep_markers(
+            self.cfg['world_frame'], self._epoch_ns + last.samples.start_ns, planned,
+            [f.side for f in steps], sensed.reshape(-1, 3), last.samples.zmp[::stride],
+            last.samples.com[::stride], ground_z=last.samples.ground_z,
+            com_z=last.samples.com_z)
+        self.pub_markers.publish(msg)
+
+    def status(self):
+        """Return (level, message, values) of the current diagnostic status."""
+        s = self.session
+        now = self._t(self.now_ns())
+        lat = self.last_latency
+        values = {
+            'replans': self.replans, 'last_replan_cause': self.last_cause,
+            'errors': self.errors, 'last_error': self.last_error,
+            'plan_active': s.active(now),
+            'steps_taken': s.last.steps_taken if s.last else 0,
+            'steps_remaining': s.last.steps_remaining if s.last else 0,
+            'segments': s.last.reference.segment_count if s.last else 0,
+            'points': s.last.samples.offsets_ns.size if s.last else 0,
+            'x0_source': s.last.x0_source if s.last else '',
+            'contact_left': self.detectors['left'].in_contact,
+            'contact_right': self.detectors['right'].in_contact,
+            'lqr_builds': s.lqr_builds,
+            'serialization': 'cdr' if self.fast_serialization else 'objects',
+        }
+        for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total'):
+            values['%s_ms' % key] = '%.3f' % (1e3 * lat[key]) if key in lat else ''
+        if self.latencies:
+            values['total_ms_median'] = '%.3f' % (1e3 * float(np.median(self.latencies[-1000:])))
+        if self.warnings:
+            return 'WARN', '; '.join(self.warnings.values()), values
+        if not s.has_plan:
+            return 'OK', 'waiting for a footstep plan', values
+        return 'OK', ('walking' if s.active(now) else 'plan finished'), values
+
+    def _publish_diagnostics(self, level: Optional[str] = None,
+                             message: Optional[str] = None) -> None:
+        lvl, msg, values = self.status()
+        self.pub_diag.publish(conv.diagnostic_array(
+            self.now_ns(), '%s: replanning' % self.get_name(), level or lvl, message or msg,
+            values, hardware_id=self.get_fully_qualified_name()))
+
+
+def main(args=None) -> None:
+    """Run the planner node until Ctrl-C or shutdown."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ZmpPlannerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
