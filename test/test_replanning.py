@@ -102,6 +102,8 @@ def test_sample_grid_adds_left_limits_where_derivatives_jump():
     smooth = np.array([[[0.0, 0.0], [1.0, 0.0]], [[1.0, 0.0], [1.0, 0.0]]])
     off, _ = sample_grid(breaks, 0.5, smooth)
     assert off.size == 5
+    off, seg = sample_grid(breaks, 0.5, left_limits=True)  # at every interior break
+    assert off.size == 6 and list(seg) == [0, 0, 0, 1, 1, 1]
     p, v, a = poly_eval(kink, np.array([0, 1]), np.array([0.5, 0.5]))
     np.testing.assert_allclose(p[:, 0], [0.5, 0.5])
     np.testing.assert_allclose(v[:, 0], [1.0, -1.0])
@@ -175,6 +177,21 @@ def test_replan_never_resolves_s1_but_parameter_change_does(paper):
     with pytest.raises(ValueError):
         s.configure_lqr(1.0, -np.eye(2), R)
     assert s.lqr.com_height == 1.0  # unchanged by the invalid request
+
+
+def test_replans_reuse_the_cached_grid_and_match_a_fresh_session(paper):
+    s = _session(paper)
+    s.set_plan(paper.steps, 0.0, 0.0)
+    s.update_com_state([0.3, 0.01, 0.2, 0.0])
+    cached = s.replan(3.3)
+    fresh = _session(paper)
+    fresh.update_com_state([0.3, 0.01, 0.2, 0.0])
+    direct = fresh.set_plan(paper.steps, 0.0, 3.3)
+    np.testing.assert_array_equal(cached.samples.offsets_ns, direct.samples.offsets_ns)
+    np.testing.assert_allclose(cached.samples.zmp, direct.samples.zmp, atol=1e-12)
+    np.testing.assert_allclose(cached.samples.com, direct.samples.com, atol=1e-12)
+    np.testing.assert_allclose(cached.samples.zmp, cached.plan.zmp(cached.samples.times),
+                               atol=1e-9)
 
 
 def test_steps_taken_drop_out(paper):

@@ -181,7 +181,8 @@ class Replan:
 
 
 def sample_grid(breaks: np.ndarray, sample_period: float,
-                coefs: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
+                coefs: Optional[np.ndarray] = None,
+                left_limits: bool = False) -> Tuple[np.ndarray, np.ndarray]:
     """
     Sample times of a piecewise polynomial: every break, at most sample_period apart.
 
@@ -192,7 +193,9 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
     (n, k+1, d), where the polynomial's first or second derivative jumps at
     an interior break a second point is put 1 ns before that break, carrying
     the left-sided limits (segment j - 1): so interpolating from each point's
-    position, velocity and acceleration never mixes two segments.
+    position, velocity and acceleration never mixes two segments.  With
+    left_limits=True that point is put before every interior break (the grid
+    then depends on the breaks only).
     """
     sample_period = _finite(sample_period, 'sample_period')
     if sample_period <= 0.0:
@@ -200,37 +203,54 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
     breaks = np.asarray(breaks, dtype=float)
     rel = breaks - breaks[0]
     dt = np.diff(rel)
-    parts = np.maximum(1, np.ceil(dt / sample_period - 1e-9)).astype(np.int64)
-    total = int(parts.sum())
-    seg = np.repeat(np.arange(dt.size), parts)
-    k = np.arange(total) - np.repeat(np.cumsum(parts) - parts, parts)
+    n = dt.size
+    parts = np.ceil(dt / sample_period - 1e-9).astype(np.int64)
+    parts[parts < 1] = 1
+    starts = np.cumsum(parts) - parts
+    total = int(starts[-1] + parts[-1])
+    seg = np.empty(total + 1, dtype=np.int64)
+    seg[:total] = np.repeat(np.arange(n), parts)
+    seg[total] = n - 1
+    sub = seg[:total]
     t = np.empty(total + 1)
-    t[:total] = rel[seg] + dt[seg] * k / parts[seg]
+    t[:total] = rel[sub] + dt[sub] * ((np.arange(total) - starts[sub]) / parts[sub])
     t[total] = rel[-1]
-    seg = np.concatenate([seg, [dt.size - 1]])
-    ns = np.round(t * 1e9).astype(np.int64)
-    if coefs is not None and dt.size > 1:
+    ns = np.rint(t * 1e9).astype(np.int64)
+    if left_limits and n > 1:
+        at = starts[1:]
+        ns = np.insert(ns, at, ns[at] - 1)
+        seg = np.insert(seg, at, np.arange(n - 1))
+    elif coefs is not None and n > 1:
         coefs = np.asarray(coefs, dtype=float)
         left_v, left_a = _poly_derivatives(coefs[:-1], dt[:-1])
-        right_v = coefs[1:, 1] if coefs.shape[1] > 1 else np.zeros_like(coefs[1:, 0])
-        right_a = 2.0 * coefs[1:, 2] if coefs.shape[1] > 2 else np.zeros_like(right_v)
-        scale = 1.0 + np.abs(right_v).max() + np.abs(right_a).max()
-        jump = (np.abs(left_v - right_v).max(axis=1) + np.abs(left_a - right_a).max(axis=1)
-                > 1e-12 * scale)
-        j = np.nonzero(jump)[0] + 1  # interior break indices
+        order = coefs.shape[1]
+        right_v = coefs[1:, 1] if order > 1 else np.zeros_like(left_v)
+        right_a = 2.0 * coefs[1:, 2] if order > 2 else np.zeros_like(left_v)
+        scale = 1e-12 * (1.0 + np.abs(right_v).max() + np.abs(right_a).max())
+        jump = (np.abs(left_v - right_v) + np.abs(left_a - right_a)).max(axis=1) > scale
+        j = np.flatnonzero(jump) + 1  # interior breaks where a derivative jumps
         if j.size:
-            break_ns = np.round(rel[j] * 1e9).astype(np.int64) - 1
-            ns = np.concatenate([ns, break_ns])
-            seg = np.concatenate([seg, j - 1])
-            order = np.argsort(ns, kind='stable')
-            ns, seg = ns[order], seg[order]
-    keep = np.concatenate([[True], np.diff(ns) > 0])
-    return ns[keep], seg[keep]
+            at = starts[j]
+            ns = np.insert(ns, at, ns[at] - 1)
+            seg = np.insert(seg, at, j - 1)
+    keep = np.empty(ns.size, dtype=bool)
+    keep[0] = True
+    np.greater(ns[1:], ns[:-1], out=keep[1:])
+    if not keep.all():
+        ns, seg = ns[keep], seg[keep]
+    return ns, seg
 
 
 def _poly_derivatives(coefs: np.ndarray, tau: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """First and second derivatives of each polynomial coefs[j] at tau[j]."""
-    _, v, a = poly_eval(coefs, np.arange(coefs.shape[0]), tau)
+    tau = tau[:, None]
+    p = coefs[:, -1]
+    v = np.zeros_like(p)
+    a = np.zeros_like(p)
+    for i in range(coefs.shape[1] - 2, -1, -1):
+        a = a * tau + 2.0 * v
+        v = v * tau + p
+        p = p * tau + coefs[:, i]
     return v, a
 
 
@@ -434,6 +454,9 @@ class WalkingSession:
         self._completed = 0
         self._completed_at = -math.inf
         self._just_landed = set()
+        self._full_cache = None
+        self._grid_cache = None
+        self._zmp_cache = None
         self.last: Optional[Replan] = None
 
     @property
@@ -582,9 +605,15 @@ class WalkingSession:
                 steps[j] = sensed
                 if j in self._just_landed:
                     landed.append((side, now, pose[0], pose[1], pose[3]))
-        full = build_zmp_reference(initial['left'], initial['right'], steps, self.timing,
-                                   t0=self._t0, interpolation=self.interpolation,
-                                   touchdown_times=self._touchdown_times)
+        key = (initial['left'], initial['right'], steps, self.timing, self._t0,
+               self.interpolation, self._touchdown_times)
+        if self._full_cache is not None and self._full_cache[0] == key:
+            full = self._full_cache[1]  # placements unchanged (e.g. a lift-off)
+        else:
+            full = build_zmp_reference(initial['left'], initial['right'], steps, self.timing,
+                                       t0=self._t0, interpolation=self.interpolation,
+                                       touchdown_times=self._touchdown_times)
+            self._full_cache = (key, full)
         start = max(now, self._t0)
         start_ns = int(round(start * 1e9))
         start = start_ns * 1e-9
@@ -593,7 +622,7 @@ class WalkingSession:
         x0, source = self._initial_state(start, initial, steps, taken)
         plan = self.lqr.solve(reference.breaks, reference.coefs, x0)
         c2 = time.perf_counter()
-        samples = self._sample(plan, reference, start_ns)
+        samples = self._sample(plan, full, start_ns)
         c3 = time.perf_counter()
         # commit
         self._steps = steps
@@ -622,10 +651,36 @@ class WalkingSession:
         zs = [s[2] for s in self.sensed.values() if s is not None]
         return float(np.mean(zs)) if zs else 0.0
 
-    def _sample(self, plan, reference: ZmpReference, start_ns: int) -> TrajectorySamples:
-        offsets, seg = sample_grid(reference.breaks, self.sample_period, reference.coefs)
+    def _sample(self, plan, full: ZmpReference, start_ns: int) -> TrajectorySamples:
+        """
+        Sample a plan from start_ns on.
+
+        The grid of the full reference (from t0, left-limit points at every
+        break) depends on the timing only and is cached, and so are the ZMP
+        values on it while the placements do not change; a replan takes the
+        points after now and puts one at now.
+        """
+        key = (full.breaks.tobytes(), self.sample_period)
+        if self._grid_cache is None or self._grid_cache[0] != key:
+            off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
+            self._grid_cache = (key, int(round(full.breaks[0] * 1e9)) + off, seg)
+            self._zmp_cache = None
+        _, grid_ns, grid_seg = self._grid_cache
+        if self._zmp_cache is None or self._zmp_cache[0] is not full:
+            tg = grid_ns * 1e-9
+            self._zmp_cache = (full,) + poly_eval(full.coefs, grid_seg, tg - full.breaks[grid_seg])
+        _, zmp_g, zmp_vg, zmp_ag = self._zmp_cache
+        i = int(np.searchsorted(grid_ns, start_ns, side='right'))
+        j0 = min(max(int(np.searchsorted(full.breaks, start_ns * 1e-9, side='right')) - 1, 0),
+                 full.coefs.shape[0] - 1)
+        offsets = np.empty(grid_ns.size - i + 1, dtype=np.int64)
+        offsets[0] = 0
+        np.subtract(grid_ns[i:], start_ns, out=offsets[1:])
         t = (start_ns + offsets) * 1e-9
-        zmp, zmp_v, zmp_a = poly_eval(reference.coefs, seg, t - reference.breaks[seg])
+        first = poly_eval(full.coefs, np.array([j0]), t[:1] - full.breaks[j0])
+        zmp = np.concatenate([first[0], zmp_g[i:]])
+        zmp_v = np.concatenate([first[1], zmp_vg[i:]])
+        zmp_a = np.concatenate([first[2], zmp_ag[i:]])
         com, com_v, com_a, s2, k2 = evaluate_plan(plan, self.lqr, t)
         m = t.size
         gains = np.empty((m, 32))

@@ -16,6 +16,7 @@ ValueError naming the problem (NaN, wrong frame, unknown foot, ...).
 """
 
 import array
+import functools
 import math
 import struct
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -373,6 +374,7 @@ class _CdrWriter:
         self.string(frame_id)
 
 
+@functools.lru_cache(maxsize=64)
 def _point_layout(start: int, ops) -> Tuple[np.dtype, int]:
     """
     Numpy dtype of one sequence element laid out from payload offset start.
@@ -438,52 +440,59 @@ def _sec_nsec(offsets_ns: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return sec, nsec
 
 
+@functools.lru_cache(maxsize=8)
+def _names_blob(names: Tuple[str, ...]) -> bytes:
+    """CDR of a sequence<string> starting 4-aligned (its padding is then always the same)."""
+    w = _CdrWriter()
+    w.u32(len(names))
+    for name in names:
+        w.string(name)
+    w.align(4)
+    return bytes(w.buf)
+
+
+def _header_bytes(stamp_ns: int, frame_id: str, names: Tuple[str, ...]) -> bytes:
+    w = _CdrWriter()
+    w.header(stamp_ns, frame_id)
+    w.align(4)
+    return bytes(w.buf) + _names_blob(names)
+
+
 def com_reference_to_cdr(arrays: TrajectoryArrays, frame_id: str) -> bytes:
     """Serialize com_reference (MultiDOFJointTrajectory) to CDR bytes from arrays."""
-    w = _CdrWriter()
-    w.header(arrays.stamp_ns, frame_id)
-    w.u32(len(COM_JOINT_NAMES))
-    for name in COM_JOINT_NAMES:
-        w.string(name)
+    head = _header_bytes(arrays.stamp_ns, frame_id, tuple(COM_JOINT_NAMES))
     m = int(arrays.offsets_ns.size)
-    w.u32(m)
-    block = arrays.com_block()
+    head += struct.pack('<I', m)
     sec, nsec = _sec_nsec(arrays.offsets_ns)
 
     def fill(a, sl):
-        k = a.shape[0]
         a['n_tf'] = 2
         a['n_vel'] = 2
         a['n_acc'] = 2
-        tf = np.zeros((k, 14))
-        tf[:, 0:3] = block[sl, 0:3]
-        tf[:, 6] = 1.0  # identity rotation of the com "joint"
-        tf[:, 7:10] = block[sl, 3:6]
+        tf = a['tf']
+        tf[:, 0:2] = arrays.com[sl]
+        tf[:, 2] = arrays.com_z
+        tf[:, 6] = 1.0  # identity rotations
+        tf[:, 7:9] = arrays.zmp[sl]
+        tf[:, 9] = arrays.zmp_z
         tf[:, 13] = 1.0
-        a['tf'] = tf
-        vel = np.zeros((k, 12))
-        vel[:, 0:3] = block[sl, 6:9]
-        vel[:, 6:9] = block[sl, 9:12]
-        a['vel'] = vel
-        acc = np.zeros((k, 12))
-        acc[:, 0:3] = block[sl, 12:15]
-        acc[:, 6:9] = block[sl, 15:18]
-        a['acc'] = acc
+        vel = a['vel']
+        vel[:, 0:2] = arrays.com_velocity[sl]
+        vel[:, 6:8] = arrays.zmp_velocity[sl]
+        acc = a['acc']
+        acc[:, 0:2] = arrays.com_acceleration[sl]
+        acc[:, 6:8] = arrays.zmp_acceleration[sl]
         a['sec'] = sec[sl]
         a['nsec'] = nsec[sl]
 
-    return _ENCAPSULATION + bytes(w.buf) + _points_bytes(len(w.buf), _COM_POINT_OPS, fill, m)
+    return _ENCAPSULATION + head + _points_bytes(len(head), _COM_POINT_OPS, fill, m)
 
 
 def lqr_gains_to_cdr(arrays: TrajectoryArrays, frame_id: str) -> bytes:
     """Serialize lqr_gains (JointTrajectory) to CDR bytes from arrays."""
-    w = _CdrWriter()
-    w.header(arrays.stamp_ns, frame_id)
-    w.u32(GAIN_COUNT)
-    for name in GAIN_JOINT_NAMES:
-        w.string(name)
+    head = _header_bytes(arrays.stamp_ns, frame_id, tuple(GAIN_JOINT_NAMES))
     m = int(arrays.offsets_ns.size)
-    w.u32(m)
+    head += struct.pack('<I', m)
     gains = np.asarray(arrays.gains, dtype=float)
     if gains.shape != (m, GAIN_COUNT):
         raise ValueError('gains must have shape (%d, %d), got %s' % (m, GAIN_COUNT, gains.shape))
@@ -495,7 +504,7 @@ def lqr_gains_to_cdr(arrays: TrajectoryArrays, frame_id: str) -> bytes:
         a['sec'] = sec[sl]
         a['nsec'] = nsec[sl]
 
-    return _ENCAPSULATION + bytes(w.buf) + _points_bytes(len(w.buf), _GAIN_POINT_OPS, fill, m)
+    return _ENCAPSULATION + head + _points_bytes(len(head), _GAIN_POINT_OPS, fill, m)
 
 
 def cdr_self_test() -> Optional[str]:

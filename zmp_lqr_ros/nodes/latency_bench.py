@@ -1,0 +1,317 @@
+"""
+``zmp-lqr-node-bench``: replan latency and throughput of the zmp_planner node.
+
+Part 1 (latency, in-process): a zmp_planner node (use_sim_time, contact
+debounce 0) and a driver node in one process, over DDS.  The driver
+publishes /clock, the paper's 16-footstep plan (sample_period 0.05 s),
+the foot poses and, at every planned lift-off and touchdown, a wrench that
+changes that foot's contact.  For each contact change the node measures
+from the wrench callback's entry (message received) to both com_reference
+and lqr_gains published, with the breakdown: spline (ZMP reference rebuild
+and truncation), solve (ZmpLqr.solve), sample (evaluating the plan on the
+time grid), message (CDR bytes from the arrays), publish.
+
+Part 2 (sustain): a separate process floods ``left_foot/wrench`` with a
+contact change every message (1,000 changes/s by default) while the node
+replans; reported: messages sent / received (the sensor QoS keeps only the
+last few, so nothing queues without bound), replans per second, and the lag
+from send to the callback in the first and last second (not growing = not
+falling behind).
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from typing import Dict, List, Optional
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+
+from zmp_lqr_ros.footstep_plans import load_plan
+from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
+from zmp_lqr_ros.nodes.zmp_planner import LATCHED_QOS, ZmpPlannerNode
+from zmp_lqr_ros.resources import config_path
+
+SIM_START_NS = 1000 * conv.NS_PER_S
+KEYS = ('spline', 'solve', 'sample', 'message', 'publish', 'total')
+
+
+class _BenchPlanner(ZmpPlannerNode):
+    """Planner that also records the send-to-callback lag of flood messages."""
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.wrench_lags: List[tuple] = []
+
+    def _on_wrench(self, side, msg):
+        sent = msg.wrench.torque.x
+        if sent > 0.0:
+            now = time.monotonic()
+            if len(self.wrench_lags) < 1_000_000:
+                self.wrench_lags.append((now, now - sent))
+        super()._on_wrench(side, msg)
+
+
+def _pose(x: float, y: float, yaw: float, stamp_ns: int) -> PoseStamped:
+    ps = PoseStamped()
+    ps.header.frame_id = 'world'
+    ps.header.stamp = conv.ns_to_time(stamp_ns)
+    ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+    ps.pose.orientation = conv.quaternion_from_yaw(float(yaw))
+    return ps
+
+
+def _wrench(force: float, stamp_ns: int, sent: float = 0.0) -> WrenchStamped:
+    w = WrenchStamped()
+    w.header.frame_id = 'world'
+    w.header.stamp = conv.ns_to_time(stamp_ns)
+    w.wrench.force.z = float(force)
+    w.wrench.torque.x = float(sent)
+    return w
+
+
+class Driver:
+    """Publishes clock, plan, feet and wrenches; spins until the planner reacts."""
+
+    def __init__(self, planner: ZmpPlannerNode, executor: SingleThreadedExecutor, node):
+        self.planner, self.executor, self.node = planner, executor, node
+        self.clock = node.create_publisher(Clock, '/clock', 10)
+        self.path = node.create_publisher(Path, 'footsteps', LATCHED_QOS)
+        self.poses = {s: node.create_publisher(PoseStamped, '%s_foot/pose' % s, 10)
+                      for s in ('left', 'right')}
+        self.wrenches = {s: node.create_publisher(WrenchStamped, '%s_foot/wrench' % s, 10)
+                         for s in ('left', 'right')}
+        self.com = node.create_publisher(Odometry, 'com_state', 10)
+
+    def publish_com(self, x0, stamp_ns: int) -> None:
+        """Publish a COM state [x, y, xd, yd] and wait until the planner has it."""
+        odom = Odometry()
+        odom.header.frame_id = 'world'
+        odom.header.stamp = conv.ns_to_time(stamp_ns)
+        odom.pose.pose.position.x, odom.pose.pose.position.y = float(x0[0]), float(x0[1])
+        odom.pose.pose.position.z = 1.0
+        odom.twist.twist.linear.x, odom.twist.twist.linear.y = float(x0[2]), float(x0[3])
+        self.com.publish(odom)
+        target = np.asarray(x0, dtype=float)
+        self.spin_until(lambda: self.planner.session.com_state is not None
+                        and np.array_equal(self.planner.session.com_state, target))
+
+    def spin_until(self, condition, timeout: float = 5.0) -> None:
+        end = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > end:
+                raise RuntimeError('timed out waiting for the planner')
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def set_time(self, ns: int) -> None:
+        self.clock.publish(Clock(clock=Time(sec=ns // conv.NS_PER_S,
+                                            nanosec=ns % conv.NS_PER_S)))
+        self.spin_until(lambda: self.planner.now_ns() == ns)
+
+
+def latency_benchmark(repeats: int = 3, sample_period: float = 0.05) -> Dict[str, object]:
+    """Run part 1; return per-component medians (ms) and the raw totals."""
+    import rclpy
+    plan = load_plan(config_path('paper_walk.yaml'))
+    planner = ZmpPlannerNode(parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('contact_debounce', value=0.0),
+        Parameter('sample_period', value=sample_period)])
+    node = rclpy.create_node('zmp_lqr_bench_driver')
+    ex = SingleThreadedExecutor()
+    ex.add_node(planner)
+    ex.add_node(node)
+    d = Driver(planner, ex, node)
+    samples: List[Dict[str, float]] = []
+    points: List[int] = []
+    try:
+        for r in range(repeats):
+            t_ns = SIM_START_NS + r * 100 * conv.NS_PER_S
+            d.set_time(t_ns)
+            feet = {'left': plan.initial_left, 'right': plan.initial_right}
+            for side, f in feet.items():
+                d.poses[side].publish(_pose(f.x, f.y, f.yaw, t_ns))
+                d.wrenches[side].publish(_wrench(800.0, t_ns))
+            d.spin_until(lambda: all(planner.session.sensed[s] is not None
+                                     and planner.session.sensed[s][:2] == (f.x, f.y)
+                                     and planner.detectors[s].in_contact
+                                     for s, f in feet.items()))
+            t0 = t_ns + conv.NS_PER_S // 2
+            before = planner.replans
+            d.path.publish(plan_to_path(plan, t0))
+            d.spin_until(lambda: planner.replans > before)
+            ref = plan.zmp_reference(t0=0.0)
+            events = []
+            for i, step in enumerate(plan.steps):
+                events.append((ref.schedule.liftoff_times[i], step, False))
+                events.append((ref.schedule.touchdown_times[i], step, True))
+            for t_event, step, touchdown in events:
+                ns = t0 + int(round(t_event * 1e9)) + 1_000_000
+                d.set_time(ns)
+                nominal = planner.session.last.plan.com_state((ns - planner._epoch_ns) * 1e-9)
+                d.publish_com(nominal + np.array([0.002, -0.001, 0.0, 0.0]), ns)
+                if touchdown:
+                    d.poses[step.side].publish(_pose(step.x + 0.01, step.y, step.yaw, ns))
+                    d.spin_until(lambda: planner.session.sensed[step.side][0]
+                                 == step.x + 0.01)
+                before = planner.replans
+                d.wrenches[step.side].publish(_wrench(800.0 if touchdown else 0.0, ns))
+                d.spin_until(lambda: planner.replans > before)
+                samples.append(dict(planner.last_latency))
+                points.append(int(planner.session.last.samples.offsets_ns.size))
+    finally:
+        ex.shutdown()
+        planner.destroy_node()
+        node.destroy_node()
+    out = {'contact_changes': len(samples), 'points_median': float(np.median(points)),
+           'points_max': int(max(points))}
+    for key in KEYS:
+        vals = np.array([s[key] for s in samples]) * 1e3
+        out['%s_ms_median' % key] = float(np.median(vals))
+    tot = np.array([s['total'] for s in samples]) * 1e3
+    out['total_ms_p90'] = float(np.percentile(tot, 90))
+    out['total_ms_max'] = float(tot.max())
+    return out
+
+
+def _flood(rate: float, seconds: float) -> None:
+    """Child process of part 2: publish a contact change per message."""
+    import rclpy
+    rclpy.init()
+    node = rclpy.create_node('zmp_lqr_bench_flood')
+    pub = node.create_publisher(WrenchStamped, 'left_foot/wrench', 10)
+    end = time.monotonic() + 10.0
+    while pub.get_subscription_count() == 0 and time.monotonic() < end:
+        time.sleep(0.01)
+    time.sleep(0.2)
+    n = int(rate * seconds)
+    start = time.monotonic()
+    for i in range(n):
+        target = start + i / rate
+        delay = target - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        pub.publish(_wrench(800.0 if i % 2 else 0.0, 0, time.monotonic()))
+    for _ in range(5):  # settle in contact
+        pub.publish(_wrench(800.0, 0, time.monotonic()))
+        time.sleep(0.01)
+    print(json.dumps({'sent': n, 'seconds': time.monotonic() - start}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def sustain_benchmark(rate: float = 1000.0, seconds: float = 3.0) -> Dict[str, object]:
+    """Run part 2 with a flood process; return throughput and lag numbers."""
+    import rclpy
+    plan = load_plan(config_path('paper_walk.yaml'))
+    planner = _BenchPlanner(parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('contact_debounce', value=0.0)])
+    node = rclpy.create_node('zmp_lqr_bench_driver')
+    ex = SingleThreadedExecutor()
+    ex.add_node(planner)
+    ex.add_node(node)
+    d = Driver(planner, ex, node)
+    child = None
+    try:
+        t_ns = SIM_START_NS
+        d.set_time(t_ns)
+        for side, f in (('left', plan.initial_left), ('right', plan.initial_right)):
+            d.poses[side].publish(_pose(f.x, f.y, f.yaw, t_ns))
+            d.wrenches[side].publish(_wrench(800.0, t_ns))
+        d.spin_until(lambda: all(planner.detectors[s].in_contact for s in ('left', 'right')))
+        before = planner.replans
+        d.path.publish(plan_to_path(plan, t_ns))
+        d.spin_until(lambda: planner.replans > before)
+        d.set_time(t_ns + 5 * conv.NS_PER_S)  # mid-walk: every change replans
+        replans0 = planner.replans
+        child = subprocess.Popen(
+            [sys.executable, '-m', 'zmp_lqr_ros.nodes.latency_bench', '--_flood',
+             '--rate', str(rate), '--seconds', str(seconds)],
+            stdout=subprocess.PIPE, text=True, env=dict(os.environ))
+        start = time.monotonic()
+        while child.poll() is None and time.monotonic() - start < seconds + 30.0:
+            ex.spin_once(timeout_sec=0.01)
+        end_wall = time.monotonic()
+        for _ in range(20):  # drain whatever is left
+            ex.spin_once(timeout_sec=0.01)
+        report = json.loads(child.stdout.read().strip().splitlines()[-1])
+    finally:
+        if child is not None and child.poll() is None:
+            child.kill()
+        ex.shutdown()
+        planner.destroy_node()
+        node.destroy_node()
+    lags = np.array(planner.wrench_lags)
+    t_first, t_last = lags[0, 0], lags[-1, 0]
+    first = lags[lags[:, 0] < t_first + 1.0, 1] * 1e3
+    last = lags[lags[:, 0] > t_last - 1.0, 1] * 1e3
+    replans = planner.replans - replans0
+    return {
+        'rate_hz': rate, 'sent': report['sent'], 'received': int(lags.shape[0]),
+        'replans': replans, 'replans_per_s': replans / max(1e-9, t_last - t_first),
+        'lag_ms_median_first_second': float(np.median(first)),
+        'lag_ms_median_last_second': float(np.median(last)),
+        'lag_ms_max': float(lags[:, 1].max() * 1e3),
+        'final_contact_state_ok': bool(planner.detectors['left'].in_contact),
+        'wall_s': end_wall - start,
+    }
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the benchmark and print the numbers."""
+    parser = argparse.ArgumentParser(prog='zmp-lqr-node-bench', description=__doc__.split(
+        '\n\n')[0])
+    parser.add_argument('--repeats', type=int, default=3, help='walks of 32 contact changes')
+    parser.add_argument('--rate', type=float, default=1000.0, help='sustain: changes per s')
+    parser.add_argument('--seconds', type=float, default=3.0, help='sustain: duration (s)')
+    parser.add_argument('--skip-sustain', action='store_true')
+    parser.add_argument('--json', help='also write the results to this file')
+    parser.add_argument('--_flood', action='store_true', help=argparse.SUPPRESS)
+    opts = parser.parse_args(argv)
+    if opts._flood:
+        _flood(opts.rate, opts.seconds)
+        return 0
+    import rclpy
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if 'ROS_DOMAIN_ID' not in os.environ:
+        os.environ['ROS_DOMAIN_ID'] = str(150 + os.getpid() % 60)  # keep off others' nodes
+    rclpy.init()
+    try:
+        lat = latency_benchmark(opts.repeats)
+        print('Replan latency, contact change received -> com_reference + lqr_gains published')
+        print('(16-footstep paper plan, sample_period 0.05 s, %d contact changes, %.0f points '
+              'median, %d max)' % (lat['contact_changes'], lat['points_median'],
+                                   lat['points_max']))
+        print('  %-8s %8s' % ('part', 'median'))
+        for key in KEYS:
+            print('  %-8s %6.3f ms' % (key, lat['%s_ms_median' % key]))
+        print('  total p90 %.3f ms, max %.3f ms' % (lat['total_ms_p90'], lat['total_ms_max']))
+        result = {'latency': lat}
+        if not opts.skip_sustain:
+            sus = sustain_benchmark(opts.rate, opts.seconds)
+            result['sustain'] = sus
+            print('Sustain: %(sent)d contact changes sent at %(rate_hz).0f/s, %(received)d '
+                  'received (sensor QoS keeps the latest), %(replans)d replans '
+                  '(%(replans_per_s).0f/s)' % sus)
+            print('  send->callback lag median: first second %.2f ms, last second %.2f ms; '
+                  'max %.2f ms; final contact state correct: %s'
+                  % (sus['lag_ms_median_first_second'], sus['lag_ms_median_last_second'],
+                     sus['lag_ms_max'], sus['final_contact_state_ok']))
+        if opts.json:
+            with open(opts.json, 'w') as f:
+                json.dump(result, f, indent=2)
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
