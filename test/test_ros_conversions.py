@@ -1,0 +1,187 @@
+"""Arrays <-> messages: CDR fast path, parsers and their errors (no DDS needed)."""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from zmp_lqr_ros.footstep_plans import load_plan
+from zmp_lqr_ros.nodes import echo
+from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path, resolve_plan_file
+from zmp_lqr_ros.replanning import WalkingSession
+from zmp_lqr_ros.resources import config_path
+
+
+@pytest.fixture(scope='module')
+def paper():
+    return load_plan(config_path('paper_walk.yaml'))
+
+
+@pytest.fixture(scope='module')
+def arrays(paper):
+    s = WalkingSession(com_height=0.95)
+    r = s.set_plan(paper.steps, 0.0, 1.234)
+    sm = r.samples
+    return conv.TrajectoryArrays(1_765_000_000_000_000_000 + sm.start_ns, sm.offsets_ns, sm.com,
+                                 sm.com_velocity, sm.com_acceleration, sm.zmp, sm.zmp_velocity,
+                                 sm.zmp_acceleration, sm.com_z, sm.gains, zmp_z=sm.ground_z)
+
+
+def test_cdr_self_test_passes():
+    assert conv.cdr_self_test() is None
+
+
+@pytest.mark.parametrize('frame', ['world', 'odom', 'w'])
+def test_cdr_bytes_equal_the_object_messages(arrays, frame):
+    com = deserialize_message(conv.com_reference_to_cdr(arrays, frame), MultiDOFJointTrajectory)
+    assert com == conv.com_reference_to_msg(arrays, frame)
+    gains = deserialize_message(conv.lqr_gains_to_cdr(arrays, frame), JointTrajectory)
+    assert gains == conv.lqr_gains_to_msg(arrays, frame)
+    # and rclpy's serializer reads the object message back to the same numbers
+    again = deserialize_message(serialize_message(com), MultiDOFJointTrajectory)
+    assert again == com
+
+
+def test_com_reference_fields_round_trip(arrays):
+    msg = deserialize_message(conv.com_reference_to_cdr(arrays, 'world'),
+                              MultiDOFJointTrajectory)
+    assert msg.header.frame_id == 'world'
+    assert list(msg.joint_names) == ['com', 'zmp']
+    assert conv.time_to_ns(msg.header.stamp) == arrays.stamp_ns
+    d = conv.com_reference_from_msg(msg)
+    np.testing.assert_array_equal(d['offsets_ns'], arrays.offsets_ns)
+    np.testing.assert_array_equal(d['com'][:, :2], arrays.com)
+    np.testing.assert_array_equal(d['com'][:, 2], arrays.com_z)
+    np.testing.assert_array_equal(d['zmp'][:, :2], arrays.zmp)
+    np.testing.assert_array_equal(d['com_velocity'][:, :2], arrays.com_velocity)
+    np.testing.assert_array_equal(d['com_acceleration'][:, :2], arrays.com_acceleration)
+    np.testing.assert_array_equal(d['zmp_velocity'][:, :2], arrays.zmp_velocity)
+    np.testing.assert_array_equal(d['zmp_acceleration'][:, :2], arrays.zmp_acceleration)
+    p = msg.points[3]
+    assert p.transforms[0].rotation.w == 1.0 and p.velocities[0].angular.z == 0.0
+
+
+def test_lqr_gains_fields_round_trip(arrays):
+    msg = deserialize_message(conv.lqr_gains_to_cdr(arrays, 'world'), JointTrajectory)
+    assert list(msg.joint_names)[:6] == ['k2_x', 'k2_y', 's2_0', 's2_1', 's2_2', 's2_3']
+    assert msg.joint_names[6] == 'K1_00' and msg.joint_names[13] == 'K1_13'
+    assert msg.joint_names[14] == 'S1_00' and msg.joint_names[29] == 'S1_33'
+    assert list(msg.joint_names)[30:] == ['zmp_final_x', 'zmp_final_y']
+    d = conv.lqr_gains_from_msg(msg)
+    np.testing.assert_array_equal(d['values'], arrays.gains)
+    np.testing.assert_array_equal(d['K1'], arrays.gains[0, 6:14].reshape(2, 4))
+    assert d['S1'].shape == (4, 4) and np.allclose(d['S1'], d['S1'].T)
+    with pytest.raises(ValueError, match='joint_names'):
+        conv.lqr_gains_from_msg(JointTrajectory(joint_names=['a']))
+    with pytest.raises(ValueError, match='joint_names'):
+        conv.com_reference_from_msg(MultiDOFJointTrajectory(joint_names=['zmp', 'com']))
+
+
+def test_plan_to_path_and_back(paper):
+    t0 = 1_765_000_123_456_789_000
+    msg = plan_to_path(paper, t0)
+    assert msg.header.frame_id == 'world' and conv.time_to_ns(msg.header.stamp) == t0
+    steps = conv.path_to_steps(msg, 'world', 'l_foot', 'r_foot', 100)
+    assert steps.t0_ns == t0 and steps.sides == [f.side for f in paper.steps]
+    ref = paper.zmp_reference()
+    expected = [t0 + int(round(t * 1e9)) for t in ref.schedule.touchdown_times]
+    assert steps.touchdown_ns == expected
+    np.testing.assert_allclose(steps.poses[:, [0, 1, 3]],
+                               [[f.x, f.y, f.yaw] for f in paper.steps], atol=1e-12)
+    unstamped = conv.path_to_steps(plan_to_path(paper, t0, stamp_touchdowns=False), 'world',
+                                   'l_foot', 'r_foot', 100)
+    assert unstamped.touchdown_ns == [0] * 16
+    assert resolve_plan_file('').endswith('paper_walk.yaml')
+    assert resolve_plan_file('straight_3m.yaml').endswith('config/straight_3m.yaml')
+
+
+def _path(n=2, frame='world', foot_frames=('l_foot', 'r_foot'), stamps=None):
+    msg = conv.steps_to_path(['left', 'right'] * (n // 2) + ['left'] * (n % 2),
+                             np.array([[0.25 * (i + 1), 0.13 * (-1) ** i, 0.0]
+                                       for i in range(n)]),
+                             frame, *foot_frames, t0_ns=10 ** 9, touchdown_ns=stamps)
+    return msg
+
+
+@pytest.mark.parametrize('mutate, match', [
+    (lambda m: setattr(m, 'poses', []), 'empty'),
+    (lambda m: setattr(m.header, 'frame_id', 'map'), 'world frame'),
+    (lambda m: setattr(m.poses[1].header, 'frame_id', 'hand'), 'unknown foot frame'),
+    (lambda m: setattr(m.poses[0].pose.position, 'x', math.nan), 'NaN'),
+    (lambda m: setattr(m.poses[1].pose.orientation, 'z', math.inf), 'NaN or inf'),
+    (lambda m: setattr(m.poses[0].pose, 'orientation',
+                       type(m.poses[0].pose.orientation)(w=0.0)), 'zero quaternion'),
+    (lambda m: setattr(m, 'poses', list(m.poses) * 60), 'max_steps'),
+])
+def test_path_errors(mutate, match):
+    msg = _path()
+    mutate(msg)
+    with pytest.raises(ValueError, match=match):
+        conv.path_to_steps(msg, 'world', 'l_foot', 'r_foot', 100)
+
+
+def test_path_stamp_errors():
+    ok = _path(stamps=[2 * 10 ** 9, 3 * 10 ** 9])
+    assert conv.path_to_steps(ok, 'world', 'l_foot', 'r_foot', 10).touchdown_ns[1] == 3 * 10 ** 9
+    with pytest.raises(ValueError, match='not after'):
+        conv.path_to_steps(_path(stamps=[3 * 10 ** 9, 2 * 10 ** 9]), 'world', 'l_foot',
+                           'r_foot', 10)
+    with pytest.raises(ValueError, match='not after'):  # before the plan start
+        conv.path_to_steps(_path(stamps=[5 * 10 ** 8, 0]), 'world', 'l_foot', 'r_foot', 10)
+
+
+def test_sensor_parsers():
+    ps = PoseStamped()
+    ps.header.frame_id = 'world'
+    ps.pose.position.x = 1.0
+    ps.pose.orientation = conv.quaternion_from_yaw(0.7)
+    x, y, z, yaw = conv.pose_from_msg(ps, 'world')
+    assert (x, y, z) == (1.0, 0.0, 0.0) and yaw == pytest.approx(0.7)
+    with pytest.raises(ValueError, match='world frame'):
+        conv.pose_from_msg(ps, 'map')
+    ps.pose.position.y = math.nan
+    with pytest.raises(ValueError, match='NaN'):
+        conv.pose_from_msg(ps, 'world')
+    w = WrenchStamped()
+    w.wrench.force.z = 612.0
+    assert conv.normal_force_from_msg(w) == 612.0
+    w.wrench.torque.x = math.inf
+    with pytest.raises(ValueError, match='NaN or inf'):
+        conv.normal_force_from_msg(w)
+    o = Odometry()
+    o.header.frame_id = 'world'
+    o.pose.pose.position.x, o.pose.pose.position.z = 0.1, 0.9
+    o.twist.twist.linear.y = -0.2
+    x0, z = conv.com_state_from_msg(o, 'world')
+    np.testing.assert_array_equal(x0, [0.1, 0.0, 0.0, -0.2])
+    assert z == 0.9
+    o.twist.twist.linear.x = math.nan
+    with pytest.raises(ValueError, match='com_state'):
+        conv.com_state_from_msg(o, 'world')
+
+
+def test_markers_diagnostics_and_echo_summaries(arrays, paper):
+    planned = np.array([[f.x, f.y, f.yaw] for f in paper.steps])
+    markers = conv.footstep_markers('world', arrays.stamp_ns, planned,
+                                    [f.side for f in paper.steps], planned[:2],
+                                    arrays.zmp, arrays.com)
+    namespaces = [m.ns for m in markers.markers]
+    assert namespaces.count('planned_footsteps') == 16
+    assert namespaces.count('sensed_footsteps') == 2 and 'zmp' in namespaces
+    diag = conv.diagnostic_array(5, 'zmp_planner', 'ERROR', 'bad', {'a': 1})
+    assert diag.status[0].level == DiagnosticStatus.ERROR
+    assert conv.diagnostic_level_name(diag.status[0].level) == 'ERROR'
+    com = conv.com_reference_to_msg(arrays, 'world')
+    text = echo.summarize('com_reference', com, 3)
+    assert 'com_reference' in text and '%d points' % arrays.offsets_ns.size in text
+    assert 'K1 =' in echo.summarize('lqr_gains', conv.lqr_gains_to_msg(arrays, 'world'), 3)
+    assert '[ERROR] zmp_planner: bad' in echo.summarize('diagnostics', diag, 3)
+    text = echo.summarize('footsteps', plan_to_path(paper, 10 ** 9), 3)
+    assert 'touchdown t0 + 1.800 s' in text
+    assert 'planned_footsteps x16' in echo.summarize('footstep_markers', markers, 3)
