@@ -188,6 +188,7 @@ class ZmpPlannerNode(Node):
                                    % mismatch)
         self._epoch_ns: Optional[int] = None
         self.replans = 0
+        self.wrench_count = 0
         self.errors = 0
         self.last_error = ''
         self.last_error_ns = 0
@@ -198,6 +199,7 @@ class ZmpPlannerNode(Node):
         self._markers_dirty = False
         self._last_markers = -math.inf
         self._diag_error_wall = -math.inf
+        self._diag_error_text = ''
         self._publishing = True
 
         self.pub_com = self.create_publisher(MultiDOFJointTrajectory, 'com_reference',
@@ -260,14 +262,15 @@ class ZmpPlannerNode(Node):
         return self._epoch_ns + int(round(t * 1e9))
 
     def _error(self, what: str, error: Exception) -> None:
-        """Log a bad input, count it, publish an ERROR diagnostic (at most 20/s)."""
+        """Log a bad input, count it, publish an ERROR diagnostic (repeats at most 20/s)."""
         self.errors += 1
         self.last_error = '%s: %s' % (what, error)
         self.last_error_ns = self.now_ns()
         self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
         wall = time.monotonic()
-        if wall - self._diag_error_wall >= 0.05:
+        if wall - self._diag_error_wall >= 0.05 or self.last_error != self._diag_error_text:
             self._diag_error_wall = wall
+            self._diag_error_text = self.last_error
             self._publish_diagnostics(level='ERROR', message=self.last_error)
 
     # ------------------------------------------------------------ callbacks
@@ -322,6 +325,7 @@ class ZmpPlannerNode(Node):
 
     def _on_wrench(self, side: str, msg: WrenchStamped) -> None:
         received = time.perf_counter()
+        self.wrench_count += 1
         try:
             force = conv.normal_force_from_msg(msg, '%s_foot/wrench' % side)
         except ValueError as e:

@@ -1,0 +1,442 @@
+"""
+The zmp_planner node over real rclpy / DDS: in-process and as a subprocess.
+
+A fake robot publishes /clock (the planner runs on simulated time), the foot
+poses and forces and the COM state; the published COM samples are checked
+against the core's exact plan and against Drake on the published ZMP.
+"""
+
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+
+import ros_fixtures as rf
+from zmp_lqr_ros.footstep_plans import load_plan
+from zmp_lqr_ros.footsteps import build_zmp_reference, StepTiming
+from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
+from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
+from zmp_lqr_ros.resources import config_path
+
+ros_context = rf.ros_context
+NS = rf.NS
+T_START = 100 * NS
+Q = np.eye(2)
+R = 0.1 * np.eye(2)
+X0 = np.array([0.02, -0.01, 0.05, 0.0])
+
+
+@pytest.fixture(scope='module')
+def paper():
+    return load_plan(config_path('paper_walk.yaml'))
+
+
+def _planner(context, **params):
+    overrides = [Parameter('use_sim_time', value=True), Parameter('com_height', value=0.9)]
+    overrides += [Parameter(k, value=v) for k, v in params.items()]
+    return ZmpPlannerNode(context=context, parameter_overrides=overrides)
+
+
+@pytest.fixture
+def harness(ros_context, paper):
+    h = rf.Harness(ros_context, _planner(ros_context))
+    h.set_time(T_START)
+    _stand(h, paper, X0)
+    yield h
+    h.close()
+
+
+def _stand(h, paper, x0, stamp=T_START):
+    """Publish both feet in contact and the COM state; wait until the planner has them."""
+    p, r = h.planner, h.robot
+    feet = {'left': paper.initial_left, 'right': paper.initial_right}
+
+    def publish():
+        for side, f in feet.items():
+            r.pose[side].publish(rf.pose_msg(f.x, f.y, f.yaw, stamp_ns=stamp))
+            r.wrench[side].publish(rf.wrench_msg(800.0, stamp))
+        r.com.publish(rf.odom_msg(x0, stamp_ns=stamp))
+
+    def ready():
+        s = p.session
+        return (all(s.sensed[k] is not None and s.sensed[k][:2] == (f.x, f.y)
+                    for k, f in feet.items())
+                and all(p.detectors[k].in_contact for k in feet)
+                and s.com_state is not None and np.array_equal(s.com_state, x0))
+
+    h.spin_until(ready, repeat=publish)
+
+
+def _send_plan(h, path, expect_replan=True):
+    before = h.planner.replans
+    n_refs = len(h.robot.com_refs)
+    h.robot.footsteps.publish(path)
+    if expect_replan:
+        h.spin_until(lambda: h.planner.replans > before and len(h.robot.com_refs) > n_refs
+                     and len(h.robot.gains) == len(h.robot.com_refs))
+
+
+def _core_plan(paper, t0_ns, stamp_ns, path, x0, com_height=0.9, feet=None):
+    """Compute the exact plan with the core alone (times relative to t0_ns)."""
+    steps = conv.path_to_steps(path, 'world', 'l_foot', 'r_foot', 1000)
+    touchdown = [(ns - t0_ns) * 1e-9 if ns else None for ns in steps.touchdown_ns]
+    left, right = feet or (paper.initial_left, paper.initial_right)
+    ref = build_zmp_reference(left, right, paper.steps, StepTiming(), t0=0.0,
+                              touchdown_times=touchdown)
+    start = (stamp_ns - t0_ns) * 1e-9
+    if start > 0.0:
+        ref = ref.truncated(start)
+    return ZmpLqr(com_height, Q, R).solve(ref.breaks, ref.coefs, x0)
+
+
+def _check_against_core(msg_com, msg_gains, plan, t0_ns, com_z):
+    com = conv.com_reference_from_msg(msg_com)
+    gains = conv.lqr_gains_from_msg(msg_gains)
+    assert com['stamp_ns'] == gains['stamp_ns']
+    np.testing.assert_array_equal(com['offsets_ns'], gains['offsets_ns'])
+    t = (com['stamp_ns'] - t0_ns + com['offsets_ns']) * 1e-9
+    assert np.abs(com['com'][:, :2] - plan.com(t)).max() <= 1e-9
+    assert np.abs(com['com_velocity'][:, :2] - plan.com_velocity(t)).max() <= 1e-9
+    assert np.abs(com['com_acceleration'][:, :2] - plan.com_acceleration(t)).max() <= 1e-8
+    assert np.abs(com['zmp'][:, :2] - plan.zmp(t)).max() <= 1e-9
+    np.testing.assert_allclose(com['com'][:, 2], com_z)
+    assert np.abs(gains['k2'] - plan.k2(t)).max() <= 1e-8
+    assert np.abs(gains['s2'] - plan.s2(t)).max() <= 1e-8
+    np.testing.assert_allclose(gains['zmp_final'], plan.zmp_final, atol=1e-12)
+    return com, gains, t
+
+
+def _drake_com(com, height):
+    from pydrake.planning import ZmpPlanner
+    from pydrake.trajectories import PiecewisePolynomial
+    t = com['offsets_ns'] * 1e-9
+    right = np.concatenate([np.diff(com['offsets_ns']) > 1, [True]])  # skip left limits
+    zmp = PiecewisePolynomial.FirstOrderHold(t[right], com['zmp'][right, :2].T)
+    x0 = np.concatenate([com['com'][0, :2], com['com_velocity'][0, :2]])
+    planner = ZmpPlanner()
+    planner.Plan(zmp, x0, height, 9.81, Q, R)
+    nominal = planner.get_nominal_com()
+    return np.array([nominal.value(ti).ravel() for ti in t[right]]), right
+
+
+# ------------------------------------------------------------------ tests
+
+def test_new_plan_matches_the_core_and_drake(harness, paper):
+    t0 = T_START + NS // 2
+    path = plan_to_path(paper, t0)
+    _send_plan(harness, path)
+    com_msg, gains_msg = harness.robot.com_refs[-1], harness.robot.gains[-1]
+    assert com_msg.header.frame_id == 'world'
+    assert conv.time_to_ns(com_msg.header.stamp) == t0  # t0 after now: starts at t0
+    plan = _core_plan(paper, t0, t0, path, X0)
+    com, gains, t = _check_against_core(com_msg, gains_msg, plan, t0, 0.9)
+    assert np.all(np.diff(t) <= 0.05 + 1e-9) and t[-1] == pytest.approx(plan.t_final)
+    np.testing.assert_allclose(gains['K1'], ZmpLqr(0.9, Q, R).K1, atol=1e-12)
+    np.testing.assert_allclose(gains['S1'], ZmpLqr(0.9, Q, R).S1, atol=1e-12)
+    drake, right = _drake_com(com, 0.9)
+    assert np.abs(drake - com['com'][right, :2]).max() <= 1e-8
+    # markers follow (on the simulated-time timer), diagnostics name the cause
+    harness.set_time(T_START + 2 * NS)
+    harness.spin_until(lambda: harness.robot.markers and any(
+        st.values and any(kv.key == 'last_replan_cause' and kv.value == 'new plan'
+                          for kv in st.values)
+        for d in harness.robot.diagnostics for st in d.status))
+    names = {m.ns for m in harness.robot.markers[-1].markers}
+    assert {'planned_footsteps', 'zmp', 'com'} <= names
+
+
+def test_zero_stamp_means_now_and_steps_taken_drop_out(harness, paper):
+    path = plan_to_path(paper, 0, stamp_touchdowns=False)
+    _send_plan(harness, path)
+    com = conv.com_reference_from_msg(harness.robot.com_refs[-1])
+    assert com['stamp_ns'] == T_START
+    harness.set_time(T_START + 7 * NS)
+    harness.planner.session.update_com_state(X0)
+    harness.planner.set_parameters([Parameter('sample_period', value=0.04)])  # forces a replan
+    harness.spin_until(lambda: len(harness.robot.com_refs) >= 2)
+    later = conv.com_reference_from_msg(harness.robot.com_refs[-1])
+    assert later['stamp_ns'] == T_START + 7 * NS
+    assert np.diff(later['offsets_ns']).max() <= 40_000_000
+    assert harness.planner.session.last.steps_taken == 5  # touchdowns 1.8, 3.0, ..., 6.6 s
+    assert later['offsets_ns'].size < com['offsets_ns'].size
+
+
+def _force_change(h, side, force, start_ns):
+    """Hold a force for 20 ms of stamps (longer than the debounce) until it commits."""
+    before = h.planner.replans
+    received = len(h.robot.com_refs)
+    seq = iter(range(10 ** 6))
+
+    def publish():
+        k = next(seq)
+        h.robot.wrench[side].publish(rf.wrench_msg(force, start_ns + k * 5_000_000))
+
+    h.spin_until(lambda: h.planner.replans > before, repeat=publish, every=0.01)
+    h.spin_until(lambda: len(h.robot.com_refs) > received and len(h.robot.gains) > received)
+
+
+def test_touchdown_away_from_the_plan_moves_the_zmp_onto_the_sensed_foot(harness, paper):
+    t0 = T_START
+    path = plan_to_path(paper, t0)
+    _send_plan(harness, path)
+    ref = paper.zmp_reference()
+    liftoff, touchdown = ref.schedule.liftoff_times[0], ref.schedule.touchdown_times[0]
+    step = paper.steps[0]
+    lift_ns = t0 + int((liftoff + 0.05) * 1e9)
+    harness.set_time(lift_ns)
+    _force_change(harness, step.side, 0.0, lift_ns)
+    assert harness.planner.last_cause == '%s lift-off' % step.side
+    land_ns = t0 + int((touchdown - 0.03) * 1e9)
+    harness.set_time(land_ns)
+    sensed = (step.x + 0.05, step.y + 0.02, step.yaw + 0.1)
+    harness.spin_until(lambda: harness.planner.session.sensed[step.side][0] == sensed[0],
+                       repeat=lambda: harness.robot.pose[step.side].publish(
+                           rf.pose_msg(*sensed, stamp_ns=land_ns)))
+    _force_change(harness, step.side, 800.0, land_ns)
+    assert harness.planner.last_cause == '%s touchdown' % step.side
+    com = conv.com_reference_from_msg(harness.robot.com_refs[-1])
+    t = (com['stamp_ns'] - t0 + com['offsets_ns']) * 1e-9
+    l1, t1 = ref.schedule.liftoff_times[1], ref.schedule.touchdown_times[1]
+    single = (t > l1 + 1e-6) & (t < t1 - 1e-6)  # step 1's single support: on step 0's foot
+    assert single.sum() >= 10
+    np.testing.assert_allclose(com['zmp'][single, :2], np.tile(sensed[:2], (single.sum(), 1)),
+                               atol=1e-9)
+    planned = np.array([step.x, step.y])
+    assert np.abs(com['zmp'][single, :2] - planned).max() > 0.04
+
+
+def test_contact_chatter_does_not_storm(harness, paper):
+    _send_plan(harness, plan_to_path(paper, T_START))
+    base = T_START + NS
+    harness.set_time(base)
+    replans, msgs = harness.planner.replans, harness.planner.wrench_count
+    for i in range(120):  # flicker across both thresholds every 2 ms (debounce 10 ms)
+        harness.robot.wrench['left'].publish(
+            rf.wrench_msg(0.0 if i % 2 == 0 else 900.0, base + i * 2_000_000))
+        harness.spin_until(lambda: harness.planner.wrench_count > msgs + i)
+    assert harness.planner.replans == replans
+    assert harness.planner.detectors['left'].in_contact is True
+
+
+def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper, ros_context):
+    h, p, r = harness, harness.planner, harness.robot
+    good = plan_to_path(paper, T_START + NS)
+    _send_plan(h, good)
+    good_stamp = conv.time_to_ns(r.com_refs[-1].header.stamp)
+    last = p.session.last
+
+    def bad_plan(mutate):
+        msg = plan_to_path(paper, T_START + NS)
+        mutate(msg)
+        return msg
+
+    def set_stamp(msg, i, ns):
+        msg.poses[i].header.stamp = conv.ns_to_time(ns)
+
+    far = plan_to_path(paper, T_START + NS)
+    far.poses[3].pose.position.x = 9.0
+    many = plan_to_path(paper, T_START + NS)
+    many.poses = [many.poses[i % 2] for i in range(201)]
+    cases = [
+        ('empty', bad_plan(lambda m: setattr(m, 'poses', []))),
+        ('NaN', bad_plan(lambda m: setattr(m.poses[2].pose.position, 'y', math.nan))),
+        ('NaN or inf', bad_plan(lambda m: setattr(m.poses[5].pose.orientation, 'w', math.inf))),
+        ('unknown foot frame', bad_plan(lambda m: setattr(m.poses[1].header, 'frame_id',
+                                                          'left_hand'))),
+        ('world frame', bad_plan(lambda m: setattr(m.header, 'frame_id', 'map'))),
+        ('not after', bad_plan(lambda m: set_stamp(m, 4, T_START + 2 * NS))),
+        ('max_step_length', far),
+        ('max_steps', many),
+        ('ended', plan_to_path(paper, T_START - 50 * NS)),
+    ]
+    for needle, msg in cases:
+        errors = p.errors
+        r.footsteps.publish(msg)
+        h.spin_until(lambda: p.errors > errors, timeout=3)
+        assert needle in p.last_error
+        h.spin_until(lambda: any(needle in e for e in r.errors()))
+        assert needle in p.last_error
+        assert p.session.last is last
+    huge = plan_to_path(paper, T_START + NS)
+    huge.poses = [huge.poses[0]] * 100_000
+    errors = p.errors
+    r.footsteps.publish(huge)
+    h.spin_until(lambda: p.errors > errors, timeout=60.0)
+    assert '100000 poses' in p.last_error and p.session.last is last
+    sensors = [
+        ('left foot pose', lambda: r.pose['left'].publish(rf.pose_msg(math.nan, 0.1))),
+        ('left foot pose', lambda: r.pose['left'].publish(rf.pose_msg(0.0, 0.13, frame='map'))),
+        ('right foot wrench', lambda: r.wrench['right'].publish(rf.wrench_msg(math.nan))),
+        ('com_state', lambda: r.com.publish(rf.odom_msg([0.0, math.inf, 0.0, 0.0]))),
+    ]
+    for needle, publish in sensors:
+        errors = p.errors
+        h.spin_until(lambda: p.errors > errors, repeat=publish)
+        assert needle in p.last_error
+    assert p.session.sensed['left'][:2] == (paper.initial_left.x, paper.initial_left.y)
+    np.testing.assert_array_equal(p.session.com_state, X0)
+    assert p.session.last is last
+    # a subscriber joining now still gets the last valid plan (latched)
+    late = rf.FakeRobot(ros_context, 'late_joiner')
+    h.executor.add_node(late)
+    h.spin_until(lambda: late.com_refs and late.gains)
+    assert conv.time_to_ns(late.com_refs[-1].header.stamp) == good_stamp
+    h.executor.remove_node(late)
+    late.destroy_node()
+    # and the next valid input is accepted
+    _send_plan(h, plan_to_path(paper, T_START + 2 * NS))
+    assert conv.time_to_ns(r.com_refs[-1].header.stamp) == T_START + 2 * NS
+
+
+def test_parameter_updates(harness, paper):
+    h, p = harness, harness.planner
+    _send_plan(h, plan_to_path(paper, T_START + NS))
+    builds, replans = p.session.lqr_builds, p.replans
+    n = len(h.robot.gains)
+    result = p.set_parameters_atomically([Parameter('com_height', value=0.85),
+                                          Parameter('zmp_weight', value=[2.0, 0.1, 0.1, 1.0])])
+    assert result.successful
+    assert p.session.lqr_builds == builds + 1 and p.replans == replans + 1  # S1 once, replan
+    h.spin_until(lambda: len(h.robot.gains) > n)
+    gains = conv.lqr_gains_from_msg(h.robot.gains[-1])
+    expected = ZmpLqr(0.85, [[2.0, 0.1], [0.1, 1.0]], R)
+    np.testing.assert_allclose(gains['S1'], expected.S1, atol=1e-12)
+    np.testing.assert_allclose(gains['K1'], expected.K1, atol=1e-12)
+    com = conv.com_reference_from_msg(h.robot.com_refs[-1])
+    np.testing.assert_allclose(com['com'][:, 2], 0.85)
+    bad = [
+        (Parameter('zmp_weight', value=[1.0, 2.0, 2.0, 1.0]), 'positive definite'),
+        (Parameter('input_weight', value=[1.0, 0.0, 0.0]), '4 entries'),
+        (Parameter('input_weight', value=[0.1, 0.05, 0.0, 0.1]), 'symmetric'),
+        (Parameter('interpolation', value='quadratic'), 'interpolation'),
+        (Parameter('contact_force_hysteresis', value=60.0), 'hysteresis'),
+        (Parameter('left_foot_frame', value='r_foot'), 'differ'),
+        (Parameter('com_height', value=-1.0), ''),  # outside the descriptor's range
+        (Parameter('max_steps', value=0), ''),
+    ]
+    for param, reason in bad:
+        result = p.set_parameters([param])[0]
+        assert not result.successful, param.name
+        assert reason in result.reason
+    assert p.get_parameter('com_height').value == 0.85
+    assert p.get_parameter('interpolation').value == 'linear'
+    assert p.session.lqr_builds == builds + 1 and p.replans == replans + 1
+    h.spin_until(lambda: any('positive definite' in e for e in h.robot.errors()))
+    assert p.set_parameters([Parameter('interpolation', value='cubic')])[0].successful
+    assert p.session.last.reference.degree == 3 and p.session.lqr_builds == builds + 1
+
+
+def test_default_feet_and_rest_state_without_sensors(ros_context, paper):
+    h = rf.Harness(ros_context, _planner(ros_context, default_left_foot=[0.0, 0.15, 0.0],
+                                         default_right_foot=[0.0, -0.15, 0.0]))
+    try:
+        h.set_time(T_START)
+        _send_plan(h, plan_to_path(paper, T_START))
+        last = h.planner.session.last
+        assert last.x0_source == 'feet midpoint at rest'
+        assert h.planner.session.initial_feet['left'].y == 0.15
+        level, message, _ = h.planner.status()
+        assert level == 'WARN' and 'no pose received' in message
+    finally:
+        h.close()
+
+
+def test_footstep_publisher_node_stamps_the_plan(ros_context, paper):
+    pub = FootstepPublisherNode(context=ros_context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('start_delay', value=2.0)])
+    h = rf.Harness(ros_context)
+    got = []
+    h.robot.create_subscription(type(plan_to_path(paper, 1)), 'footsteps', got.append,
+                                rf.LATCHED_QOS)
+    h.executor.add_node(pub)
+    try:
+        h.spin_until(lambda: got, repeat=lambda: h.robot.publish_clock(T_START))
+        msg = got[-1]
+        assert conv.time_to_ns(msg.header.stamp) == T_START + 2 * NS
+        steps = conv.path_to_steps(msg, 'world', 'l_foot', 'r_foot', 100)
+        assert steps.touchdown_ns[0] == T_START + 2 * NS + int(1.8e9)
+        assert len(steps.sides) == 16
+    finally:
+        h.executor.remove_node(pub)
+        pub.destroy_node()
+        h.close()
+    gen = FootstepPublisherNode(context=ros_context, parameter_overrides=[
+        Parameter('generate', value=True), Parameter('distance', value=1.0),
+        Parameter('turn_angle_deg', value=0.0), Parameter('first_foot', value='right')])
+    try:
+        assert gen.published is not None and gen.plan.steps[0].side == 'right'
+        assert len(gen.plan.steps) == 5
+    finally:
+        gen.destroy_node()
+
+
+def _script(name):
+    path = os.path.join(os.path.dirname(sys.executable), name)
+    return path if os.path.exists(path) else shutil.which(name)
+
+
+def test_console_script_subprocess_and_echo(ros_context, paper):
+    exe = _script('zmp_planner')
+    assert exe, 'zmp_planner console script not installed'
+    proc = subprocess.Popen(
+        [exe, '--ros-args', '--params-file', str(config_path('planner.yaml')),
+         '-p', 'use_sim_time:=true', '-p', 'com_height:=0.9'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    h = rf.Harness(ros_context)
+    try:
+        r = h.robot
+        h.spin_until(lambda: r.footsteps.get_subscription_count() > 0
+                     and r.clock_pub.get_subscription_count() > 0, timeout=30.0)
+        x0 = np.array([0.01, 0.02, 0.03, -0.01])
+        t0 = T_START + NS
+        path = plan_to_path(paper, t0)
+
+        def publish():
+            r.publish_clock(T_START)
+            r.com.publish(rf.odom_msg(x0))
+            for side, f in (('left', paper.initial_left), ('right', paper.initial_right)):
+                r.pose[side].publish(rf.pose_msg(f.x, f.y, f.yaw))
+
+        def planned_from_x0():
+            if not r.com_refs:
+                return False
+            first = conv.com_reference_from_msg(r.com_refs[-1])
+            if np.allclose(first['com'][0, :2], x0[:2], atol=1e-12):
+                return True
+            r.footsteps.publish(path)  # sensors were not there yet: plan again
+            return False
+
+        h.spin_for(0.3)
+        for _ in range(10):
+            publish()
+            h.spin_for(0.02)
+        r.footsteps.publish(path)
+        h.spin_until(planned_from_x0, repeat=publish, every=0.2, timeout=30.0)
+        h.spin_until(lambda: r.gains and conv.time_to_ns(r.gains[-1].header.stamp) == t0)
+        plan = _core_plan(paper, t0, t0, path, x0)
+        com, _, _ = _check_against_core(r.com_refs[-1], r.gains[-1], plan, t0, 0.9)
+        drake, right = _drake_com(com, 0.9)
+        assert np.abs(drake - com['com'][right, :2]).max() <= 1e-8
+        echo = subprocess.run([_script('zmp-lqr-echo'), '--once', '--topic', 'com_reference',
+                               '--topic', 'lqr_gains', '--timeout', '30'],
+                              capture_output=True, text=True, timeout=60)
+        assert echo.returncode == 0, echo.stderr
+        assert 'com_reference:' in echo.stdout and 'K1 =' in echo.stdout
+    finally:
+        h.close()
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    assert proc.returncode == 0, out
+    assert 'zmp_planner ready' in out
