@@ -1,16 +1,17 @@
 # Parameters of the zmp_planner node (zmp_planner --ros-args --params-file config/planner.yaml).
-# Defaults = the values declared in zmp_lqr_ros/nodes/zmp_planner.py; timing and geometry as in
-# the shared walking defaults (single 0.8 s, double 0.4 s, shift 1.0 s, settle 1.0 s).
+# Defaults = the values declared in zmp_lqr_ros/nodes/zmp_planner.py. com_height, Q and R are the
+# walking defaults of the Atlas-like model (LIPM height 1.14 m, Q = I, R = 1e-3 I); timing as in
+# the shared defaults (single 0.8 s, double 0.4 s, shift 1.0 s, settle 1.0 s).
 zmp_planner:
   ros__parameters:
     # COM height above the ground (m) of the LIPM; changing it recomputes S1 once and replans
-    com_height: 1.0
+    com_height: 1.14
     # Gravitational acceleration (m/s^2)
     gravity: 9.81
     # Q: ZMP tracking weight, 2x2 row-major, symmetric positive definite
     zmp_weight: [1.0, 0.0, 0.0, 1.0]
     # R: COM acceleration weight, 2x2 row-major, symmetric positive definite
-    input_weight: [0.1, 0.0, 0.0, 0.1]
+    input_weight: [0.001, 0.0, 0.0, 0.001]
     # Default single support duration (s), used for steps whose pose stamp is zero
     single_support_duration: 0.8
     # Double support duration after each touchdown (s)

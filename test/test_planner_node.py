@@ -30,7 +30,7 @@ ros_context = rf.ros_context
 NS = rf.NS
 T_START = 100 * NS
 Q = np.eye(2)
-R = 0.1 * np.eye(2)
+R = 1e-3 * np.eye(2)
 X0 = np.array([0.02, -0.01, 0.05, 0.0])
 
 
@@ -118,7 +118,7 @@ def _drake_com(com, height):
     from pydrake.planning import ZmpPlanner
     from pydrake.trajectories import PiecewisePolynomial
     t = com['offsets_ns'] * 1e-9
-    right = np.concatenate([np.diff(com['offsets_ns']) > 1, [True]])  # skip left limits
+    right = np.concatenate([np.diff(com['offsets_ns']) > 1000, [True]])  # skip left limits
     zmp = PiecewisePolynomial.FirstOrderHold(t[right], com['zmp'][right, :2].T)
     x0 = np.concatenate([com['com'][0, :2], com['com_velocity'][0, :2]])
     planner = ZmpPlanner()

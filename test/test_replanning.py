@@ -96,7 +96,7 @@ def test_sample_grid_adds_left_limits_where_derivatives_jump():
     breaks = np.array([0.0, 1.0, 2.0])
     kink = np.array([[[0.0, 0.0], [1.0, 0.0]], [[1.0, 0.0], [-1.0, 0.0]]])
     off, seg = sample_grid(breaks, 0.5, kink)
-    assert list(off) == [0, 500_000_000, 999_999_999, 1_000_000_000, 1_500_000_000,
+    assert list(off) == [0, 500_000_000, 999_999_000, 1_000_000_000, 1_500_000_000,
                          2_000_000_000]
     assert list(seg) == [0, 0, 0, 1, 1, 1]
     smooth = np.array([[[0.0, 0.0], [1.0, 0.0]], [[1.0, 0.0], [1.0, 0.0]]])

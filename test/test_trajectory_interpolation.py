@@ -110,12 +110,12 @@ def test_published_reference_reconstructs_the_exact_plan_at_1khz(interpolation):
 
 
 def test_hermite_without_left_limit_points_would_fail():
-    """The 1 ns left-limit points at ZMP breaks are what makes the ZMP exact."""
+    """The left-limit points 1 us before the ZMP breaks are what keeps the ZMP exact."""
     plan = load_plan(config_path('paper_walk.yaml'))
     session = WalkingSession(com_height=0.9, interpolation='linear')
     replan = session.set_plan(plan.steps, t0=0.0, now=0.0)
     s = replan.samples
-    right_only = np.concatenate([[True], np.diff(s.offsets_ns) > 1])
+    right_only = np.concatenate([[True], np.diff(s.offsets_ns) > 1000])
     assert (~right_only).sum() > 10
     t = np.arange(s.times[0], s.times[-1], 1e-3)
     zmp = QuinticHermite(s.times[right_only], s.zmp[right_only], s.zmp_velocity[right_only],

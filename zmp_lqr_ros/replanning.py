@@ -47,6 +47,7 @@ from zmp_lqr_ros.lqr import ZmpLqr
 
 SIDES = ('left', 'right')
 NS_PER_S = 1_000_000_000
+LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
 
 
 def _finite(value, what: str) -> float:
@@ -191,7 +192,7 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
     (the last point, at the final break, belongs to the last segment).  Each
     segment is split into ceil(dt / sample_period) equal parts.  With coefs
     (n, k+1, d), where the polynomial's first or second derivative jumps at
-    an interior break a second point is put 1 ns before that break, carrying
+    an interior break a second point is put 1 us before that break, carrying
     the left-sided limits (segment j - 1): so interpolating from each point's
     position, velocity and acceleration never mixes two segments.  With
     left_limits=True that point is put before every interior break (the grid
@@ -218,7 +219,7 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
     ns = np.rint(t * 1e9).astype(np.int64)
     if left_limits and n > 1:
         at = starts[1:]
-        ns = np.insert(ns, at, ns[at] - 1)
+        ns = np.insert(ns, at, ns[at] - LEFT_LIMIT_NS)
         seg = np.insert(seg, at, np.arange(n - 1))
     elif coefs is not None and n > 1:
         coefs = np.asarray(coefs, dtype=float)
@@ -231,7 +232,7 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
         j = np.flatnonzero(jump) + 1  # interior breaks where a derivative jumps
         if j.size:
             at = starts[j]
-            ns = np.insert(ns, at, ns[at] - 1)
+            ns = np.insert(ns, at, ns[at] - LEFT_LIMIT_NS)
             seg = np.insert(seg, at, j - 1)
     keep = np.empty(ns.size, dtype=bool)
     keep[0] = True

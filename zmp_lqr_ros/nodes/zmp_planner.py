@@ -61,12 +61,12 @@ def _int_range(lo: int, hi: int) -> List[IntegerRange]:
 
 # name: (default, description, range or None); ranges are also checked by rclpy
 PARAMETERS = {
-    'com_height': (1.0, 'COM height above the ground (m) of the LIPM; changing it '
+    'com_height': (1.14, 'COM height above the ground (m) of the LIPM; changing it '
                         'recomputes S1 once and replans', _float_range(0.05, 5.0)),
     'gravity': (9.81, 'Gravitational acceleration (m/s^2)', _float_range(0.1, 100.0)),
     'zmp_weight': ([1.0, 0.0, 0.0, 1.0],
                    'Q: ZMP tracking weight, 2x2 row-major, symmetric positive definite', None),
-    'input_weight': ([0.1, 0.0, 0.0, 0.1],
+    'input_weight': ([1e-3, 0.0, 0.0, 1e-3],
                      'R: COM acceleration weight, 2x2 row-major, symmetric positive definite',
                      None),
     'single_support_duration': (0.8, 'Default single support duration (s), used for steps '
