@@ -226,6 +226,30 @@ def test_contact_chatter_does_not_storm(harness, paper):
     assert harness.planner.detectors['left'].in_contact is True
 
 
+def test_replan_on_contact_false_only_tracks_contacts(harness, paper):
+    _send_plan(harness, plan_to_path(paper, T_START))
+    assert harness.planner.set_parameters([Parameter('replan_on_contact', value=False)])[0] \
+        .successful
+    base = T_START + NS
+    harness.set_time(base)
+    replans = harness.planner.replans
+    seq = iter(range(10 ** 6))
+    harness.spin_until(lambda: harness.planner.detectors['left'].in_contact is False,
+                       repeat=lambda: harness.robot.wrench['left'].publish(
+                           rf.wrench_msg(0.0, base + next(seq) * 5_000_000)), every=0.01)
+    assert harness.planner.replans == replans
+    assert harness.planner.session.contact['left'] is False
+
+
+def test_invalid_params_file_stops_the_console_script(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('zmp_planner:\n  ros__parameters:\n    zmp_weight: [1.0, 2.0, 2.0, 1.0]\n')
+    out = subprocess.run([_script('zmp_planner'), '--ros-args', '--params-file', str(bad)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    assert 'positive definite' in out.stderr + out.stdout
+
+
 def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper, ros_context):
     h, p, r = harness, harness.planner, harness.robot
     good = plan_to_path(paper, T_START + NS)

@@ -22,6 +22,7 @@ zmp_weight or input_weight builds a new ZmpLqr).  All logic lives in
 """
 
 import math
+import sys
 import time
 from typing import Dict, List, Optional
 
@@ -32,6 +33,7 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 import rclpy
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
@@ -513,15 +515,21 @@ def main(args=None) -> None:
     """Run the planner node until Ctrl-C or shutdown."""
     rclpy.init(args=args)
     node = None
+    code = 0
     try:
         node = ZmpPlannerNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ValueError, InvalidParameterValueException) as e:  # invalid parameters file
+        rclpy.logging.get_logger(NODE_NAME).error('cannot start: %s' % e)
+        code = 1
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
 
 
 if __name__ == '__main__':
