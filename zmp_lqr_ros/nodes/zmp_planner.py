@@ -64,7 +64,7 @@ def _int_range(lo: int, hi: int) -> List[IntegerRange]:
 # name: (default, description, range or None); ranges are also checked by rclpy
 PARAMETERS = {
     'com_height': (1.14, 'COM height above the ground (m) of the LIPM; changing it '
-                        'recomputes S1 once and replans', _float_range(0.05, 5.0)),
+                         'recomputes S1 once and replans', _float_range(0.05, 5.0)),
     'gravity': (9.81, 'Gravitational acceleration (m/s^2)', _float_range(0.1, 100.0)),
     'zmp_weight': ([1.0, 0.0, 0.0, 1.0],
                    'Q: ZMP tracking weight, 2x2 row-major, symmetric positive definite', None),
