@@ -85,6 +85,30 @@ def wrap_angle(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
+_EYE9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def _mul(a, b):
+    """Return the product of two row-major 3x3 rotations given as 9-tuples."""
+    return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+            a[3] * b[0] + a[4] * b[3] + a[5] * b[6], a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+            a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+            a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
+
+
+def _apply(a, v):
+    """Return a 9-tuple rotation applied to a 3-tuple."""
+    return (a[0] * v[0] + a[1] * v[1] + a[2] * v[2], a[3] * v[0] + a[4] * v[1] + a[5] * v[2],
+            a[6] * v[0] + a[7] * v[1] + a[8] * v[2])
+
+
+def _add(a, b):
+    """Return the sum of two 3-tuples."""
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
 class LegFrames(NamedTuple):
     """World-frame leg kinematics at one configuration."""
 
@@ -116,6 +140,13 @@ class LegKinematics:
         if abs(self.thigh[1]) > 0.0 or abs(self.shin[1]) > 0.0:
             raise ValueError('thigh and shin must have no lateral offset for the analytic IK')
         self.sole = sole_offset(side)
+        self._sole = tuple(self.sole.tolist())
+        self._hip = tuple(self.hip.tolist())
+        self._pitch_offset = tuple(self.pitch_offset.tolist())
+        self._thigh_xz = (float(self.thigh[0]), float(self.thigh[2]))
+        self._shin_z = float(self.shin[2])
+        self._thigh = tuple(self.thigh.tolist())
+        self._shin = tuple(self.shin.tolist())
         self.lower = np.array([j.lower for j in joints])
         self.upper = np.array([j.upper for j in joints])
         self.effort = np.array([j.effort for j in joints])
@@ -125,6 +156,7 @@ class LegKinematics:
         self.link_masses = np.array([model.links[n].mass for n in link_names])
         self.link_com_local = np.array([model.links[n].com for n in link_names])
         self.mass = float(self.link_masses.sum())
+        self._coms = [tuple(c) for c in self.link_com_local.tolist()]
         # knee geometry: |thigh + Ry(kny) shin|^2 = a + 2 rho cos(kny - delta)
         lx, lz = self.thigh[0], self.thigh[2]
         sz = self.shin[2]
@@ -140,47 +172,64 @@ class LegKinematics:
 
         Returns (q, exact): q = (hpz, hpx, hpy, kny, aky, akx) in rad (not
         clipped to the joint limits) and exact = False when the sole was out
-        of reach and the leg was stretched toward it instead.
+        of reach and the leg was stretched toward it instead. Scalar code:
+        this runs twice per control tick.
         """
-        rot_f = np.asarray(sole_rotation, dtype=float)
-        ankle = np.asarray(sole_position, dtype=float) - rot_f @ self.sole
-        r = ankle - self.hip
-        x_f = rot_f[:, 0]
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(
+            sole_rotation, dtype=float).tolist()
+        px, py, pz = np.asarray(sole_position, dtype=float).tolist()
+        sx, sy, sz = self._sole
+        hx, hy, hz = self._hip
+        # ankle A relative to the hip point H
+        rx = px - (r00 * sx + r01 * sy + r02 * sz) - hx
+        ry = py - (r10 * sx + r11 * sy + r12 * sz) - hy
+        rz = pz - (r20 * sx + r21 * sy + r22 * sz) - hz
         # hip pitch axis e: e . x_f = 0 and e . r = o_y, closest to the pelvis y axis
-        u = np.array([0.0, 1.0, 0.0]) - x_f[1] * x_f
-        u_norm = math.sqrt(u @ u)
+        fx, fy, fz = r00, r10, r20
+        ux, uy, uz = -fy * fx, 1.0 - fy * fy, -fy * fz
+        u_norm = math.sqrt(ux * ux + uy * uy + uz * uz)
         if u_norm < 1e-9:
             raise ValueError('foot x axis parallel to the pelvis y axis: no leg solution')
-        u /= u_norm
-        w = np.cross(x_f, u)
-        ru, rw = float(r @ u), float(r @ w)
+        ux, uy, uz = ux / u_norm, uy / u_norm, uz / u_norm
+        wx, wy, wz = fy * uz - fz * uy, fz * ux - fx * uz, fx * uy - fy * ux
+        ru = rx * ux + ry * uy + rz * uz
+        rw = rx * wx + ry * wy + rz * wz
         rho = math.hypot(ru, rw)
-        o_y = self.pitch_offset[1]
-        exact = True
-        if rho <= abs(o_y):
+        ox, oy, oz = self._pitch_offset
+        if rho <= abs(oy):
             raise ValueError('ankle too close to the hip axis: no leg solution')
         psi = math.atan2(rw, ru)
-        gamma = math.acos(o_y / rho)
+        gamma = math.acos(oy / rho)
         phi = min((wrap_angle(psi + gamma), wrap_angle(psi - gamma)), key=abs)
-        e = math.cos(phi) * u + math.sin(phi) * w
-        hpx = math.asin(max(-1.0, min(1.0, e[2])))
-        hpz = math.atan2(-e[0], e[1])
-        rot_g = rot_z(hpz) @ rot_x(hpx)
-        d = rot_g.T @ r - self.pitch_offset           # hip pitch joint -> ankle, y = 0
-        cos_k = (d[0] * d[0] + d[2] * d[2] - self._len_sq) / (2.0 * self._rho)
+        cp, sp = math.cos(phi), math.sin(phi)
+        ex, ey, ez = cp * ux + sp * wx, cp * uy + sp * wy, cp * uz + sp * wz
+        hpx = math.asin(max(-1.0, min(1.0, ez)))
+        hpz = math.atan2(-ex, ey)
+        ca, sa, cb, sb = math.cos(hpz), math.sin(hpz), math.cos(hpx), math.sin(hpx)
+        # G = Rz(hpz) Rx(hpx); d = G^T r - o (hip pitch joint -> ankle, y = 0)
+        g00, g01, g02 = ca, -sa * cb, sa * sb
+        g10, g11, g12 = sa, ca * cb, -ca * sb
+        g20, g21, g22 = 0.0, sb, cb
+        dx = g00 * rx + g10 * ry + g20 * rz - ox
+        dz = g02 * rx + g12 * ry + g22 * rz - oz
+        cos_k = (dx * dx + dz * dz - self._len_sq) / (2.0 * self._rho)
+        exact = True
         if cos_k > 1.0 or cos_k < -1.0:
             exact = False
             cos_k = max(-1.0, min(1.0, cos_k))
         kny = self._delta + math.acos(cos_k)
-        ck, sk = math.cos(kny), math.sin(kny)
-        vx = self.thigh[0] + self.shin[2] * sk
-        vz = self.thigh[2] + self.shin[2] * ck
-        hpy = math.atan2(d[0], d[2]) - math.atan2(vx, vz)
-        hpy = wrap_angle(hpy)
-        m = rot_g.T @ rot_f                            # = Ry(c) Rx(akx)
-        c = math.atan2(-m[2, 0], m[0, 0])
-        n = rot_y(c).T @ m
-        akx = math.atan2(n[2, 1], n[1, 1])
+        tx, tz, shz = self._thigh_xz[0], self._thigh_xz[1], self._shin_z
+        vx = tx + shz * math.sin(kny)
+        vz = tz + shz * math.cos(kny)
+        hpy = wrap_angle(math.atan2(dx, dz) - math.atan2(vx, vz))
+        # M = G^T R_f = Ry(c) Rx(akx)
+        m00 = g00 * r00 + g10 * r10 + g20 * r20
+        m20 = g02 * r00 + g12 * r10 + g22 * r20
+        m01 = g00 * r01 + g10 * r11 + g20 * r21
+        m11 = g01 * r01 + g11 * r11 + g21 * r21
+        m21 = g02 * r01 + g12 * r11 + g22 * r21
+        c = math.atan2(-m20, m00)
+        akx = math.atan2(math.sin(c) * m01 + math.cos(c) * m21, m11)
         aky = wrap_angle(c - hpy - kny)
         return np.array([hpz, hpx, hpy, kny, aky, akx]), exact
 
@@ -195,25 +244,33 @@ class LegKinematics:
     # ---- forward kinematics ------------------------------------------------
     def frames(self, q, pelvis_position=None, pelvis_rotation=None) -> LegFrames:
         """Return the world joint origins, axes, link COMs and sole pose at q."""
-        p0 = np.zeros(3) if pelvis_position is None else np.asarray(pelvis_position, float)
-        r0 = np.eye(3) if pelvis_rotation is None else np.asarray(pelvis_rotation, float)
-        hpz, hpx, hpy, kny, aky, akx = (float(v) for v in q)
-        r1 = r0 @ rot_z(hpz)
-        r2 = r1 @ rot_x(hpx)
-        r3 = r2 @ rot_y(hpy)
-        r4 = r3 @ rot_y(kny)
-        r5 = r4 @ rot_y(aky)
-        r6 = r5 @ rot_x(akx)
-        p1 = p0 + r0 @ self.hip
-        p3 = p1 + r2 @ self.pitch_offset
-        p4 = p3 + r3 @ self.thigh
-        p5 = p4 + r4 @ self.shin
-        positions = np.array([p1, p1, p3, p4, p5, p5])
-        axes = np.array([r1[:, 2], r2[:, 0], r3[:, 1], r4[:, 1], r5[:, 1], r6[:, 0]])
-        rots = (r1, r2, r3, r4, r5, r6)
-        coms = np.array([p + r @ c for p, r, c in zip(positions, rots, self.link_com_local)])
-        return LegFrames(positions, axes, coms, self.link_masses,
-                         p5 + r6 @ self.sole, r6)
+        p0 = (0.0, 0.0, 0.0) if pelvis_position is None else tuple(
+            np.asarray(pelvis_position, float).tolist())
+        r0 = _EYE9 if pelvis_rotation is None else tuple(
+            np.asarray(pelvis_rotation, float).ravel().tolist())
+        hpz, hpx, hpy, kny, aky, akx = np.asarray(q, dtype=float).tolist()
+        ca, sa, cb, sb = math.cos(hpz), math.sin(hpz), math.cos(hpx), math.sin(hpx)
+        r1 = _mul(r0, (ca, -sa, 0.0, sa, ca, 0.0, 0.0, 0.0, 1.0))
+        r2 = _mul(r1, (1.0, 0.0, 0.0, 0.0, cb, -sb, 0.0, sb, cb))
+        # the three pitch joints share the lglut y axis: R3..R5 = R2 Ry(cumulative pitch)
+        rots = [r1, r2]
+        for angle in (hpy, hpy + kny, hpy + kny + aky):
+            c, s = math.cos(angle), math.sin(angle)
+            rots.append(_mul(r2, (c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)))
+        c, s = math.cos(akx), math.sin(akx)
+        r6 = _mul(rots[4], (1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c))
+        rots.append(r6)
+        p1 = _add(p0, _apply(r0, self._hip))
+        p3 = _add(p1, _apply(r2, self._pitch_offset))
+        p4 = _add(p3, _apply(rots[2], self._thigh))
+        p5 = _add(p4, _apply(rots[3], self._shin))
+        positions = (p1, p1, p3, p4, p5, p5)
+        coms = [_add(p, _apply(r, c)) for p, r, c in zip(positions, rots, self._coms)]
+        axes = ((r1[2], r1[5], r1[8]), (r2[0], r2[3], r2[6]), (r2[1], r2[4], r2[7]),
+                (r2[1], r2[4], r2[7]), (r2[1], r2[4], r2[7]), (r6[0], r6[3], r6[6]))
+        sole = _add(p5, _apply(r6, self._sole))
+        return LegFrames(np.array(positions), np.array(axes), np.array(coms),
+                         self.link_masses, np.array(sole), np.array(r6).reshape(3, 3))
 
     def fk(self, q, pelvis_position=None, pelvis_rotation=None
            ) -> Tuple[np.ndarray, np.ndarray]:
