@@ -177,3 +177,11 @@ def test_bad_parameters_raise():
         WalkingController(feedback_gain_scale=-1.0)
     with pytest.raises(ValueError, match='foot_tracking_gain_scale'):
         WalkingController(foot_tracking_gain_scale=math.nan)
+
+
+def test_hold_reference_stands_still():
+    sample = ReferenceSample.hold(3.0, [0.2, -0.1])
+    x = np.array([0.25, -0.1, 0.0, 0.0])
+    u = sample.control(x)
+    assert u[0] < 0.0 and u[1] == pytest.approx(0.0)
+    np.testing.assert_allclose(sample.control(np.array([0.2, -0.1, 0.0, 0.0])), 0.0)

@@ -47,6 +47,8 @@ from zmp_lqr_ros.robot.model import (
     SOLE_Y_RANGE_LEFT, TRUNK_JOINTS, WALK_COM_HEIGHT, WALK_PELVIS_HEIGHT)
 
 GRAVITY = 9.81
+#: COM hold gain (about K1 of ZmpLqr(1.14, I, 1e-3 I)) for ReferenceSample.hold.
+HOLD_K1 = np.array([[-8.3, 0.0, -5.7, 0.0], [0.0, -8.3, 0.0, -5.7]])
 
 
 @dataclass
@@ -85,6 +87,20 @@ class ReferenceSample:
             if not math.isfinite(value.sum()):    # NaN or inf anywhere makes the sum non-finite
                 raise ValueError(f'reference {name} must be finite')
             setattr(self, name, value)
+
+    @classmethod
+    def hold(cls, t: float, point, K1: Optional[np.ndarray] = None,
+             S1: Optional[np.ndarray] = None) -> 'ReferenceSample':
+        """
+        Return a sample that holds the COM over ``point`` (2,) (standing still).
+
+        With k2 = s2 = 0 and zmp_final = point, eq. 20 is u = K1 (x - [point; 0]).
+        K1 defaults to HOLD_K1 (about the LQR gain of the walking defaults).
+        """
+        point = np.asarray(point, dtype=float).reshape(2)
+        zero2 = np.zeros(2)
+        return cls(t, point, zero2, zero2, point, zero2, np.zeros(4),
+                   HOLD_K1 if K1 is None else K1, np.eye(4) if S1 is None else S1, point)
 
     def control(self, x: np.ndarray) -> np.ndarray:
         """Return u = K1 (x - [zmp_final; 0]) + k2 (eq. 20)."""
