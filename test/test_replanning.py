@@ -230,6 +230,34 @@ def test_touchdown_away_from_the_plan_moves_the_zmp_onto_the_sensed_foot(paper):
     np.testing.assert_allclose(planned.plan.zmp(l1 + 0.1), sensed[:2], atol=1e-12)
 
 
+def test_late_touchdown_and_missed_events_still_use_the_sensed_foot(paper):
+    s = _session(paper)
+    s.set_plan(paper.steps, 0.0, 0.0)
+    ref = build_zmp_reference(paper.initial_left, paper.initial_right, paper.steps,
+                              paper.timing)
+    td = ref.schedule.touchdown_times
+    # steps 0 and 1 happen without any contact event reaching the session
+    step = paper.steps[2]
+    s.contact_changed(step.side, False, ref.schedule.liftoff_times[2] + 0.01)
+    sensed = (step.x - 0.03, step.y + 0.02, 0.0, step.yaw)
+    s.update_foot_pose(step.side, *sensed)
+    s.contact_changed(step.side, True, td[2] + 0.1)  # late touchdown
+    r = s.replan(td[2] + 0.1)
+    assert r.steps_taken == 3
+    assert s.steps[2] == Footstep(step.side, sensed[0], sensed[1], sensed[3])
+    np.testing.assert_allclose(r.plan.zmp(0.5 * (ref.schedule.liftoff_times[3] + td[3])),
+                               sensed[:2], atol=1e-12)
+    # an early touchdown of step 4 after missing step 3's events
+    step4 = paper.steps[4]
+    s.contact_changed(step4.side, False, ref.schedule.liftoff_times[4] + 0.01)
+    s.update_foot_pose(step4.side, step4.x + 0.02, step4.y, 0.0, step4.yaw)
+    s.contact_changed(step4.side, True, td[4] - 0.1)
+    r = s.replan(td[4] - 0.1)
+    assert r.steps_taken == 5
+    assert s.steps[4].x == pytest.approx(step4.x + 0.02) and s.steps[2].x == sensed[0]
+    assert [e[0] for e in s.sensed_touchdowns] == [step.side, step4.side]
+
+
 def test_stance_foot_slip_replaces_its_initial_placement(paper):
     s = _session(paper)
     s.set_plan(paper.steps, 0.0, 0.0)

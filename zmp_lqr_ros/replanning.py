@@ -434,13 +434,13 @@ class WalkingSession:
         if not in_contact:
             self._lifted[side] = t
         elif self.active(t):
-            k = self._completed
+            self._just_landed.add(side)
+            k = self.steps_taken(t)
             lifted = self._lifted[side]
             if (k < len(self._steps) and self._steps[k].side == side and lifted is not None
                     and lifted >= self._completed_at):
-                self._completed = k + 1
+                self._completed = k + 1  # an early touchdown completes the step now
                 self._completed_at = t
-                self._just_landed.add(k)
         return self.active(t)
 
     # ------------------------------------------------------------------ planning
@@ -604,7 +604,7 @@ class WalkingSession:
                 initial[side] = sensed
             else:
                 steps[j] = sensed
-                if j in self._just_landed:
+                if side in self._just_landed:
                     landed.append((side, now, pose[0], pose[1], pose[3]))
         key = (initial['left'], initial['right'], steps, self.timing, self._t0,
                self.interpolation, self._touchdown_times)
@@ -628,8 +628,7 @@ class WalkingSession:
         # commit
         self._steps = steps
         self._initial = initial
-        for k in list(self._just_landed):
-            self._just_landed.discard(k)
+        self._just_landed.clear()
         self.sensed_touchdowns.extend(landed)
         self.last = Replan(cause, start, plan, reference, samples, taken, len(steps) - taken,
                            x0, source, {'spline': c1 - c0, 'solve': c2 - c1,
