@@ -441,6 +441,7 @@ GOOD = (np.array([0.0, 1.0, 2.0]), np.zeros((2, 2, 2)), np.zeros(4))
     (2, np.array([0.0, 0.0, np.nan, 0.0]), 'x0 contains non-finite'),
     (2, 'x', 'numeric'),
 ])
+@pytest.mark.filterwarnings('ignore::RuntimeWarning')
 def test_invalid_solve_arguments(lqr, index, value, match):
     args = list(GOOD)
     args[index] = value

@@ -26,6 +26,7 @@ Two solvers produce the same plan:
   leaves [e^-CHUNK_EXPONENT, e^CHUNK_EXPONENT].
 """
 
+import cmath
 from typing import Tuple, Union
 
 import numpy as np
@@ -34,9 +35,28 @@ from scipy.linalg import expm, solve_continuous_are, solve_sylvester
 ArrayLike = Union[float, np.ndarray, list, tuple]
 
 #: Largest |Re(rate)| * (time span) inside one cumulative-sum chunk of the fast path.
-CHUNK_EXPONENT = 64.0
+CHUNK_EXPONENT = 200.0
+#: Widest block of columns per matrix product (keeps BLAS single-threaded and fast).
+WIDE_BLOCK = 2048
 #: Largest condition number of Z (the eigenbasis of Az) for which the fast path is used.
 MAX_EIGENBASIS_CONDITION = 1e6
+
+
+def _wide(mat: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Return mat @ cols for a small ``mat`` and a wide ``cols``, in column blocks."""
+    n = cols.shape[1]
+    if n > 256 and np.iscomplexobj(mat) and not np.iscomplexobj(cols):
+        # complex @ real: two real products (numpy's mixed product avoids BLAS).
+        out = np.empty((mat.shape[0], n), dtype=complex)
+        out.real = _wide(np.ascontiguousarray(mat.real), cols)
+        out.imag = _wide(np.ascontiguousarray(mat.imag), cols)
+        return out
+    if n <= WIDE_BLOCK:
+        return mat @ cols
+    out = np.empty((mat.shape[0], n), dtype=np.result_type(mat, cols))
+    for s in range(0, n, WIDE_BLOCK):
+        out[:, s:s + WIDE_BLOCK] = mat @ cols[:, s:s + WIDE_BLOCK]
+    return out
 
 
 def _check_spd(name: str, mat: ArrayLike) -> np.ndarray:
@@ -169,27 +189,83 @@ class ZmpLqr:
         """True when solve() uses the eigen-coordinate fast path by default."""
         if not ok:
             return
-        self._lam = lam
-        self._rates = np.r_[lam, -lam]
-        self._Z = Z
-        self._V_inv = V_inv
-        self._VinvMW = V_inv @ M @ W
-        self._Bz_eig = Z_inv @ self.Bz
+        # Real A_cl: eigenvalues come in exact conjugate pairs with conjugate
+        # eigenvectors, so only one mode per pair is propagated (weight 2 in
+        # z = Re(Z zeta)).  Without exact pairing every mode is kept (weight 1).
+        sel, weight = [], []
+        i = 0
+        while i < 4:
+            if (lam[i].imag > 0 and i + 1 < 4 and lam[i + 1] == np.conj(lam[i])
+                    and np.array_equal(V[:, i + 1], np.conj(V[:, i]))):
+                sel.append(i)
+                weight.append(2.0)
+                i += 2
+            elif lam[i].imag == 0:
+                sel.append(i)
+                weight.append(1.0)
+                i += 1
+            else:
+                sel, weight = list(range(4)), [1.0] * 4
+                break
+        sel, weight = np.array(sel), np.array(weight)
+        nm = sel.size
+        modes = np.r_[sel, sel + 4]
+        self._lam = lam[sel]
+        self._lam_col = lam[sel][:, None]
+        self._n_modes = nm
+        Zw = Z[:, modes] * np.r_[weight, weight]
+        self._Zw = Zw                                   # z = Re(Zw zeta), zeta selected
+        Zs = Z_inv[modes]                                 # zeta = Zs z
+        # Unstable rows negated: the backward sums then need no extra sign flip.
+        self._Zs_g = np.vstack([Zs[:nm], -Zs[nm:]])
+        self._Zs = Zs
+        # Re(W_w eps) = L eps.view(float) for complex eps (interleaved re, im).
+        Ww = Zw[4:, nm:]
+        L = np.empty((4, 2 * nm))
+        L[:, 0::2], L[:, 1::2] = Ww.real, -Ww.imag
+        self._s2_from_eps = L
         self._span = CHUNK_EXPONENT / float(np.max(np.abs(lam.real)))
 
     def _poly_maps(self, degree: int) -> dict:
         """Return (cached) coefficient maps for polynomial references of ``degree``."""
         maps = self._maps.get(degree)
         if maps is None:
+            k1 = degree + 1
+            b_map = _poly_map(self.Az, self.Bz, degree)
             maps = {
                 'beta': _poly_map(self.A2, self.B2, degree),
-                'b': _poly_map(self.Az, self.Bz, degree),
-                'powers': np.arange(degree + 1),
+                'b': b_map,
+                'b00': b_map[:8, :2].copy(),
+                'powers': np.arange(k1)[:, None],
+                # sum_i dt^i b_{j,i} = end @ vec(dt^i c_{j,l})  (b's value at t_{j+1}).
+                'end': np.ascontiguousarray(
+                    b_map.reshape(k1, 8, 2 * k1).transpose(1, 0, 2).reshape(8, 2 * k1 * k1)),
             }
+            # [b; b(dt)] = b_end @ vec(dt^i c_{j,l}): rows i = 0 of the vector are c itself.
+            b_pad = np.zeros((8 * k1, 2 * k1 * k1))
+            b_pad[:, :2 * k1] = b_map
+            maps['b_end'] = np.vstack([b_pad, maps['end']])
             if self.fast_path_available:
-                eig = _poly_map(np.diag(self._rates), self._Bz_eig, degree)
-                maps['eig_T'] = np.ascontiguousarray(eig.T)
-                maps['eig_T0'] = np.ascontiguousarray(eig.T[:2])
+                nm = self._n_modes
+                Zs, L = self._Zs, self._s2_from_eps
+                Zx, Zv = Zs[:nm, :4], Zs[:nm, 4:]
+                b0_map, b00 = b_map[:8], maps['b00']
+                # zeta_s(t0) - P_{0,0} as a linear map of [x0; y_f; c_0; (e^{lam dt_0} r_0)]
+                # (complex parts as interleaved floats), through
+                # zeta_u(t0) = e^{lam dt_0} r_0 + Zs_u (b_{0,0} - b00 y_f),
+                # zeta_s(t0) = Zs_s [x0 - (y_f, 0); W zeta_u(t0)].
+                K = Zv @ L
+
+                def floats(mat):
+                    out = np.empty((2 * mat.shape[0], mat.shape[1]))
+                    out[0::2], out[1::2] = mat.real, mat.imag
+                    return out
+                maps['q0'] = np.hstack([
+                    Zx,
+                    -Zx[:, :2] + Zs[:nm] @ b00 - K @ floats(Zs[nm:] @ b00),
+                    K @ floats(Zs[nm:] @ b0_map) - Zs[:nm] @ b0_map,
+                    K,
+                ])
             self._maps[degree] = maps
         return maps
 
@@ -203,7 +279,7 @@ class ZmpLqr:
         x0: (4,) COM state [x, y, xd, yd] at breaks[0].  ``method`` is 'auto'
         (fast path if the eigenbasis is well conditioned), 'fast' or 'reference'.
         """
-        breaks, coefs, x0 = self._validate(breaks, coefs, x0)
+        breaks, coefs, x0 = self._check_shapes(breaks, coefs, x0)
         if method == 'auto':
             method = 'fast' if self.fast_path_available else 'reference'
         if method == 'fast':
@@ -212,111 +288,131 @@ class ZmpLqr:
                                  % self.eigenbasis_condition)
             return self._solve_fast(breaks, coefs, x0)
         if method == 'reference':
+            self._check_values(breaks, coefs, x0)
+            if not np.min(np.diff(breaks)) > 0.0:
+                raise ValueError('breaks must be strictly increasing')
             return self._solve_reference(breaks, coefs, x0)
         raise ValueError("method must be 'auto', 'fast' or 'reference', got %r" % (method,))
 
     @staticmethod
-    def _validate(breaks: ArrayLike, coefs: ArrayLike,
-                  x0: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Check shapes, finiteness and ordering of the solve() inputs."""
+    def _check_shapes(breaks: ArrayLike, coefs: ArrayLike,
+                      x0: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Convert the solve() inputs to float arrays and check their shapes."""
         try:
             breaks = np.asarray(breaks, dtype=float)
             coefs = np.asarray(coefs, dtype=float)
             x0 = np.asarray(x0, dtype=float)
         except (TypeError, ValueError) as err:
             raise ValueError('breaks, coefs and x0 must be numeric arrays: %s' % err) from None
-        if coefs.ndim != 3 or coefs.shape[0] < 1 or coefs.shape[1] < 1 or coefs.shape[2] != 2:
-            raise ValueError('coefs must have shape (n, k+1, 2) with n >= 1, got %s'
-                             % (coefs.shape,))
-        n = coefs.shape[0]
-        if breaks.shape != (n + 1,):
+        shape = coefs.shape
+        if len(shape) != 3 or shape[0] < 1 or shape[1] < 1 or shape[2] != 2:
+            raise ValueError('coefs must have shape (n, k+1, 2) with n >= 1, got %s' % (shape,))
+        if breaks.shape != (shape[0] + 1,):
             raise ValueError('breaks must have shape (%d,) for %d segments, got %s'
-                             % (n + 1, n, breaks.shape))
+                             % (shape[0] + 1, shape[0], breaks.shape))
         if x0.shape != (4,):
             raise ValueError('x0 must have shape (4,), got %s' % (x0.shape,))
-        # One reduction per array; the element-wise check only runs if it fails.
-        if not np.isfinite(breaks.sum() + x0.sum() + coefs.sum()):
-            for name, arr in (('breaks', breaks), ('coefs', coefs), ('x0', x0)):
-                if not np.all(np.isfinite(arr)):
-                    raise ValueError('%s contains non-finite values' % name)
-        if n > 0 and not (breaks[1:] - breaks[:-1]).min() > 0.0:
-            raise ValueError('breaks must be strictly increasing')
         return breaks, coefs, x0
+
+    @staticmethod
+    def _check_values(breaks: np.ndarray, coefs: np.ndarray, x0: np.ndarray) -> None:
+        """Raise ValueError naming the first input that holds a non-finite value."""
+        for name, arr in (('breaks', breaks), ('coefs', coefs), ('x0', x0)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError('%s contains non-finite values' % name)
 
     # ------------------------------------------------------------------ fast path
     def _solve_fast(self, breaks: np.ndarray, coefs: np.ndarray,
                     x0: np.ndarray) -> 'ZmpPlan':
-        """Eigen-coordinate solve: all segments at once (see module docstring)."""
+        """
+        Eigen-coordinate solve, all segments at once (see the module docstring).
+
+        Arrays are laid out (component, segment) so that every product is a small
+        matrix times a wide one.  Non-finite inputs are detected at the end (they
+        reach the last forward coefficient), keeping the common path short.
+        """
         n, k1 = coefs.shape[0], coefs.shape[1]
         maps = self._poly_maps(k1 - 1)
+        nm = self._n_modes
         dt = breaks[1:] - breaks[:-1]
-        dt_pow = dt[:, None] ** maps['powers']
-        # y_d(t_f) (eq. 6): the reference is held there after t_f.
-        y_f = dt_pow[-1] @ coefs[-1]
-        # Eigen-coordinate coefficients P_{j,i} = Z^-1 b_{j,i} of ybar_d's particular
-        # solution (eq. 37, b as corrected); only c_{j,0} is shifted by -y_d(t_f).
-        P = np.zeros((n + 1, k1, 8), dtype=complex)
-        P_flat = P[:n].reshape(n, k1 * 8)
-        np.matmul(coefs.reshape(n, k1 * 2), maps['eig_T'], out=P_flat)
-        P_flat -= y_f @ maps['eig_T0']
-        # Jump g_j = p_j(dt_j) - P_{j+1,0} of the particular solution at t_{j+1}.
-        g = np.einsum('ji,jim->jm', dt_pow, P[:n])
-        g[:-1] -= P[1:n, 0]
-        lam = self._lam
-        span = self._span
+        if not dt.min() > 0.0:
+            self._check_values(breaks, coefs, x0)
+            raise ValueError('breaks must be strictly increasing')
+        c = coefs.reshape(n, 2 * k1).T                      # (2(k+1), n): c_{j,i} columns
+        dt_pow = dt ** maps['powers']                       # (k+1, n): dt_j^i
+        y_f = coefs[-1].T @ dt_pow[:, -1]                   # y_d(t_f) (eq. 6)
+        # b_{j,i} of eq. 37 (errata: top rows xbar, bottom rows beta) for the raw c;
+        # ybar_d's shift c_{j,0} - y_d(t_f) only moves b_{j,0}, by -shift.
+        R = _wide(maps['b_end'], (dt_pow[:, None, :] * c[None]).reshape(2 * k1 * k1, n))
+        b = R[:8 * k1]                                      # (8(k+1), n)
+        # Jump of the particular solution at t_{j+1}: g_j = b_j(dt_j) - b_{j+1,0}, with
+        # b_{n,0} = 0 (nothing is driven after t_f); the shifts cancel for j < n-1.
+        g = R[8 * k1:]
+        g[:, :-1] -= b[:8, 1:]
+        g[:, -1] -= maps['b00'] @ y_f
+        gz = _wide(self._Zs_g, g)                           # eigen-coordinates (unstable: -g)
+        # e^{lam (t_j - T_j)}, T_j the start of t_j's time chunk.
         t0 = breaks[0]
-        QR = np.empty((n + 1, 8), dtype=complex)
-        QR[n, 4:] = 0.0
-        # Unstable modes (s2, eq. 22; rates mu = -lam) backward from s2(t_f) = 0, with
-        # the exponential referenced at the segment end: zeta_u = e^{mu (t - t_{j+1})} r_j
-        # + p_j(tau), so r_j = e^{-mu dt_{j+1}} r_{j+1} - g_j, r_n = 0.
-        t_end = breaks[1:]
-        if breaks[-1] - t0 < span:
-            ref_u = t0
-            chunks_u = ((0, n),)
+        single = breaks[-1] - t0 < self._span
+        if single:
+            E = np.exp(self._lam_col * (breaks - t0))
         else:
-            ids = np.floor((t_end - t0) / span)
-            ref_u = t0 + span * ids
+            ids = np.floor((breaks - t0) / self._span)
+            ref = t0 + self._span * ids
+            E = np.exp(self._lam_col * (breaks - ref))
             cuts = (np.flatnonzero(ids[1:] != ids[:-1]) + 1).tolist()
-            chunks_u = tuple(zip([0] + cuts, cuts + [n]))
-        # mu = -lam: prefactor e^{mu (t_{j+1} - T)} = e^{-lam (t_{j+1} - T)}.
-        grow_u = np.exp(np.multiply.outer(t_end - ref_u, -lam))
-        weighted = g[:, 4:] / -grow_u
-        r = QR[:n, 4:]
-        for s, e in reversed(chunks_u):
-            if e < n:
-                # r_{e-1} = e^{-mu dt_e} r_e - g_{e-1}: carry r_e into chunk [s, e).
-                ref = ref_u if np.ndim(ref_u) == 0 else ref_u[e - 1]
-                weighted[e - 1] += np.exp(lam * (t_end[e] - ref)) * r[e]
-            np.cumsum(weighted[s:e][::-1], axis=0, out=r[s:e][::-1])
-            r[s:e] *= grow_u[s:e]
-        # zeta_u(t0) = e^{-mu dt_0} r_0 + P_{0,0} gives s2(t0) = W zeta_u(t0).
-        eps0 = np.exp(lam * dt[0]) * r[0] + P[0, 0, 4:]
-        # Stable modes (xbar - M s2, eq. 32) forward from zeta_s(t0) = V^-1 xbar0 - V^-1 M s2_0:
-        # q_{j+1} = e^{lam dt_j} q_j + g_j, q_j the homogeneous coefficient on segment j.
-        xbar0 = x0.copy()
-        xbar0[:2] -= y_f
-        q0 = self._V_inv @ xbar0 - self._VinvMW @ eps0 - P[0, 0, :4]
-        if breaks[-1] - t0 < span:
-            ref_s = t0
-            chunks_s = ((0, n + 1),)
+        E1 = E[:, 1:]
+        QR = np.zeros((2 * nm, n + 1), dtype=complex)
+        q, r = QR[:nm], QR[nm:, :n]
+        # Unstable modes (s2, eq. 22; rate -lam) backward from s2(t_f) = 0, referenced at
+        # the segment end: zeta_u = e^{-lam (t - t_{j+1})} r_j + p_j(tau), hence
+        # r_j = e^{lam dt_{j+1}} r_{j+1} - g_j = -sum_{m >= j} e^{lam (t_{m+1} - t_{j+1})} g_m.
+        weighted = gz[nm:] * E1
+        if single:
+            np.cumsum(weighted[:, ::-1], axis=1, out=r[:, ::-1])
+            r /= E1
+            e0 = E1[:, 0]                                   # e^{lam dt_0}
         else:
-            ids = np.floor((breaks - t0) / span)
-            ref_s = t0 + span * ids
-            cuts = (np.flatnonzero(ids[1:] != ids[:-1]) + 1).tolist()
-            chunks_s = tuple(zip([0] + cuts, cuts + [n + 1]))
-        decay_s = np.exp(np.multiply.outer(breaks - ref_s, lam))
-        weighted = np.empty((n + 1, 4), dtype=complex)
-        weighted[0] = q0
-        np.divide(g[:, :4], decay_s[1:], out=weighted[1:])
-        q = QR[:, :4]
-        for s, e in chunks_s:
-            if s > 0:
-                # q_s = e^{lam dt_{s-1}} q_{s-1} + g_{s-1}: carry q_{s-1} into chunk [s, e).
-                weighted[s] += np.exp(lam * (ref_s[s] - breaks[s - 1])) * q[s - 1]
-            np.cumsum(weighted[s:e], axis=0, out=q[s:e])
-            q[s:e] *= decay_s[s:e]
-        return ZmpPlan(self, breaks, coefs, y_f, 'fast', (P, QR))
+            # r_j lives at t_{j+1}: its chunks start one index before the breaks' ones.
+            starts = [c - 1 for c in cuts if c > 1]
+            bounds = list(zip([0] + starts, starts + [n]))
+            ends = np.array([e for _, e in bounds[:-1]], dtype=int)
+            # carry r_e into [s, e): r_{e-1} += e^{lam dt_e} r_e (times the chunk weight)
+            carry = np.exp(self._lam_col * (breaks[ends + 1] - ref[ends]))
+            for ci in range(len(bounds) - 1, -1, -1):
+                s, e = bounds[ci]
+                if e < n:
+                    weighted[:, e - 1] += carry[:, ci] * r[:, e]
+                r_se = r[:, s:e]
+                weighted[:, s:e][:, ::-1].cumsum(axis=1, out=r_se[:, ::-1])
+                r_se /= E1[:, s:e]
+            e0 = np.exp(self._lam * dt[0])
+        # Stable modes (xbar - M s2, eq. 32) start at zeta_s(t0) = [Z^-1 z(t0)]_s, with
+        # s2(t0) = W zeta_u(t0), zeta_u(t0) = e^{lam dt_0} r_0 + P_{0,0} (folded in maps['q0']).
+        weighted = np.empty((nm, n + 1), dtype=complex)
+        weighted[:, 0] = maps['q0'] @ np.concatenate((x0, y_f, c[:, 0],
+                                                      (e0 * r[:, 0]).view(float)))
+        # Forward: q_{j+1} = e^{lam dt_j} q_j + g_j, q_j the coefficient of e^{lam tau} on
+        # segment j (q_n: the closed-loop decay after t_f), as a weighted cumulative sum.
+        np.divide(gz[:nm], E1, out=weighted[:, 1:])
+        if single:
+            weighted.cumsum(axis=1, out=q)
+            q *= E
+        else:
+            starts = np.array(cuts, dtype=int)
+            # carry q_{s-1} into [s, e): q_s += e^{lam dt_{s-1}} q_{s-1} (times the weight)
+            carry = np.exp(self._lam_col * (ref[starts] - breaks[starts - 1]))
+            for ci, (s, e) in enumerate(zip([0] + cuts, cuts + [n + 1])):
+                if s > 0:
+                    weighted[:, s] += carry[:, ci - 1] * q[:, s - 1]
+                q_se = q[:, s:e]
+                weighted[:, s:e].cumsum(axis=1, out=q_se)
+                q_se *= E[:, s:e]
+        # Every input reaches q_n: one scalar test catches non-finite data or overflow.
+        if not cmath.isfinite(complex(q[:, n].sum())):
+            self._check_values(breaks, coefs, x0)
+            raise ValueError('the solution overflowed: reference or x0 too large')
+        return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, QR))
 
     # ------------------------------------------------------------- reference path
     def _solve_reference(self, breaks: np.ndarray, coefs: np.ndarray,
@@ -403,14 +499,22 @@ class ZmpPlan:
         ybar = np.einsum('mi,mid->md', tau_pow, self.coefs[jc]) - self.zmp_final
         ybar[~inside] = 0.0
         if self.method == 'fast':
-            P, QR = self._data
+            b, QR = self._data
             lqr = self.lqr
+            shift = lqr._poly_maps(k1 - 1)['b00'] @ self.zmp_final
+            nm = lqr._n_modes
             t_next = np.append(self.breaks[1:], self.breaks[-1])
-            arg = np.empty((t.size, 8), dtype=complex)
-            arg[:, :4] = np.multiply.outer(tau, lqr._lam)
-            arg[:, 4:] = np.multiply.outer(np.minimum(t - t_next[j], 0.0), -lqr._lam)
-            zeta = np.exp(arg) * QR[j] + np.einsum('mi,mik->mk', tau_pow, P[j])
-            z = (zeta @ lqr._Z.T).real
+            arg = np.empty((2 * nm, t.size), dtype=complex)
+            arg[:nm] = lqr._lam_col * tau
+            arg[nm:] = -lqr._lam_col * np.minimum(t - t_next[j], 0.0)
+            zt = (lqr._Zw @ (np.exp(arg) * QR[:, j])).real   # (8, m)
+            b3 = b.reshape(k1, 8, n)
+            poly = b3[0][:, jc] - shift[:, None]
+            for i in range(1, k1):
+                poly += tau ** i * b3[i][:, jc]
+            poly[:, ~inside] = 0.0
+            zt += poly
+            z = zt.T
         else:
             alpha, beta, a, b = self._data
             lqr = self.lqr
@@ -499,12 +603,11 @@ class ZmpPlan:
         """alpha_j of eq. 25 (s2's exponential coefficient at each t_j), (n, 4)."""
         if self.method == 'reference':
             return self._data[0]
-        P, QR = self._data
-        lam = self.lqr._lam
-        dt = np.diff(self.breaks)
-        n = dt.size
-        eps = np.exp(np.multiply.outer(dt, lam)) * QR[:n, 4:]
-        return (eps @ self.lqr._Z[4:, 4:].T).real
+        QR = self._data[1]
+        lqr = self.lqr
+        nm = lqr._n_modes
+        eps = np.exp(lqr._lam_col * np.diff(self.breaks)) * QR[nm:, :-1]
+        return (lqr._Zw[4:, nm:] @ eps).real.T
 
     @property
     def beta(self) -> np.ndarray:

@@ -1,0 +1,161 @@
+"""
+Benchmark ``zmp-lqr-bench``: ZmpLqr.solve against Drake's ZmpPlanner.Plan.
+
+Both planners get the same footstep-like piecewise-linear ZMP references
+(holds on alternating feet, ramps between them, the last segment stationary) of
+35, 200, 1,000 and 10,000 segments.  The median wall time of many repeats
+(time.perf_counter) is measured for both in the same run, interleaved, and
+reported with the ratio and the time per segment.  Drake (the ``drake`` wheel)
+is imported only here, so the package does not need it.
+"""
+
+import argparse
+import sys
+import time
+from typing import Callable, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from zmp_lqr_ros.lqr import ZmpLqr
+
+DEFAULT_SEGMENTS = (35, 200, 1000, 10000)
+
+
+def footstep_reference(n_segments: int, single_support: float = 0.8,
+                       double_support: float = 0.4, step_length: float = 0.25,
+                       step_width: float = 0.26) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return (breaks, knots) of a footstep-like piecewise-linear ZMP reference.
+
+    Segments alternate between a hold on a foot (single support) and a ramp to
+    the next, alternating foot (double support); the first ramp starts at the
+    midpoint between the feet and the last segment is a hold (stationary end,
+    as Drake requires).  knots has shape (n_segments + 1, 2).
+    """
+    if n_segments < 1:
+        raise ValueError('n_segments must be >= 1, got %r' % (n_segments,))
+    durations = np.where(np.arange(n_segments) % 2 == 0, double_support, single_support)
+    breaks = np.r_[0.0, np.cumsum(durations)]
+    knots = np.zeros((n_segments + 1, 2))
+    step = np.arange(1, n_segments + 1) // 2 + (np.arange(1, n_segments + 1) % 2)
+    knots[1:, 0] = step * step_length
+    knots[1:, 1] = np.where(step % 2 == 1, 0.5, -0.5) * step_width
+    knots[-1] = knots[-2]                            # stationary last segment
+    return breaks, knots
+
+
+def linear_coefs(breaks: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """Return (n, 2, 2) coefficients of the piecewise-linear interpolant of knots."""
+    slopes = (knots[1:] - knots[:-1]) / np.diff(breaks)[:, None]
+    return np.stack([knots[:-1], slopes], axis=1)
+
+
+def median_time(func: Callable[[], object], repeats: int) -> float:
+    """Return the median wall time of ``repeats`` calls of func (after one warm-up)."""
+    func()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def run(segments: Sequence[int] = DEFAULT_SEGMENTS, com_height: float = 1.0,
+        budget: float = 1.0, rounds: int = 5) -> List[dict]:
+    """
+    Measure ZmpLqr.solve and Drake's ZmpPlanner.Plan on the same references.
+
+    ``budget`` seconds of repeats per planner and size are split into ``rounds``
+    interleaved rounds (ours, Drake, ours, ...) so that load changes hit both.
+    """
+    try:
+        from pydrake.planning import ZmpPlanner
+        from pydrake.trajectories import PiecewisePolynomial
+    except ImportError as err:
+        raise RuntimeError('zmp-lqr-bench needs Drake for the comparison: '
+                           'pip install drake (%s)' % err) from None
+    Q, R, gravity = np.eye(2), 0.1 * np.eye(2), 9.81
+    lqr = ZmpLqr(com_height, Q, R, gravity)
+    rows = []
+    for n in segments:
+        breaks, knots = footstep_reference(n)
+        coefs = linear_coefs(breaks, knots)
+        x0 = np.zeros(4)
+        x0[:2] = knots[0]
+        zmp_d = PiecewisePolynomial.FirstOrderHold(breaks, knots.T)
+        drake = ZmpPlanner()
+
+        def ours():
+            return lqr.solve(breaks, coefs, x0)
+
+        def theirs():
+            drake.Plan(zmp_d, x0, com_height, gravity, Q, R)
+
+        # Agreement check, so that the two timed calls solve the same problem.
+        plan = ours()
+        theirs()
+        ts = np.linspace(breaks[0], breaks[-1], 50)
+        err = max(float(np.max(np.abs(drake.get_nominal_com(t).ravel() - plan.com(t))))
+                  for t in ts)
+        t_ours = median_time(ours, 3)
+        t_theirs = median_time(theirs, 3)
+        reps_ours = max(5, int(budget / rounds / t_ours))
+        reps_theirs = max(3, int(budget / rounds / t_theirs))
+        ours_t, theirs_t = [], []
+        for _ in range(rounds):
+            ours_t.append(median_time(ours, reps_ours))
+            theirs_t.append(median_time(theirs, reps_theirs))
+        t_ours, t_theirs = float(np.median(ours_t)), float(np.median(theirs_t))
+        rows.append(dict(segments=n, ours=t_ours, drake=t_theirs, ratio=t_ours / t_theirs,
+                         ours_per_segment=t_ours / n, drake_per_segment=t_theirs / n,
+                         repeats=rounds * reps_ours, max_com_difference=err))
+    return rows
+
+
+def format_table(rows: List[dict], markdown: bool = False) -> str:
+    """Format the benchmark rows as plain text or as a markdown table."""
+    head = ['segments', 'ZmpLqr.solve', 'Drake Plan', 'ratio', 'ours / segment',
+            'Drake / segment', 'max |COM diff|']
+    body = [[
+        '%d' % row['segments'],
+        '%.1f us' % (row['ours'] * 1e6),
+        '%.1f us' % (row['drake'] * 1e6),
+        '%.3f' % row['ratio'],
+        '%.2f us' % (row['ours_per_segment'] * 1e6),
+        '%.2f us' % (row['drake_per_segment'] * 1e6),
+        '%.1e m' % row['max_com_difference'],
+    ] for row in rows]
+    if markdown:
+        lines = ['| ' + ' | '.join(head) + ' |', '|' + '|'.join(['---:'] * len(head)) + '|']
+        lines += ['| ' + ' | '.join(cells) + ' |' for cells in body]
+        return '\n'.join(lines)
+    widths = [max(len(h), *(len(cells[i]) for cells in body)) for i, h in enumerate(head)]
+    fmt = '  '.join('%%%ds' % w for w in widths)
+    return '\n'.join([fmt % tuple(head)] + [fmt % tuple(cells) for cells in body])
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of the ``zmp-lqr-bench`` console script."""
+    parser = argparse.ArgumentParser(
+        description='Median solve time of ZmpLqr.solve vs Drake ZmpPlanner.Plan on '
+                    'footstep-like piecewise-linear ZMP references.')
+    parser.add_argument('--segments', type=int, nargs='+', default=list(DEFAULT_SEGMENTS),
+                        help='reference sizes (default: %(default)s)')
+    parser.add_argument('--budget', type=float, default=1.0,
+                        help='seconds of repeats per planner and size (default: %(default)s)')
+    parser.add_argument('--height', type=float, default=1.0,
+                        help='COM height in m (default: %(default)s)')
+    parser.add_argument('--markdown', action='store_true', help='print a markdown table')
+    args = parser.parse_args(argv)
+    try:
+        rows = run(args.segments, com_height=args.height, budget=args.budget)
+    except RuntimeError as err:
+        print(err, file=sys.stderr)
+        return 1
+    print(format_table(rows, markdown=args.markdown))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
