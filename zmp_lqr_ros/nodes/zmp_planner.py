@@ -33,7 +33,7 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 import rclpy
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
@@ -171,7 +171,8 @@ class ZmpPlannerNode(Node):
             if isinstance(default, list):
                 descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY
             self.declare_parameter(name, default, descriptor)
-        self.cfg = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.cfg = {name: self._value(name, self.get_parameter(name).value)
+                    for name in PARAMETERS}
         validate_config(self.cfg)  # an invalid params file stops the node here
         self.session = WalkingSession(
             com_height=self.cfg['com_height'], Q=_matrix(self.cfg['zmp_weight'], 'zmp_weight'),
@@ -249,6 +250,13 @@ class ZmpPlannerNode(Node):
         right = [float(v) for v in cfg['default_right_foot']]
         return {'default_left': Footstep('left', left[0], left[1], left[2]),
                 'default_right': Footstep('right', right[0], right[1], right[2])}
+
+    @staticmethod
+    def _value(name: str, value):
+        """Normalize a parameter value (arrays as lists of floats)."""
+        if isinstance(PARAMETERS[name][0], list) and value is not None:
+            return [float(v) for v in value]
+        return value
 
     def now_ns(self) -> int:
         """Return the node clock's time in ns (simulated time with use_sim_time)."""
@@ -358,10 +366,7 @@ class ZmpPlannerNode(Node):
         cfg = dict(self.cfg)
         for p in params:
             if p.name in cfg:
-                value = p.value
-                if isinstance(PARAMETERS[p.name][0], list) and value is not None:
-                    value = list(value)
-                cfg[p.name] = value
+                cfg[p.name] = self._value(p.name, p.value)
         try:
             validate_config(cfg)
             changed = {k for k in cfg if cfg[k] != self.cfg[k]}
@@ -521,7 +526,7 @@ def main(args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, InvalidParameterValueException) as e:  # invalid parameters file
+    except (ValueError, ParameterException) as e:  # invalid parameters file
         rclpy.logging.get_logger(NODE_NAME).error('cannot start: %s' % e)
         code = 1
     finally:
