@@ -4,7 +4,9 @@
 atlas_bridge:
   ros__parameters:
     physics_rate: 1000              # Hz, fixed physics step (read-only)
+    control_rate: 500               # Hz, whole-body controller (torques held between ticks)
     publish_rate: 250.0             # Hz, /clock and sensing topics
+    joint_state_rate: 50.0          # Hz, joint_states (read-only)
     diagnostics_rate: 2.0           # Hz
     real_time_factor: 0.0           # speed limit, multiple of real time; 0 = as fast as possible
     gui: false                      # PyBullet window (read-only)

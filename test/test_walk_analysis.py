@@ -198,3 +198,30 @@ def test_replan_lag_per_touchdown():
     assert s['replan_lag_sim_ms_max'] == pytest.approx(14.0)
     rec.plans = [base]
     assert wa.summarize(rec)['replan_lag_sim_ms_median'] is None
+
+
+def test_desired_zmp_against_the_sensed_support_polygon():
+    # 0-1 s both feet down, 1-2 s right foot only (sensed at y = -0.13, yawed 90 deg)
+    rec = wa.WalkRecording()
+    t = np.arange(0.0, 2.0, 0.01)
+    for side, y in (('left', 0.13), ('right', -0.13)):
+        rec.foot_t[side] = rec.wrench_t[side] = t
+        rec.foot_pose[side] = np.tile([0.0, y, 0.0, math.pi / 2 if side == 'right' else 0.0],
+                                      (len(t), 1))
+        w = np.zeros((len(t), 6))
+        w[:, 2] = 800.0 if side == 'right' else np.where(t < 1.0, 800.0, 0.0)
+        rec.wrench[side] = w
+    grid = np.array([0.0, 0.99, 1.0, 2.0])
+    on_sensed = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, -0.13], [0.0, -0.13]])
+    planned = on_sensed + [0.2, 0.0]          # the foot landed 20 cm behind its plan
+    after = wa.PlanRecord(0.0, 0.0, grid, on_sensed, on_sensed)
+    before = wa.PlanRecord(0.0, 0.0, grid, planned, planned)
+    rec.plans = [after]
+    ts, d_after = wa.desired_zmp_outside_support(rec, plans=[after])
+    _, d_before = wa.desired_zmp_outside_support(rec, plans=[before])
+    assert np.nanmax(d_after) == 0.0
+    single = ts >= 1.0
+    # the right sole is yawed 90 deg: its length runs along y, its width along x
+    assert d_before[single] == pytest.approx(0.2 - wa.SOLE_WIDTH / 2, abs=1e-9)
+    # double support: (0.2, 0) is outside the hull of both soles too
+    assert np.all(d_before[ts < 0.95] > 0.05)

@@ -326,7 +326,6 @@ class _Recorder:
         self.plans: List[wa.PlanRecord] = []
         self.fall_time = None
         self.fallen = False
-        self.replan_times_ms: List[float] = []
         self.bridge_diag = {}
         self.planner_diag = {}
         self.feet = {s: [] for s in wa.SIDES}
@@ -336,7 +335,7 @@ class _Recorder:
         self._contact = {s: True for s in wa.SIDES}
         self._lifted = {s: False for s in wa.SIDES}
         self.touchdowns = 0
-        sensing = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        sensing = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         n = self.node
@@ -350,8 +349,10 @@ class _Recorder:
         n.create_subscription(PoseStamped, 'pelvis/pose', self._on_pelvis, sensing)
         n.create_subscription(Bool, 'fallen', self._on_fallen, latched)
         n.create_subscription(PathMsg, 'footsteps', self._on_footsteps, latched)
+        plans = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
         n.create_subscription(MultiDOFJointTrajectory, 'com_reference', self._on_reference,
-                              latched)
+                              plans)
         n.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 50)
 
     @staticmethod
@@ -433,24 +434,14 @@ class _Recorder:
                 self.bridge_diag = {'message': status.message, **values}
             elif 'planner' in name:
                 self.planner_diag = {'message': status.message, **values}
-                for key, value in values.items():
-                    k = key.lower()
-                    if ('replan' in k or 'total' in k) and 'ms' in k and 'median' not in k:
-                        try:
-                            ms = float(value)
-                        except ValueError:
-                            continue
-                        if math.isfinite(ms) and self._new_replan_value(values):
-                            self.replan_times_ms.append(ms)
-                        break
 
-    def _new_replan_value(self, values) -> bool:
-        """Count a planner-reported time once per plan (diagnostics repeat)."""
-        marker = (len(self.plans), values.get('replans', values.get('plans', '')))
-        if getattr(self, '_last_marker', None) == marker:
-            return False
-        self._last_marker = marker
-        return True
+    def planner_replan_ms_median(self) -> Optional[float]:
+        """Return the planner's median replan time (contact change to published), ms."""
+        try:
+            value = float(self.planner_diag.get('total_ms_median', 'nan'))
+        except ValueError:
+            return None
+        return value if math.isfinite(value) else None
 
     def recording(self, wall_elapsed: float, push_time=None, push_duration=0.0):
         """Return the recorded data as a WalkRecording."""
@@ -473,7 +464,8 @@ class _Recorder:
         if self.first_clock_sim is not None and self.sim_time is not None:
             rec.sim_time_elapsed = self.sim_time - self.first_clock_sim
         rec.wall_time_elapsed = wall_elapsed
-        rec.replan_times_ms = list(self.replan_times_ms)
+        median = self.planner_replan_ms_median()
+        rec.replan_times_ms = [] if median is None else [median]
         rec.push_time = push_time
         rec.push_duration = push_duration
         return rec
@@ -509,6 +501,12 @@ def run_walk(opts: WalkOptions) -> dict:
               'wait_for_replan': bool(opts.replan)}
     if opts.push:
         bridge.update(push_force=float(opts.push), push_time=push_time, push_duration=0.1)
+    planner_cfg = _yaml_params('zmp_planner')
+    for key in ('single_support_duration', 'double_support_duration', 'initial_shift_duration',
+                'final_settle_duration', 'contact_force_threshold', 'contact_force_hysteresis',
+                'contact_debounce', 'world_frame', 'left_foot_frame', 'right_foot_frame'):
+        if key in planner_cfg:
+            bridge[key] = planner_cfg[key]
     bridge.update(opts.bridge_params)
     planner = {'use_sim_time': True, 'replan_on_contact': bool(opts.replan)}
     planner.update(opts.planner_params)
@@ -539,10 +537,9 @@ def run_walk(opts: WalkOptions) -> dict:
         except ValueError:      # not the main thread
             previous_term = None
     try:
-        from rclpy.executors import SingleThreadedExecutor
         recorder = _Recorder(context, contact_threshold=float(
             _yaml_params('zmp_planner').get('contact_force_threshold', 50.0)))
-        executor = SingleThreadedExecutor(context=context)
+        executor = _make_executor(context)
         executor.add_node(recorder.node)
         _say(opts, f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {out / 'logs'}")
         procs.start('atlas_bridge', bridge)
@@ -591,6 +588,16 @@ def run_walk(opts: WalkOptions) -> dict:
     if error is not None:
         raise RunError(error)
     return summary
+
+
+def _make_executor(context):
+    """Return the recorder's executor: the C++ events executor if rclpy has it."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=context)
 
 
 class _Loop:

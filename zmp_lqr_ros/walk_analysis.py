@@ -334,6 +334,56 @@ def active_reference(plans: Sequence[PlanRecord], t: np.ndarray, key: str = 'zmp
     return out
 
 
+def desired_zmp_outside_support(rec: WalkRecording, contact_threshold: float = 50.0,
+                                rate: float = 50.0, t_end: Optional[float] = None,
+                                plans: Optional[Sequence[PlanRecord]] = None) -> tuple:
+    """
+    Return (t, distance): how far the desired ZMP lies outside the SENSED support polygon.
+
+    The polygon is the convex hull of the soles in contact (normal force over
+    ``contact_threshold``) at their sensed poses; the desired ZMP is the one
+    in force (``plans``, default all received plans: after replanning; pass
+    ``rec.plans[:1]`` for the reference before replanning). Sampled at
+    ``rate`` Hz from the plan start to ``t_end`` (default: the fall or the end
+    of the plans); distance 0 inside.
+    """
+    from scipy.spatial import ConvexHull
+    from zmp_lqr_ros.footsteps import distance_outside_polygon
+    plans = rec.plans if plans is None else plans
+    t0 = plan_start(rec)
+    if not plans or not math.isfinite(t0) or not len(rec.wrench_t.get('left', ())):
+        return np.zeros(0), np.zeros(0)
+    if t_end is None:
+        t_end = rec.fall_time if rec.fall_time is not None else max(p.t_final for p in plans)
+    t = np.arange(t0, t_end, 1.0 / rate)
+    desired = active_reference(plans, t)
+    feet = {}
+    for side in SIDES:
+        pt, pose = rec.foot_t[side], rec.foot_pose[side]
+        yaw = np.arctan2(np.interp(t, pt, np.sin(pose[:, 3])),
+                         np.interp(t, pt, np.cos(pose[:, 3])))
+        feet[side] = (np.interp(t, pt, pose[:, 0]), np.interp(t, pt, pose[:, 1]), yaw,
+                      np.interp(t, rec.wrench_t[side], rec.wrench[side][:, 2])
+                      > contact_threshold)
+    distance = np.full(len(t), np.nan)
+    ok = np.all(np.isfinite(desired), axis=1)
+    left, right = feet['left'][3] & ok, feet['right'][3] & ok
+    for side, only in (('left', left & ~right), ('right', right & ~left)):
+        # one sole: distance outside a rotated rectangle, in the sole frame
+        x, y, yaw, _ = feet[side]
+        dx, dy = desired[only, 0] - x[only], desired[only, 1] - y[only]
+        c, sn = np.cos(yaw[only]), np.sin(yaw[only])
+        lx = np.maximum(np.abs(c * dx + sn * dy) - SOLE_LENGTH / 2, 0.0)
+        ly = np.maximum(np.abs(-sn * dx + c * dy) - SOLE_WIDTH / 2, 0.0)
+        distance[only] = np.hypot(lx, ly)
+    for i in np.flatnonzero(left & right):
+        points = np.vstack([sole_corners(feet[s][0][i], feet[s][1][i], feet[s][2][i])
+                            for s in SIDES])
+        hull = points[ConvexHull(points).vertices]     # counter-clockwise in 2-D
+        distance[i] = float(distance_outside_polygon(desired[i], hull)[0])
+    return t, distance
+
+
 def plan_start(rec: WalkRecording) -> float:
     """Return the walk's start: the first plan's start stamp (inf if none)."""
     return rec.plans[0].stamp if rec.plans else math.inf
@@ -436,6 +486,11 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
         rms = float(np.sqrt(np.mean(d ** 2))) if len(d) else None
     summary['zmp_tracking_error_rms_m'] = rms
     summary.update(_com_error_metrics(rec, t0))
+    for name, plans in (('after_replanning', None), ('before_replanning', rec.plans[:1])):
+        _, dist = desired_zmp_outside_support(rec, contact_threshold, plans=plans)
+        dist = dist[np.isfinite(dist)]
+        summary[f'desired_zmp_outside_support_max_m_{name}'] = (
+            float(np.max(dist)) if len(dist) else None)
     summary['steps'] = per_step
     return summary
 

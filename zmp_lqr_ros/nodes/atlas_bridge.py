@@ -39,6 +39,7 @@ schedule stay in force.
 """
 
 import math
+import signal
 import threading
 import time
 from typing import Dict, Optional
@@ -52,6 +53,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rosgraph_msgs.msg import Clock
@@ -170,8 +172,12 @@ def _descriptor(description: str, lo=None, hi=None, read_only=False, integer=Fal
 PARAMETERS = {
     # name: (default, description, lo, hi, read_only)
     'physics_rate': (1000, 'physics steps per simulated second (Hz)', 100, 5000, True),
+    'control_rate': (500, 'whole-body controller rate (Hz, torques held between ticks)', 50,
+                     5000, True),
     'publish_rate': (250.0, '/clock and sensing publication rate in sim time (Hz)',
                      10.0, 1000.0, False),
+    'joint_state_rate': (50.0, 'joint_states rate in sim time (Hz, at most publish_rate)',
+                         1.0, 1000.0, True),
     'diagnostics_rate': (2.0, 'diagnostics rate in sim time (Hz)', 0.1, 100.0, False),
     'real_time_factor': (0.0, 'speed limit as a multiple of real time (0 = as fast as '
                               'possible)', 0.0, 100.0, False),
@@ -293,6 +299,9 @@ class AtlasBridge(Node):
         self.pub_fallen.publish(Bool(data=False))
         self._joint_msg = JointState()
         self._joint_msg.name = list(self.backend.joint_names)
+        self._make_messages()
+        self._joint_state_every = max(1, int(round(self._p('publish_rate')
+                                                   / self._p('joint_state_rate'))))
         self.get_logger().info(
             f'atlas_bridge: physics {1.0 / self.dt:.0f} Hz, publish '
             f'{self._p("publish_rate"):.0f} Hz, real-time factor limit '
@@ -312,7 +321,10 @@ class AtlasBridge(Node):
                                initial_pose=list(self._p('initial_pose')),
                                stance_width=self._p('stance_width'),
                                fall_height=self._p('fall_height'),
-                               fall_tilt=math.radians(self._p('fall_tilt_deg')))
+                               fall_tilt=math.radians(self._p('fall_tilt_deg')),
+                               control_period=1.0 / self._p('control_rate'),
+                               foot_tracking_gain_scale=self._p('foot_tracking_gain_scale'),
+                               feedback_gain_scale=self._p('feedback_gain_scale'))
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
@@ -323,8 +335,9 @@ class AtlasBridge(Node):
         for p in params:
             if p.name == 'foot_tracking_gain_scale' and hasattr(self, 'backend'):
                 self.backend.set_gains(float(p.value))
-            elif p.name == 'feedback_gain_scale' and self._plan is not None:
-                self._plan.feedback_gain_scale = float(p.value)
+            elif p.name == 'feedback_gain_scale' and hasattr(self, 'backend'):
+                if hasattr(self.backend, 'set_feedback_gain_scale'):
+                    self.backend.set_feedback_gain_scale(float(p.value))
         names = {p.name: p.value for p in params}
         keys = ('contact_force_threshold', 'contact_force_hysteresis', 'contact_debounce')
         if hasattr(self, '_contacts') and any(k in names for k in keys):
@@ -537,50 +550,62 @@ class AtlasBridge(Node):
             self._publish_diagnostics()
 
     # -- publishing
+    def _make_messages(self) -> None:
+        """Pre-build the sensing messages (fields are overwritten at every publication)."""
+        world = self._p('world_frame')
+        self._m_pelvis = PoseStamped()
+        self._m_pelvis.header.frame_id = world
+        self._m_com = Odometry()
+        self._m_com.header.frame_id = world
+        self._m_com.child_frame_id = 'com'
+        self._m_com.pose.pose.orientation.w = 1.0
+        self._m_pose = {s: PoseStamped() for s in SIDES}
+        self._m_wrench = {s: WrenchStamped() for s in SIDES}
+        for side in SIDES:
+            self._m_pose[side].header.frame_id = world
+            self._m_wrench[side].header.frame_id = world
+        self._publish_count = 0
+
     def _publish(self, s) -> bool:
         """Publish clock and sensing; wrenches last, so a contact change sees fresh state."""
         stamp = conv.ns_to_time(self.sim_ns)
         self.pub_clock.publish(Clock(clock=stamp))
-        world = self._p('world_frame')
-        js = self._joint_msg
-        js.header.stamp = stamp
-        js.position = s.q.tolist()
-        js.velocity = s.qd.tolist()
-        js.effort = [float(v) for v in self.backend.torques]
-        self.pub_joints.publish(js)
-        pelvis = PoseStamped()
+        self._publish_count += 1
+        if self._publish_count % self._joint_state_every == 0:
+            js = self._joint_msg
+            js.header.stamp = stamp
+            js.position = s.q.tolist()
+            js.velocity = s.qd.tolist()
+            js.effort = np.asarray(self.backend.torques, float).tolist()
+            self.pub_joints.publish(js)
+        pelvis = self._m_pelvis
         pelvis.header.stamp = stamp
-        pelvis.header.frame_id = world
         _fill_pose(pelvis.pose, s.pelvis_position, s.pelvis_rotation)
         self.pub_pelvis.publish(pelvis)
-        odom = Odometry()
+        odom = self._m_com
         odom.header.stamp = stamp
-        odom.header.frame_id = world
-        odom.child_frame_id = 'com'
-        c, v = s.com_position, s.com_velocity
-        odom.pose.pose.position.x, odom.pose.pose.position.y, odom.pose.pose.position.z = (
-            float(c[0]), float(c[1]), float(c[2]))
-        odom.pose.pose.orientation.w = 1.0
-        odom.twist.twist.linear.x, odom.twist.twist.linear.y, odom.twist.twist.linear.z = (
-            float(v[0]), float(v[1]), float(v[2]))
+        c, v = s.com_position.tolist(), s.com_velocity.tolist()
+        position, linear = odom.pose.pose.position, odom.twist.twist.linear
+        position.x, position.y, position.z = c
+        linear.x, linear.y, linear.z = v
         self.pub_com.publish(odom)
         for side in SIDES:
-            pose = PoseStamped()
+            pose = self._m_pose[side]
             pose.header.stamp = stamp
-            pose.header.frame_id = world
             _fill_pose(pose.pose, s.sole_positions[side], s.sole_rotations[side])
             self.pub_pose[side].publish(pose)
         changed = False
         t = self.sim_ns * 1e-9
         for side in SIDES:
-            f, tau = s.contacts[side].force, s.contacts[side].torque
-            w = WrenchStamped()
+            contact = s.contacts[side]
+            f, tau = contact.force.tolist(), contact.torque.tolist()
+            w = self._m_wrench[side]
             w.header.stamp = stamp
-            w.header.frame_id = world
-            w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = (float(v) for v in f)
-            w.wrench.torque.x, w.wrench.torque.y, w.wrench.torque.z = (float(v) for v in tau)
+            force, torque = w.wrench.force, w.wrench.torque
+            force.x, force.y, force.z = f
+            torque.x, torque.y, torque.z = tau
             self.pub_wrench[side].publish(w)
-            if self._contacts[side].update(float(f[2]), t) is not None:
+            if self._contacts[side].update(f[2], t) is not None:
                 changed = True
         return changed
 
@@ -629,22 +654,35 @@ class AtlasBridge(Node):
 
 
 def _fill_pose(pose, position, rotation) -> None:
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in position)
-    (pose.orientation.x, pose.orientation.y, pose.orientation.z,
-     pose.orientation.w) = (float(v) for v in matrix_to_quat(np.asarray(rotation)))
+    p, q = pose.position, pose.orientation
+    p.x, p.y, p.z = position.tolist()
+    q.x, q.y, q.z, q.w = (float(v) for v in matrix_to_quat(rotation))
 
 
 # ----------------------------------------------------------------------------- backend
 
+STANDING_K1 = np.array([[-4.0, 0.0, -4.0, 0.0], [0.0, -4.0, 0.0, -4.0]])
+
+
 class PyBulletBackend:
-    """The PyBullet robot and walking controller of :mod:`zmp_lqr_ros.robot`."""
+    """
+    The PyBullet robot (robot.simulator) and the whole-body walking controller.
+
+    Physics at ``rate`` Hz; the controller runs every ``control_period`` s and
+    its torques are held in between. Before the first plan the robot stands:
+    the controller gets a standing reference (COM over the feet midpoint,
+    u = K_stand (x - [mid; 0]), a double-support schedule).
+    """
 
     def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
                  stance_width: float = 0.26, fall_height: float = 0.55,
-                 fall_tilt: float = math.radians(40.0)):
+                 fall_tilt: float = math.radians(40.0), control_period: float = 0.002,
+                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0):
         """Create the simulator (robot standing at ``initial_pose``) and the controller."""
         from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
         from zmp_lqr_ros.robot.simulator import Simulator
+        from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
+        self._sample_type = ReferenceSample
         self.dt = 1.0 / float(rate)
         self.sim = Simulator(gui=gui, time_step=self.dt, fall_pelvis_height=fall_height,
                              fall_tilt=fall_tilt)
@@ -652,26 +690,58 @@ class PyBulletBackend:
         half = 0.5 * stance_width
         left = (x - half * math.sin(yaw), y + half * math.cos(yaw), yaw)
         right = (x + half * math.sin(yaw), y - half * math.cos(yaw), yaw)
-        self.state = self.sim.reset_standing(left, right)
+        state = self.sim.reset_standing(left, right)
         self.joint_names = list(ACTUATED_JOINTS)
         self.torques = np.zeros(len(self.joint_names))
-        self._gain_scale = 1.0
-        self.controller = self._make_controller()
-
-    def _make_controller(self):
-        raise NotImplementedError('walking controller not available yet')
+        self.control_every = max(1, int(round(control_period / self.dt)))
+        self.controller = WalkingController(control_period=self.control_every * self.dt,
+                                            foot_tracking_gain_scale=foot_tracking_gain_scale,
+                                            feedback_gain_scale=feedback_gain_scale)
+        self.controller.reset(state)
+        feet = {s: Footstep(s, float(state.sole_positions[s][0]),
+                            float(state.sole_positions[s][1]), _yaw(state.sole_rotations[s]))
+                for s in SIDES}
+        self._stand_schedule = build_zmp_reference(feet['left'], feet['right'], [],
+                                                   StepTiming()).schedule
+        self._stand_mid = 0.5 * (feet['left'].position + feet['right'].position)
+        self._ticks = 0
 
     def set_gains(self, foot_tracking_gain_scale: float) -> None:
-        """Scale the swing-foot position tracking gains."""
-        self._gain_scale = float(foot_tracking_gain_scale)
+        """Scale the swing-foot position tracking gains (from the next swing on)."""
+        self.controller.foot_tracking_gain_scale = float(foot_tracking_gain_scale)
+
+    def set_feedback_gain_scale(self, scale: float) -> None:
+        """Scale the LQR feedback about the nominal COM state."""
+        self.controller.feedback_gain_scale = float(scale)
 
     def sense(self):
         """Return the sensed RobotState."""
         return self.sim.state()
 
+    def _sample(self, t: float, plan):
+        if plan is None:
+            zero2 = np.zeros(2)
+            return self._sample_type(t=t, com=self._stand_mid, com_velocity=zero2,
+                                     com_acceleration=zero2, zmp=self._stand_mid, k2=zero2,
+                                     s2=np.zeros(4), K1=STANDING_K1, S1=np.zeros((4, 4)),
+                                     zmp_final=self._stand_mid)
+        return self._sample_type(t=t, com=plan.com(t), com_velocity=plan.com_velocity(t),
+                                 com_acceleration=plan.com_acceleration(t), zmp=plan.zmp(t),
+                                 k2=plan.k2(t), s2=plan.s2(t), K1=plan.K1, S1=plan.S1,
+                                 zmp_final=plan.zmp_final)
+
     def step(self, t: float, plan, schedule) -> None:
-        """Run the controller on the sensed state, then one physics step."""
-        raise NotImplementedError
+        """Run the controller on the sensed state (every control period), then one step."""
+        if self._ticks % self.control_every == 0:
+            if schedule is None:
+                plan = None
+            sample = self._sample(t, plan)
+            tau = self.controller.update(self.sim.state(), sample,
+                                         schedule if schedule is not None
+                                         else self._stand_schedule)
+            self.torques = self.sim.set_torques(tau)
+        self._ticks += 1
+        self.sim.step()
 
     def push(self, force, duration: float) -> None:
         """Push the pelvis with a world-frame force for ``duration`` s."""
@@ -689,13 +759,29 @@ class PyBulletBackend:
 # ----------------------------------------------------------------------------- main
 
 def main(args=None) -> int:
-    """Run the bridge: executor in a thread, the simulation loop in the main thread."""
-    rclpy.init(args=args)
+    """
+    Run the bridge: executor in a thread, the simulation loop in the main thread.
+
+    SIGINT / SIGTERM stop the loop; then the executor, the node, PyBullet and
+    rclpy are shut down in order (rclpy's own signal handler is not used, so
+    nothing is published on a context being torn down).
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
     spin_thread = None
+    stop_requested = threading.Event()
+
+    def on_signal(signum, frame):
+        stop_requested.set()
+        if node is not None:
+            node.stop()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         node = AtlasBridge()
+        if stop_requested.is_set():
+            node.stop()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spin_thread = threading.Thread(target=_spin, args=(executor,), daemon=True)
@@ -704,8 +790,12 @@ def main(args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if node is not None:
+            node.stop()
         if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
+            executor.shutdown(timeout_sec=2.0)
+        if spin_thread is not None:
+            spin_thread.join(timeout=2.0)
         if node is not None:
             try:
                 node.backend.close()
@@ -713,6 +803,8 @@ def main(args=None) -> int:
                 pass
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
 
 
