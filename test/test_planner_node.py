@@ -433,17 +433,19 @@ def test_console_script_subprocess_and_echo(ros_context, paper):
             if not r.com_refs:
                 return False
             first = conv.com_reference_from_msg(r.com_refs[-1])
-            if np.allclose(first['com'][0, :2], x0[:2], atol=1e-12):
-                return True
-            r.footsteps.publish(path)  # sensors were not there yet: plan again
-            return False
+            return bool(np.allclose(first['com'][0, :2], x0[:2], atol=1e-12))
+
+        def publish_all():
+            publish()
+            if not planned_from_x0():
+                r.footsteps.publish(path)  # sensors were not there yet: plan again
 
         h.spin_for(0.3)
         for _ in range(10):
             publish()
             h.spin_for(0.02)
         r.footsteps.publish(path)
-        h.spin_until(planned_from_x0, repeat=publish, every=0.2, timeout=30.0)
+        h.spin_until(planned_from_x0, repeat=publish_all, every=0.3, timeout=30.0)
         h.spin_until(lambda: r.gains and conv.time_to_ns(r.gains[-1].header.stamp) == t0)
         plan = _core_plan(paper, t0, t0, path, x0)
         com, _, _ = _check_against_core(r.com_refs[-1], r.gains[-1], plan, t0, 0.9)
