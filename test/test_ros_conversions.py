@@ -126,6 +126,16 @@ def test_path_errors(mutate, match):
         conv.path_to_steps(msg, 'world', 'l_foot', 'r_foot', 100)
 
 
+@pytest.mark.parametrize('frame', ['', 'w', 'wo', 'wor', 'world', 'a_longer_frame'])
+def test_path_pose_count_from_bytes(frame):
+    for n in (0, 1, 3):
+        msg = _path(n=max(n, 1), frame=frame)
+        msg.poses = msg.poses[:n]
+        assert conv.path_pose_count(serialize_message(msg)) == n
+    with pytest.raises(ValueError, match='truncated'):
+        conv.path_pose_count(b'\x00\x01\x00\x00\x00')
+
+
 def test_path_stamp_errors():
     ok = _path(stamps=[2 * 10 ** 9, 3 * 10 ** 9])
     assert conv.path_to_steps(ok, 'world', 'l_foot', 'r_foot', 10).touchdown_ns[1] == 3 * 10 ** 9

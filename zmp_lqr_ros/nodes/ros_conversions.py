@@ -126,6 +126,23 @@ class PathSteps:
         self.touchdown_ns = touchdown_ns
 
 
+def path_pose_count(data: bytes) -> int:
+    """
+    Read the number of poses of a serialized nav_msgs/Path without deserializing it.
+
+    Lets the planner reject a huge plan (e.g. 100,000 poses) before paying for
+    100,000 Python PoseStamped objects.  ValueError on truncated data.
+    """
+    try:
+        (length,) = struct.unpack_from('<I', data, 4 + 8)  # after encapsulation, stamp
+        pos = 4 + 12 + length
+        pos += (-(pos - 4)) % 4
+        (count,) = struct.unpack_from('<I', data, pos)
+    except struct.error:
+        raise ValueError('footstep plan message is truncated') from None
+    return int(count)
+
+
 def path_to_steps(msg: Path, world_frame: str, left_frame: str, right_frame: str,
                   max_poses: int) -> PathSteps:
     """

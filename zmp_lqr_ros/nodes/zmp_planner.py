@@ -38,6 +38,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
                        ReliabilityPolicy)
+from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -210,7 +211,8 @@ class ZmpPlannerNode(Node):
         self.pub_gains = self.create_publisher(JointTrajectory, 'lqr_gains', LATCHED_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, 'footstep_markers', LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(Path, 'footsteps', self._on_footsteps, LATCHED_QOS)
+        self.create_subscription(Path, 'footsteps', self._on_footsteps_raw, LATCHED_QOS,
+                                 raw=True)
         for side in SIDES:
             self.create_subscription(PoseStamped, '%s_foot/pose' % side,
                                      lambda m, s=side: self._on_pose(s, m),
@@ -285,8 +287,22 @@ class ZmpPlannerNode(Node):
 
     # ------------------------------------------------------------ callbacks
 
-    def _on_footsteps(self, msg: Path) -> None:
+    def _on_footsteps_raw(self, data: bytes) -> None:
+        """Check the pose count of a serialized plan first, then decode it."""
         received = time.perf_counter()
+        try:
+            count = conv.path_pose_count(data)
+            if count > int(self.cfg['max_steps']):
+                raise ValueError('footstep plan has %d poses, more than max_steps = %d'
+                                 % (count, int(self.cfg['max_steps'])))
+            msg = deserialize_message(data, Path)
+        except Exception as e:  # noqa: B902 - any undecodable plan is a bad input
+            self._error('rejected footstep plan', e)
+            return
+        self._on_footsteps(msg, received)
+
+    def _on_footsteps(self, msg: Path, received: Optional[float] = None) -> None:
+        received = time.perf_counter() if received is None else received
         now_ns = self.now_ns()
         try:
             decoded = conv.path_to_steps(msg, self.cfg['world_frame'],
