@@ -291,7 +291,8 @@ class ZmpPlannerNode(Node):
         """Check the pose count of a serialized plan first, then decode it."""
         received = time.perf_counter()
         try:
-            count = conv.path_pose_count(data)
+            # the peek only understands little-endian CDR; anything else is decoded fully
+            count = conv.path_pose_count(data) if data[:2] == b'\x00\x01' else 0
             if count > int(self.cfg['max_steps']):
                 raise ValueError('footstep plan has %d poses, more than max_steps = %d'
                                  % (count, int(self.cfg['max_steps'])))
