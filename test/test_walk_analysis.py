@@ -225,3 +225,10 @@ def test_desired_zmp_against_the_sensed_support_polygon():
     assert d_before[single] == pytest.approx(0.2 - wa.SOLE_WIDTH / 2, abs=1e-9)
     # double support: (0.2, 0) is outside the hull of both soles too
     assert np.all(d_before[ts < 0.95] > 0.05)
+
+
+def test_a_bounce_at_touchdown_is_one_contact():
+    t = np.arange(0.0, 1.0, 0.01)
+    fz = np.where((t > 0.3) & ~((t > 0.33) & (t < 0.36)), 800.0, 0.0)   # 30 ms bounce
+    assert wa.contact_intervals(t, fz) == [(pytest.approx(0.31), math.inf)]
+    assert len(wa.contact_intervals(t, fz, min_gap=0.0)) == 2

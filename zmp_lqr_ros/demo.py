@@ -333,7 +333,7 @@ class _Recorder:
         self.com = []
         self.pelvis = []
         self._contact = {s: True for s in wa.SIDES}
-        self._lifted = {s: False for s in wa.SIDES}
+        self._lifted = {s: None for s in wa.SIDES}
         self.touchdowns = 0
         sensing = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -378,10 +378,11 @@ class _Recorder:
         if self.plans and t >= self.plans[0].stamp:
             if self._contact[side] and f.z < 0.5 * self.threshold:
                 self._contact[side] = False
-                self._lifted[side] = True
+                self._lifted[side] = t
             elif not self._contact[side] and f.z > self.threshold:
                 self._contact[side] = True
-                if self._lifted[side]:
+                lifted = self._lifted[side]
+                if lifted is not None and t - lifted >= 0.1:    # not a bounce
                     self.touchdowns += 1
         else:
             self._contact[side] = f.z > self.threshold

@@ -156,13 +156,14 @@ def sole_corners(x: float, y: float, yaw: float, length: float = SOLE_LENGTH,
 
 
 def contact_intervals(t: np.ndarray, fz: np.ndarray, on_threshold: float = 50.0,
-                      off_threshold: Optional[float] = None) -> list:
+                      off_threshold: Optional[float] = None, min_gap: float = 0.1) -> list:
     """
     Return the contact intervals [(t_on, t_off), ...] of one foot.
 
     Contact starts when the normal force rises above ``on_threshold`` and ends
-    when it falls below ``off_threshold`` (default half of it: hysteresis). An
-    interval still open at the end has ``t_off = inf``.
+    when it falls below ``off_threshold`` (default half of it: hysteresis).
+    Intervals separated by less than ``min_gap`` s (a bounce at touchdown) are
+    merged. An interval still open at the end has ``t_off = inf``.
     """
     t = np.asarray(t, float)
     fz = np.asarray(fz, float)
@@ -194,7 +195,13 @@ def contact_intervals(t: np.ndarray, fz: np.ndarray, on_threshold: float = 50.0,
             intervals.append((start, float(t[i])))
     if in_contact:
         intervals.append((start, math.inf))
-    return intervals
+    merged = []
+    for interval in intervals:
+        if merged and interval[0] - merged[-1][1] < min_gap:
+            merged[-1] = (merged[-1][0], interval[1])
+        else:
+            merged.append(interval)
+    return merged
 
 
 def sensed_touchdowns(rec: WalkRecording, t_start: float, contact_threshold: float = 50.0,
@@ -340,8 +347,8 @@ def desired_zmp_outside_support(rec: WalkRecording, contact_threshold: float = 5
     """
     Return (t, distance): how far the desired ZMP lies outside the SENSED support polygon.
 
-    The polygon is the convex hull of the soles in contact (normal force over
-    ``contact_threshold``) at their sensed poses; the desired ZMP is the one
+    The polygon is the convex hull of the soles in contact (``contact_intervals``:
+    threshold with hysteresis, bounces merged) at their sensed poses; the desired ZMP is the one
     in force (``plans``, default all received plans: after replanning; pass
     ``rec.plans[:1]`` for the reference before replanning). Sampled at
     ``rate`` Hz from the plan start to ``t_end`` (default: the fall or the end
@@ -362,9 +369,11 @@ def desired_zmp_outside_support(rec: WalkRecording, contact_threshold: float = 5
         pt, pose = rec.foot_t[side], rec.foot_pose[side]
         yaw = np.arctan2(np.interp(t, pt, np.sin(pose[:, 3])),
                          np.interp(t, pt, np.cos(pose[:, 3])))
-        feet[side] = (np.interp(t, pt, pose[:, 0]), np.interp(t, pt, pose[:, 1]), yaw,
-                      np.interp(t, rec.wrench_t[side], rec.wrench[side][:, 2])
-                      > contact_threshold)
+        contact = np.zeros(len(t), bool)
+        for t_on, t_off in contact_intervals(rec.wrench_t[side], rec.wrench[side][:, 2],
+                                             contact_threshold):
+            contact |= (t >= t_on) & (t < t_off)
+        feet[side] = (np.interp(t, pt, pose[:, 0]), np.interp(t, pt, pose[:, 1]), yaw, contact)
     distance = np.full(len(t), np.nan)
     ok = np.all(np.isfinite(desired), axis=1)
     left, right = feet['left'][3] & ok, feet['right'][3] & ok

@@ -661,17 +661,14 @@ def _fill_pose(pose, position, rotation) -> None:
 
 # ----------------------------------------------------------------------------- backend
 
-STANDING_K1 = np.array([[-4.0, 0.0, -4.0, 0.0], [0.0, -4.0, 0.0, -4.0]])
-
-
 class PyBulletBackend:
     """
     The PyBullet robot (robot.simulator) and the whole-body walking controller.
 
     Physics at ``rate`` Hz; the controller runs every ``control_period`` s and
     its torques are held in between. Before the first plan the robot stands:
-    the controller gets a standing reference (COM over the feet midpoint,
-    u = K_stand (x - [mid; 0]), a double-support schedule).
+    the controller gets a standing reference (ReferenceSample.hold: COM over
+    the feet midpoint, u = K1 (x - [mid; 0])) and a double-support schedule.
     """
 
     def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
@@ -720,11 +717,7 @@ class PyBulletBackend:
 
     def _sample(self, t: float, plan):
         if plan is None:
-            zero2 = np.zeros(2)
-            return self._sample_type(t=t, com=self._stand_mid, com_velocity=zero2,
-                                     com_acceleration=zero2, zmp=self._stand_mid, k2=zero2,
-                                     s2=np.zeros(4), K1=STANDING_K1, S1=np.zeros((4, 4)),
-                                     zmp_final=self._stand_mid)
+            return self._sample_type.hold(t, self._stand_mid)
         return self._sample_type(t=t, com=plan.com(t), com_velocity=plan.com_velocity(t),
                                  com_acceleration=plan.com_acceleration(t), zmp=plan.zmp(t),
                                  k2=plan.k2(t), s2=plan.s2(t), K1=plan.K1, S1=plan.S1,

@@ -1,0 +1,234 @@
+"""
+The main job zmp-lqr-demo: orchestration, clean shutdown, plan-only output, launch file.
+
+The closed-loop walks start the real node processes (atlas_bridge, zmp_planner,
+footstep_publisher) through the demo on a private ROS domain.
+"""
+
+import ast
+import json
+import os
+from pathlib import Path
+import py_compile
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from zmp_lqr_ros import demo
+
+ROOT = Path(__file__).resolve().parent.parent
+LAUNCH = ROOT / 'launch' / 'walk.launch.py'
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def test_launch_file_compiles_and_names_existing_nodes_and_configs(tmp_path):
+    py_compile.compile(str(LAUNCH), cfile=str(tmp_path / 'walk.pyc'), doraise=True)
+    tree = ast.parse(LAUNCH.read_text())
+    strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
+               and isinstance(n.value, str)}
+    setup = (ROOT / 'setup.py').read_text()
+    for exe in ('atlas_bridge', 'zmp_planner', 'footstep_publisher'):
+        assert exe in strings
+        assert f"'{exe} = zmp_lqr_ros.nodes." in setup
+    for config in ('atlas_bridge.yaml', 'planner.yaml', 'footstep_publisher.yaml',
+                   'paper_walk.yaml'):
+        assert config in strings
+        assert (ROOT / 'config' / config).is_file(), config
+    # the launch file and the demo start the same nodes with the same parameter files
+    assert set(demo.NODE_CONFIGS.values()) <= strings
+    assert "('share/' + package_name + '/launch', glob('launch/*.py'))" in setup
+
+
+def test_stop_kills_the_whole_process_group(tmp_path):
+    # a node that ignores SIGINT and leaves a grandchild behind in its group
+    script = tmp_path / 'stubborn.sh'
+    script.write_text('#!/bin/sh\ntrap "" INT\nsleep 600 &\nwhile true; do sleep 0.1; done\n')
+    script.chmod(0o755)
+    proc = demo.ManagedProcess('stubborn', [str(script)], dict(os.environ), tmp_path)
+    time.sleep(0.3)
+    assert _group_alive(proc.pid)
+    start = time.monotonic()
+    code = proc.stop(sigint_timeout=0.5, sigterm_timeout=0.5)
+    assert code is not None
+    assert time.monotonic() - start < 5.0
+    assert not _group_alive(proc.pid)
+
+
+def test_process_set_reports_a_dead_node(tmp_path):
+    procs = demo.ProcessSet(dict(os.environ), tmp_path)
+    procs.procs.append(demo.ManagedProcess('crasher', ['sh', '-c', 'echo boom; exit 3'],
+                                           dict(os.environ), tmp_path))
+    time.sleep(0.3)
+    with pytest.raises(demo.RunError, match='crasher exited with code 3'):
+        procs.check_alive()
+    assert 'boom' in (tmp_path / 'crasher.log').read_text()
+    procs.stop_all()
+
+
+def test_node_command_uses_config_and_overrides():
+    cmd = demo.node_command('atlas_bridge', {'gui': False, 'push_force': 150.0,
+                                             'initial_pose': [0.0, 1.0, 0.5]})
+    assert cmd[0].endswith('atlas_bridge') or cmd[0] == sys.executable
+    i = cmd.index('--ros-args')
+    assert cmd[i + 1:i + 3] == ['--params-file', str(demo.resources.config_path(
+        'atlas_bridge.yaml'))]
+    assert 'gui:=false' in cmd and 'push_force:=150.0' in cmd
+    assert 'initial_pose:=[0.0,1.0,0.5]' in cmd
+
+
+def test_private_environment():
+    env = demo.private_environment(None)
+    assert 110 <= int(env['ROS_DOMAIN_ID']) <= 200
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert demo.private_environment(7)['ROS_DOMAIN_ID'] == '7'
+
+
+def test_bad_arguments_exit_with_usage(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        demo.main(['--push', '-5', '--output', str(tmp_path)])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit):
+        demo.main(['--plan', str(tmp_path / 'missing.yaml')])
+    assert 'no such file' in capsys.readouterr().err
+
+
+def test_plan_only_prints_solve_time_and_writes_the_figure(tmp_path, capsys):
+    assert demo.main(['--plan-only', '--output', str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert '16 footsteps' in out and 'solve median' in out
+    result = json.loads((tmp_path / 'plan.json').read_text())
+    assert result['steps'] == 16 and result['linear_solve_ms_median'] > 0
+    assert (tmp_path / 'plan.png').read_bytes()[:4] == b'\x89PNG'
+    assert not (tmp_path / 'summary.json').exists()     # no simulation
+
+
+def test_push_time_is_mid_single_support():
+    plan = demo.load_plan_file(None)
+    t = demo.push_time_for(plan)
+    timing = plan.timing
+    phase = (t - timing.initial_shift) % (timing.single_support + timing.double_support)
+    assert phase == pytest.approx(0.5 * timing.single_support)
+
+
+# ----------------------------------------------------------------------------- closed loop
+
+def _four_step_plan(directory: Path) -> Path:
+    from zmp_lqr_ros.footstep_plans import generate_plan, save_plan
+    plan = generate_plan(0.75, 0.0)
+    plan.name = 'four_steps'
+    path = directory / 'four_steps.yaml'
+    save_plan(plan, path)
+    return path
+
+
+@pytest.fixture(scope='module')
+def walks(tmp_path_factory):
+    """Run the closed-loop walks lazily, once each: name -> (exit code, summary, directory)."""
+    base = tmp_path_factory.mktemp('walks')
+    plan = _four_step_plan(base)
+    variants = {
+        'nominal_push': ['--push', '150'],
+        'no_feedback_push': ['--push', '150', '--feedback-gain-scale', '0'],
+        'big_push': ['--push', '3000'],
+        'poor_replan': ['--poor-foot-tracking'],
+        'poor_no_replan': ['--poor-foot-tracking', '--no-replan'],
+    }
+    done = {}
+
+    def run(name):
+        if name not in done:
+            out = base / name
+            code = demo.main(['--plan', str(plan), '--output', str(out), '--quiet',
+                              '--timeout', '300'] + variants[name])
+            summary = json.loads((out / 'summary.json').read_text())
+            done[name] = (code, summary, out)
+        return done[name]
+    return run
+
+
+def _assert_no_process_left(out: Path):
+    pids = json.loads((out / 'logs' / 'pids.json').read_text())
+    assert set(pids) == {'atlas_bridge', 'zmp_planner', 'footstep_publisher'}
+    for name, pid in pids.items():
+        assert not _group_alive(pid), f'{name} (process group {pid}) still running'
+
+
+def test_four_step_walk_with_a_push_completes(walks):
+    code, s, out = walks('nominal_push')
+    assert code == 0, s.get('error')
+    assert s['completed'] is True and s['fell'] is False
+    assert s['steps_planned'] == 4 and s['steps_completed'] == 4
+    assert s['final_position_error_m'] <= 0.10
+    assert s['final_yaw_error_deg'] <= 10.0
+    assert s['foot_placement_error_mean_m'] < 0.05
+    assert s['replans'] >= 4                     # at least one per touchdown
+    # the push is felt and the COM error decays back toward the reference
+    assert s['push_com_error_after_m'] < s['push_com_error_peak_m']
+    for name in ('summary.json', 'steps.json', 'recording.npz', 'walk.png',
+                 'foot_tracking.png', 'plan.png'):
+        assert (out / name).is_file(), name
+    _assert_no_process_left(out)                 # clean shutdown, no orphans
+
+
+def test_the_push_needs_the_lqr_feedback(walks):
+    _, with_feedback, _ = walks('nominal_push')
+    _, without, out = walks('no_feedback_push')
+    assert without['options']['feedback_gain_scale'] == 0.0
+    peak = with_feedback['push_com_error_peak_m']
+    assert without['fell'] or without['push_com_error_peak_m'] >= 2.0 * peak
+    _assert_no_process_left(out)
+
+
+def test_a_fall_is_detected_reported_and_ends_the_run(walks):
+    code, s, out = walks('big_push')
+    assert code == 1
+    assert s['fell'] is True and s['fall_time_s'] is not None
+    assert s['completed'] is False
+    assert s['bridge_diagnostics']['fallen'] == 'True'
+    assert s['sim_time_s'] < s['fall_time_s'] + 3.0       # stopped soon after the fall
+    _assert_no_process_left(out)
+
+
+def test_poor_foot_tracking_needs_replanning(walks):
+    _, replan, _ = walks('poor_replan')
+    _, no_replan, out = walks('poor_no_replan')
+    assert replan['completed'] is True and replan['fell'] is False
+    assert replan['foot_placement_error_mean_m'] >= 0.05
+    assert no_replan['fell'] is True
+    # replanning keeps the desired ZMP inside the SENSED support polygon; the plan without
+    # replanning puts it where the feet should have been
+    assert replan['desired_zmp_outside_support_max_m_after_replanning'] < 0.01
+    assert replan['desired_zmp_outside_support_max_m_before_replanning'] > 0.02
+    _assert_no_process_left(out)
+
+
+def test_ctrl_c_stops_every_node(tmp_path):
+    plan = _four_step_plan(tmp_path)
+    out = tmp_path / 'interrupted'
+    proc = subprocess.Popen([sys.executable, '-m', 'zmp_lqr_ros.demo', '--plan', str(plan),
+                             '--output', str(out), '--quiet'],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    pids_file = out / 'logs' / 'pids.json'
+    deadline = time.monotonic() + 120
+    while not (pids_file.is_file() and 'footstep_publisher' in pids_file.read_text()):
+        assert proc.poll() is None, proc.stdout.read()
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    output, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130, output
+    assert 'interrupted' in output
+    _assert_no_process_left(out)
