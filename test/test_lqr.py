@@ -291,10 +291,11 @@ def test_fast_matches_reference(lqr, n, k, seed):
 
 
 def test_long_horizon_10000_segments(lqr):
-    """10,000 segments over 4,000 s: finite, matches the reference path."""
+    """10,000 segments over 4,000 s: finite, matches the reference path (many chunks)."""
     rng = np.random.default_rng(9)
     n = 10000
-    breaks = np.r_[0.0, np.cumsum(rng.uniform(0.2, 0.6, n))]
+    # Three segment durations (footstep-like), so the reference path's expm cache works.
+    breaks = np.r_[0.0, np.cumsum(rng.choice([0.3, 0.4, 0.5], n))]
     breaks *= 4000.0 / breaks[-1]
     knots = np.cumsum(rng.normal(scale=0.1, size=(n + 1, 2)), axis=0)
     knots[-1] = knots[-2]
@@ -302,11 +303,20 @@ def test_long_horizon_10000_segments(lqr):
     x0 = np.array([0.0, 0.0, 0.1, 0.0])
     fast = lqr.solve(breaks, coefs, x0, method='fast')
     ref = lqr.solve(breaks, coefs, x0, method='reference')
-    ts = np.linspace(0, 4010, 20011)
+    assert breaks[-1] - breaks[0] > 10 * lqr._span  # the chunked recurrences are exercised
+    # At every break the reference state is a_j + b_{j,0} (no expm needed).
+    alpha, beta, a, b = ref._data
+    z_ref = a[:n] + b[:n, 0]
+    scale = np.max(np.abs(z_ref))
+    assert np.max(np.abs(fast.com_state(breaks[:-1]) - np.r_[ref.zmp_final, 0, 0]
+                         - z_ref[:, :4])) <= 1e-10 * scale
+    assert np.max(np.abs(fast.s2(breaks[:-1]) - z_ref[:, 4:])) <= 1e-10 * scale
+    assert np.max(np.abs(fast.alpha - alpha)) <= 1e-10 * scale
+    ts = np.r_[rng.uniform(0, 4000, 150), np.linspace(3990, 4010, 50)]
     for name in ('com_state', 's2', 'k2'):
-        a, b = getattr(fast, name)(ts), getattr(ref, name)(ts)
-        assert np.all(np.isfinite(a))
-        assert np.max(np.abs(a - b)) <= 1e-9 * max(1.0, np.max(np.abs(b))), name
+        got, want = getattr(fast, name)(ts), getattr(ref, name)(ts)
+        assert np.all(np.isfinite(got))
+        assert np.max(np.abs(got - want)) <= 1e-10 * max(1.0, np.max(np.abs(want))), name
 
 
 def test_long_segment_and_tiny_segments(lqr, pm):

@@ -36,8 +36,9 @@ ArrayLike = Union[float, np.ndarray, list, tuple]
 
 #: Largest |Re(rate)| * (time span) inside one cumulative-sum chunk of the fast path.
 CHUNK_EXPONENT = 200.0
-#: Widest block of columns per matrix product (keeps BLAS single-threaded and fast).
-WIDE_BLOCK = 2048
+#: Largest rows * inner * columns per matrix product: bigger products make OpenBLAS
+#: start threads, which for these skinny products is much slower on a busy machine.
+WIDE_BLOCK = 1 << 17
 #: Largest condition number of Z (the eigenbasis of Az) for which the fast path is used.
 MAX_EIGENBASIS_CONDITION = 1e6
 
@@ -51,11 +52,12 @@ def _wide(mat: np.ndarray, cols: np.ndarray) -> np.ndarray:
         out.real = _wide(np.ascontiguousarray(mat.real), cols)
         out.imag = _wide(np.ascontiguousarray(mat.imag), cols)
         return out
-    if n <= WIDE_BLOCK:
+    block = max(64, WIDE_BLOCK // (mat.shape[0] * mat.shape[1]))
+    if n <= block:
         return mat @ cols
     out = np.empty((mat.shape[0], n), dtype=np.result_type(mat, cols))
-    for s in range(0, n, WIDE_BLOCK):
-        out[:, s:s + WIDE_BLOCK] = mat @ cols[:, s:s + WIDE_BLOCK]
+    for s in range(0, n, block):
+        out[:, s:s + block] = mat @ cols[:, s:s + block]
     return out
 
 
@@ -245,13 +247,18 @@ class ZmpLqr:
             b_pad = np.zeros((8 * k1, 2 * k1 * k1))
             b_pad[:, :2 * k1] = b_map
             maps['b_end'] = np.vstack([b_pad, maps['end']])
+            # y_d(t_f) = sum_i dt^i c_{n-1,i} and b00 y_d(t_f) from the last column.
+            pick = np.zeros((2, 2 * k1 * k1))
+            for i in range(k1):
+                pick[:, i * 2 * k1 + 2 * i:i * 2 * k1 + 2 * i + 2] = np.eye(2)
+            maps['last'] = np.vstack([pick, maps['b00'] @ pick])
             if self.fast_path_available:
                 nm = self._n_modes
                 Zs, L = self._Zs, self._s2_from_eps
                 Zx, Zv = Zs[:nm, :4], Zs[:nm, 4:]
                 b0_map, b00 = b_map[:8], maps['b00']
-                # zeta_s(t0) - P_{0,0} as a linear map of [x0; y_f; c_0; (e^{lam dt_0} r_0)]
-                # (complex parts as interleaved floats), through
+                # zeta_s(t0) - P_{0,0} as a linear map of [x0; y_f; c_0; Re, Im of
+                # e^{lam dt_0} r_0], through
                 # zeta_u(t0) = e^{lam dt_0} r_0 + Zs_u (b_{0,0} - b00 y_f),
                 # zeta_s(t0) = Zs_s [x0 - (y_f, 0); W zeta_u(t0)].
                 K = Zv @ L
@@ -264,7 +271,7 @@ class ZmpLqr:
                     Zx,
                     -Zx[:, :2] + Zs[:nm] @ b00 - K @ floats(Zs[nm:] @ b00),
                     K @ floats(Zs[nm:] @ b0_map) - Zs[:nm] @ b0_map,
-                    K,
+                    K[:, 0::2], K[:, 1::2],
                 ])
             self._maps[degree] = maps
         return maps
@@ -339,18 +346,26 @@ class ZmpLqr:
             self._check_values(breaks, coefs, x0)
             raise ValueError('breaks must be strictly increasing')
         c = coefs.reshape(n, 2 * k1).T                      # (2(k+1), n): c_{j,i} columns
-        dt_pow = dt ** maps['powers']                       # (k+1, n): dt_j^i
-        y_f = coefs[-1].T @ dt_pow[:, -1]                   # y_d(t_f) (eq. 6)
+        dt_pow = np.empty((k1, n))                          # (k+1, n): dt_j^i
+        dt_pow[0] = 1.0
+        if k1 > 1:
+            dt_pow[1] = dt
+            for i in range(2, k1):
+                np.multiply(dt_pow[i - 1], dt, out=dt_pow[i])
         # b_{j,i} of eq. 37 (errata: top rows xbar, bottom rows beta) for the raw c;
         # ybar_d's shift c_{j,0} - y_d(t_f) only moves b_{j,0}, by -shift.
-        R = _wide(maps['b_end'], (dt_pow[:, None, :] * c[None]).reshape(2 * k1 * k1, n))
+        U = np.multiply(dt_pow[:, None, :], c[None], order='C')  # dt_j^i c_{j,l}
+        U2 = U.reshape(2 * k1 * k1, n)
+        R = maps['b_end'] @ U2 if n <= 256 else _wide(maps['b_end'], U2)
         b = R[:8 * k1]                                      # (8(k+1), n)
         # Jump of the particular solution at t_{j+1}: g_j = b_j(dt_j) - b_{j+1,0}, with
         # b_{n,0} = 0 (nothing is driven after t_f); the shifts cancel for j < n-1.
         g = R[8 * k1:]
         g[:, :-1] -= b[:8, 1:]
-        g[:, -1] -= maps['b00'] @ y_f
-        gz = _wide(self._Zs_g, g)                           # eigen-coordinates (unstable: -g)
+        last = maps['last'] @ U[:, :, -1].ravel()           # [y_d(t_f); b00 y_d(t_f)]
+        y_f = last[:2]                                      # y_d(t_f) (eq. 6)
+        g[:, -1] -= last[2:]
+        gz = self._Zs_g @ g if n <= 256 else _wide(self._Zs_g, g)   # eigen-coords, unstable -g
         # e^{lam (t_j - T_j)}, T_j the start of t_j's time chunk.
         t0 = breaks[0]
         single = breaks[-1] - t0 < self._span
@@ -370,8 +385,9 @@ class ZmpLqr:
         weighted = gz[nm:] * E1
         if single:
             np.cumsum(weighted[:, ::-1], axis=1, out=r[:, ::-1])
+            er0 = r[:, 0]               # = e^{lam dt_0} r_0 before the division below
+            v = np.concatenate((x0, y_f, c[:, 0], er0.real, er0.imag))
             r /= E1
-            e0 = E1[:, 0]                                   # e^{lam dt_0}
         else:
             # r_j lives at t_{j+1}: its chunks start one index before the breaks' ones.
             starts = [c - 1 for c in cuts if c > 1]
@@ -386,12 +402,12 @@ class ZmpLqr:
                 r_se = r[:, s:e]
                 weighted[:, s:e][:, ::-1].cumsum(axis=1, out=r_se[:, ::-1])
                 r_se /= E1[:, s:e]
-            e0 = np.exp(self._lam * dt[0])
+            er0 = np.exp(self._lam * dt[0]) * r[:, 0]
+            v = np.concatenate((x0, y_f, c[:, 0], er0.real, er0.imag))
         # Stable modes (xbar - M s2, eq. 32) start at zeta_s(t0) = [Z^-1 z(t0)]_s, with
         # s2(t0) = W zeta_u(t0), zeta_u(t0) = e^{lam dt_0} r_0 + P_{0,0} (folded in maps['q0']).
         weighted = np.empty((nm, n + 1), dtype=complex)
-        weighted[:, 0] = maps['q0'] @ np.concatenate((x0, y_f, c[:, 0],
-                                                      (e0 * r[:, 0]).view(float)))
+        weighted[:, 0] = maps['q0'] @ v
         # Forward: q_{j+1} = e^{lam dt_j} q_j + g_j, q_j the coefficient of e^{lam tau} on
         # segment j (q_n: the closed-loop decay after t_f), as a weighted cumulative sum.
         np.divide(gz[:nm], E1, out=weighted[:, 1:])
@@ -408,8 +424,8 @@ class ZmpLqr:
                 q_se = q[:, s:e]
                 weighted[:, s:e].cumsum(axis=1, out=q_se)
                 q_se *= E[:, s:e]
-        # Every input reaches q_n: one scalar test catches non-finite data or overflow.
-        if not cmath.isfinite(complex(q[:, n].sum())):
+        # Every input reaches q_n: one scalar test catches non-finite data or overflow
+        if not cmath.isfinite(q[0, n]):   # NaN/inf reach every entry of q_n
             self._check_values(breaks, coefs, x0)
             raise ValueError('the solution overflowed: reference or x0 too large')
         return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, QR))
@@ -426,24 +442,30 @@ class ZmpLqr:
         cbar = coefs.copy()
         cbar[:, 0] -= y_f                                  # ybar_d coefficients (eq. 6)
         # Alg. 1: beta_{j,i} (eq. 27 corrected) for all segments.
-        beta = (cbar.reshape(n, -1) @ maps['beta'].T).reshape(n, k1, 4)
+        c_cols = cbar.reshape(n, -1).T
+        beta = _wide(maps['beta'], c_cols).T.reshape(n, k1, 4)
+        exp_cache = {}      # segments of equal duration share their matrix exponentials
+
+        def exps(dt_j):
+            if dt_j not in exp_cache:
+                exp_cache[dt_j] = (expm(-self.A2 * dt_j), expm(self.Az * dt_j))
+            return exp_cache[dt_j]
         alpha = np.zeros((n, 4))
         nxt = np.zeros(4)                                  # alpha_{j+1} + beta_{j+1,0}
         for j in range(n - 1, -1, -1):
             tail = np.polynomial.polynomial.polyval(dt[j], beta[j])   # sum_i beta dt^i
-            alpha[j] = expm(-self.A2 * dt[j]) @ (nxt - tail)
+            alpha[j] = exps(dt[j])[0] @ (nxt - tail)
             nxt = alpha[j] + beta[j, 0]
         # Alg. 2: b_{j,i}, a_j, forward xbar(t_j).
         b = np.zeros((n + 1, k1, 8))
-        b[:n] = (cbar.reshape(n, -1) @ maps['b'].T).reshape(n, k1, 8)
+        b[:n] = _wide(maps['b'], c_cols).T.reshape(n, k1, 8)
         a = np.zeros((n + 1, 8))
         xbar = x0.copy()
         xbar[:2] -= y_f
         for j in range(n):
             a[j, :4] = xbar - b[j, 0, :4]
             a[j, 4:] = alpha[j]
-            zend = expm(self.Az * dt[j]) @ a[j] + np.polynomial.polynomial.polyval(
-                dt[j], b[j])
+            zend = exps(dt[j])[1] @ a[j] + np.polynomial.polynomial.polyval(dt[j], b[j])
             xbar = zend[:4]
         a[n, :4] = xbar                                    # closed-loop decay after t_f
         return ZmpPlan(self, breaks, coefs, y_f, 'reference', (alpha, beta, a, b))
