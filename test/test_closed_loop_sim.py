@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from zmp_lqr_ros.footstep_plans import generate_plan
-from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep
+from zmp_lqr_ros.footsteps import (
+    build_zmp_reference, distance_outside_polygon, Footstep, SoleGeometry)
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import WALK_COM_HEIGHT
@@ -101,19 +102,24 @@ def test_four_step_walk_completes(four_steps, nominal):
     assert nominal['com_errors'].max() < 0.03
 
 
+def _window(result, start, length=1.0):
+    times, errors = result['times'], result['com_errors']
+    return errors[(times >= start) & (times < start + length)]
+
+
 def test_push_recovered_with_feedback_and_not_without(four_steps, nominal):
     # 150 N for 0.1 s to the left at 1.2 s: single support on the right foot
     push = (1.2, 150.0, 0.1)
     with_feedback = walk(four_steps, push=push)
     assert with_feedback['fell'] is None
     assert len(with_feedback['touchdowns']) == 4
-    times, errors = with_feedback['times'], with_feedback['com_errors']
-    after = errors[(times > 1.3) & (times < 2.3)]
-    assert after.max() > 1.5 * nominal['com_errors'].max()       # the push is felt
-    assert errors[-1] < 0.5 * after.max()                           # and decays
+    after = _window(with_feedback, push[0])
+    assert after.max() > 2.0 * _window(nominal, push[0]).max()     # the push is felt
+    assert after[-1] < 0.6 * after.max()                             # and decays
+    assert with_feedback['com_errors'][-1] < 0.005
+    # K1 replaced by zero: the same push leaves a COM error at least twice as large
     without = walk(four_steps, feedback_gain_scale=0.0, push=push)
-    window = without['com_errors'][(without['times'] > 1.3) & (without['times'] < 2.3)]
-    assert without['fell'] is not None or window.max() >= 2.0 * after.max()
+    assert _window(without, push[0]).max() >= 2.0 * after.max()
 
 
 def test_poor_foot_tracking_needs_replanning(four_steps):
@@ -123,6 +129,13 @@ def test_poor_foot_tracking_needs_replanning(four_steps):
     assert np.mean([td.position_error for td in replanned['touchdowns']]) >= 0.05
     not_replanned = walk(four_steps, foot_tracking_gain_scale=0.1, replan=False)
     assert not_replanned['fell'] is not None
+    # why: the planned ZMP (the planned sole centre) is off the sole that actually landed
+    outside = []
+    for touchdown in not_replanned['touchdowns']:
+        sensed = Footstep(touchdown.side, *touchdown.sensed)
+        planned = touchdown.planned[:2][None]
+        outside.append(distance_outside_polygon(planned, sensed.corners(SoleGeometry()))[0])
+    assert max(outside) > 0.0
 
 
 def test_fall_detection_zero_torques():

@@ -157,6 +157,7 @@ class LegKinematics:
         self.link_com_local = np.array([model.links[n].com for n in link_names])
         self.mass = float(self.link_masses.sum())
         self._coms = [tuple(c) for c in self.link_com_local.tolist()]
+        self._masses = tuple(self.link_masses.tolist())
         # knee geometry: |thigh + Ry(kny) shin|^2 = a + 2 rho cos(kny - delta)
         lx, lz = self.thigh[0], self.thigh[2]
         sz = self.shin[2]
@@ -242,13 +243,16 @@ class LegKinematics:
         return self.ik_local(rel_pos, rel_rot)
 
     # ---- forward kinematics ------------------------------------------------
-    def frames(self, q, pelvis_position=None, pelvis_rotation=None) -> LegFrames:
-        """Return the world joint origins, axes, link COMs and sole pose at q."""
-        p0 = (0.0, 0.0, 0.0) if pelvis_position is None else tuple(
-            np.asarray(pelvis_position, float).tolist())
-        r0 = _EYE9 if pelvis_rotation is None else tuple(
-            np.asarray(pelvis_rotation, float).ravel().tolist())
-        hpz, hpx, hpy, kny, aky, akx = np.asarray(q, dtype=float).tolist()
+    def frame_tuples(self, q, p0=(0.0, 0.0, 0.0), r0=_EYE9):
+        """
+        Return the leg kinematics as plain tuples (the per-tick fast path).
+
+        q: 6 floats; p0: pelvis position 3-tuple; r0: pelvis rotation as a
+        row-major 9-tuple. Returns (joint positions, joint axes, link COMs)
+        as lists of 3-tuples (hpz..akx / uglut..foot), the sole position
+        3-tuple and the sole rotation 9-tuple.
+        """
+        hpz, hpx, hpy, kny, aky, akx = q
         ca, sa, cb, sb = math.cos(hpz), math.sin(hpz), math.cos(hpx), math.sin(hpx)
         r1 = _mul(r0, (ca, -sa, 0.0, sa, ca, 0.0, 0.0, 0.0, 1.0))
         r2 = _mul(r1, (1.0, 0.0, 0.0, 0.0, cb, -sb, 0.0, sb, cb))
@@ -264,11 +268,21 @@ class LegKinematics:
         p3 = _add(p1, _apply(r2, self._pitch_offset))
         p4 = _add(p3, _apply(rots[2], self._thigh))
         p5 = _add(p4, _apply(rots[3], self._shin))
-        positions = (p1, p1, p3, p4, p5, p5)
+        positions = [p1, p1, p3, p4, p5, p5]
         coms = [_add(p, _apply(r, c)) for p, r, c in zip(positions, rots, self._coms)]
-        axes = ((r1[2], r1[5], r1[8]), (r2[0], r2[3], r2[6]), (r2[1], r2[4], r2[7]),
-                (r2[1], r2[4], r2[7]), (r2[1], r2[4], r2[7]), (r6[0], r6[3], r6[6]))
-        sole = _add(p5, _apply(r6, self._sole))
+        pitch_axis = (r2[1], r2[4], r2[7])
+        axes = [(r1[2], r1[5], r1[8]), (r2[0], r2[3], r2[6]), pitch_axis, pitch_axis,
+                pitch_axis, (r6[0], r6[3], r6[6])]
+        return positions, axes, coms, _add(p5, _apply(r6, self._sole)), r6
+
+    def frames(self, q, pelvis_position=None, pelvis_rotation=None) -> LegFrames:
+        """Return the world joint origins, axes, link COMs and sole pose at q."""
+        p0 = (0.0, 0.0, 0.0) if pelvis_position is None else tuple(
+            np.asarray(pelvis_position, float).tolist())
+        r0 = _EYE9 if pelvis_rotation is None else tuple(
+            np.asarray(pelvis_rotation, float).ravel().tolist())
+        positions, axes, coms, sole, r6 = self.frame_tuples(
+            np.asarray(q, dtype=float).tolist(), p0, r0)
         return LegFrames(np.array(positions), np.array(axes), np.array(coms),
                          self.link_masses, np.array(sole), np.array(r6).reshape(3, 3))
 

@@ -99,7 +99,7 @@ class Simulator:
 
     def __init__(self, gui: bool = False, time_step: float = 0.001,
                  urdf: Optional[str] = None, ground_friction: float = 1.0,
-                 solver_iterations: int = 30,
+                 solver_iterations: int = 10,
                  fall_pelvis_height: float = 0.55, fall_tilt: float = math.radians(40.0)):
         """Start a PyBullet client, load the ground and the robot (torques off)."""
         if time_step <= 0.0 or not math.isfinite(time_step):

@@ -89,6 +89,16 @@ class ReferenceSample:
             setattr(self, name, value)
 
     @classmethod
+    def trusted(cls, t, com, com_velocity, com_acceleration, zmp, k2, s2, K1, S1, zmp_final
+                ) -> 'ReferenceSample':
+        """Build a sample from float arrays of the right shapes without checking them."""
+        sample = cls.__new__(cls)
+        sample.t, sample.com, sample.com_velocity = t, com, com_velocity
+        sample.com_acceleration, sample.zmp, sample.k2, sample.s2 = com_acceleration, zmp, k2, s2
+        sample.K1, sample.S1, sample.zmp_final = K1, S1, zmp_final
+        return sample
+
+    @classmethod
     def hold(cls, t: float, point, K1: Optional[np.ndarray] = None,
              S1: Optional[np.ndarray] = None) -> 'ReferenceSample':
         """
@@ -154,8 +164,8 @@ class PlanSampler:
             i = int(x)
             f = x - i
             row = (1.0 - f) * self._table[i] + f * self._table[i + 1]
-        return ReferenceSample(t, row[0:2], row[2:4], row[4:6], row[6:8], row[8:10],
-                               row[10:14], self.K1, self.S1, self.zmp_final)
+        return ReferenceSample.trusted(t, row[0:2], row[2:4], row[4:6], row[6:8], row[8:10],
+                                       row[10:14], self.K1, self.S1, self.zmp_final)
 
 
 @dataclass
@@ -278,6 +288,9 @@ class WalkingController:
         self._lower = self.model.lower_limits()
         self._upper = self.model.upper_limits()
         self._trunk_setup()
+        self._trunk_tuples = [(tuple(arm.tolist()), tuple(axis.tolist()), float(mass))
+                              for arm, axis, mass in self._trunk]
+        self._set_gain_lists()
         x_lo, x_hi = SOLE_X_RANGE
         y_lo, y_hi = SOLE_Y_RANGE_LEFT
         # sole rectangle around the sole centre, shrunk by the margin
@@ -286,6 +299,15 @@ class WalkingController:
         self.touchdowns: List[Touchdown] = []
         self.output = ControllerOutput()
         self._initialised = False
+
+    def _set_gain_lists(self) -> None:
+        """Cache the joint gains as float lists for the scalar torque code."""
+        g = self.gains
+        self._trunk_kp = [float(v) for v in g.trunk_kp]
+        self._trunk_kd = [float(v) for v in g.trunk_kd]
+        self._swing_kp = [float(v) for v in g.swing_kp]
+        self._swing_kd = [float(v) for v in g.swing_kd]
+        self._stance_kd = [float(v) for v in g.stance_kd]
 
     def _trunk_setup(self) -> None:
         """Precompute the upper-body gravity moments for the back and neck joints."""
@@ -468,42 +490,73 @@ class WalkingController:
 
     def _torques(self, state, q_des, qd_des, support, points, shares, force, moment
                  ) -> np.ndarray:
-        """Return the joint torques, clipped to the effort limits."""
-        g = self.gains
-        tau = np.zeros(len(ACTUATED_JOINTS))
-        q, qd = state.q, state.qd
-        rot_p = state.pelvis_rotation
+        """Return the joint torques, clipped to the effort limits (scalar code)."""
+        q, qd = state.q.tolist(), state.qd.tolist()
+        qdes, qddes = q_des.tolist(), qd_des.tolist()
+        r0 = tuple(state.pelvis_rotation.ravel().tolist())
+        p0 = tuple(state.pelvis_position.tolist())
+        tau = [0.0] * len(ACTUATED_JOINTS)
         # trunk: PD to upright plus the gravity of the links above each joint
-        tau[:4] = g.trunk_kp * (q_des[:4] - q[:4]) + g.trunk_kd * (qd_des[:4] - qd[:4])
-        for i, (arm, axis, mass) in enumerate(self._trunk):
-            a, w = rot_p @ arm, rot_p @ axis
-            tau[i] += mass * GRAVITY * (w[0] * a[1] - w[1] * a[0])
+        for i, (arm, axis, mass) in enumerate(self._trunk_tuples):
+            ax, ay = r0[0] * arm[0] + r0[1] * arm[1] + r0[2] * arm[2], \
+                r0[3] * arm[0] + r0[4] * arm[1] + r0[5] * arm[2]
+            wx, wy = r0[0] * axis[0] + r0[1] * axis[1] + r0[2] * axis[2], \
+                r0[3] * axis[0] + r0[4] * axis[1] + r0[5] * axis[2]
+            tau[i] = (self._trunk_kp[i] * (qdes[i] - q[i]) + self._trunk_kd[i] * (qddes[i] - qd[i])
+                      + mass * GRAVITY * (wx * ay - wy * ax))
+        force_l, moment_l = force.tolist(), moment.tolist()
         for side in SIDES:
             sl = LEG_SLICE[side]
-            f = self.legs[side].frames(q[sl], state.pelvis_position, rot_p)
-            p = f.joint_positions
-            # gravity of the links distal to each joint (link k is the child of joint k)
-            w = f.link_masses * -GRAVITY
-            cw = np.cumsum((f.link_coms[:, :2] * w[:, None])[::-1], axis=0)[::-1]
-            ws = np.cumsum(w[::-1])[::-1]
-            mx = cw[:, 1] - p[:, 1] * ws
-            my = -(cw[:, 0] - p[:, 0] * ws)
-            mz = np.zeros(6)
-            share = shares.get(side, 0.0)
+            start = sl.start
+            wrench = None
             if side in support:
+                share = shares.get(side, 0.0)
                 if share > 0.0:
-                    fx, fy, fz = share * force
-                    point = points[side]
-                    rx, ry, rz = point[0] - p[:, 0], point[1] - p[:, 1], point[2] - p[:, 2]
-                    mx = mx + ry * fz - rz * fy + share * moment[0]
-                    my = my + rz * fx - rx * fz + share * moment[1]
-                    mz = mz + rx * fy - ry * fx + share * moment[2]
-                pd = -g.stance_kd * qd[sl]
+                    wrench = [share * v for v in force_l] + [share * v for v in moment_l] + \
+                        points[side].tolist()
+                kd = self._stance_kd
+                pd = [-kd[j] * qd[start + j] for j in range(6)]
             else:
-                pd = g.swing_kp * (q_des[sl] - q[sl]) + g.swing_kd * (qd_des[sl] - qd[sl])
-            axes = f.joint_axes
-            tau[sl] = pd - (axes[:, 0] * mx + axes[:, 1] * my + axes[:, 2] * mz)
-        return np.clip(tau, -self.efforts, self.efforts)
+                kp, kd = self._swing_kp, self._swing_kd
+                pd = [kp[j] * (qdes[start + j] - q[start + j])
+                      + kd[j] * (qddes[start + j] - qd[start + j]) for j in range(6)]
+            static = self._leg_static_torques(side, q[sl], p0, r0, wrench)
+            for j in range(6):
+                tau[start + j] = pd[j] + static[j]
+        return np.clip(np.array(tau), -self.efforts, self.efforts)
+
+    def _leg_static_torques(self, side, q, p0, r0, wrench):
+        """
+        Return the leg torques that hold its links against gravity and apply a foot wrench.
+
+        tau_j = -a_j . [sum over the links distal to joint j of (c_l - p_j) x m_l g
+        + (c - p_j) x f + m] for the ground wrench (f at point c, moment m) on
+        the foot, i.e. tau = -J^T w plus gravity compensation (scalar code).
+        """
+        leg = self.legs[side]
+        positions, axes, coms, _, _ = leg.frame_tuples(q, p0, r0)
+        out = [0.0] * 6
+        cwx = cwy = ws = 0.0
+        if wrench is not None:
+            fx, fy, fz, nx, ny, nz, cx, cy, cz = wrench
+        for j in range(5, -1, -1):
+            w = -GRAVITY * leg._masses[j]       # link j is the child of joint j
+            com = coms[j]
+            cwx += com[0] * w
+            cwy += com[1] * w
+            ws += w
+            px, py, pz = positions[j]
+            mx = cwy - py * ws
+            my = px * ws - cwx
+            mz = 0.0
+            if wrench is not None:
+                rx, ry, rz = cx - px, cy - py, cz - pz
+                mx += ry * fz - rz * fy + nx
+                my += rz * fx - rx * fz + ny
+                mz += rx * fy - ry * fx + nz
+            ax, ay, az = axes[j]
+            out[j] = -(ax * mx + ay * my + az * mz)
+        return out
 
     def _clip_to_sole(self, side: str, point) -> np.ndarray:
         """Return a ground point clipped into the held sole rectangle of a foot."""
