@@ -119,8 +119,8 @@ def test_x0_far_from_reference_matches_drake(lqr):
 
 
 def test_one_constant_segment_matches_drake(lqr):
-    pp = PiecewisePolynomial.ZeroOrderHold(np.array([0.0, 1.5]), np.array([[0.2, 0.2],
-                                                                            [-0.1, -0.1]]))
+    points = np.array([[0.2, 0.2], [-0.1, -0.1]])
+    pp = PiecewisePolynomial.ZeroOrderHold(np.array([0.0, 1.5]), points)
     x0 = np.array([0.0, 0.0, 0.3, 0.0])
     planner = drake_plan(pp, x0)
     breaks, coefs = coefs_of(pp)
