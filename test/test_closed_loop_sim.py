@@ -150,3 +150,46 @@ def test_fall_detection_zero_torques():
         assert sim.fallen()
         assert sim.time < 3.0
         assert sim.fall_reason()
+
+
+def test_standing_sensing_and_push_impulse():
+    """Contact wrenches carry the weight, the COP is under the COM, a push moves the COM."""
+    plan = generate_plan(0.0)
+    with Simulator() as sim:
+        state = sim.reset_standing()
+        lqr = ZmpLqr(WALK_COM_HEIGHT, np.eye(2), LQR_R * np.eye(2))
+        reference = plan.zmp_reference(t0=0.0)
+        sampler = PlanSampler(lqr.solve(reference.breaks, reference.coefs, _com_state(state)))
+        controller = WalkingController(control_period=PHYSICS_STEPS_PER_TICK * sim.time_step)
+
+        def run(duration):
+            end = sim.time + duration
+            while sim.time < end - 1e-9:
+                sim.set_torques(controller.update(sim.state(), sampler(sim.time),
+                                                  reference.schedule))
+                sim.step(PHYSICS_STEPS_PER_TICK)
+            return sim.state()
+
+        state = run(1.0)
+        weight = sim.total_mass * 9.81
+        total = state.contacts['left'].force + state.contacts['right'].force
+        assert total[2] == pytest.approx(weight, rel=0.03)
+        assert np.hypot(*total[:2]) < 0.02 * weight
+        np.testing.assert_allclose(state.zmp(), state.com_position[:2], atol=0.01)
+        for side in ('left', 'right'):
+            assert abs(state.sole_positions[side][2]) < 0.003
+            assert state.contacts[side].points >= 3
+            assert state.contacts[side].normal_force == pytest.approx(weight / 2, rel=0.1)
+        assert sim.total_mass == pytest.approx(174.05, abs=0.01)
+        before = state.com_velocity[1]
+        sim.push([0.0, 200.0, 0.0], 0.05)
+        state = run(0.05)
+        # impulse 10 N s on 174 kg (the feet's friction also acts, so allow a margin)
+        assert state.com_velocity[1] - before == pytest.approx(10.0 / sim.total_mass, rel=0.5)
+        state = run(2.0)
+        assert sim.fall_reason() is None
+        assert abs(state.com_position[1]) < 0.01
+        with pytest.raises(ValueError):
+            sim.push([0.0, 1.0, 0.0], 0.0)
+        with pytest.raises(ValueError):
+            sim.set_torques(np.zeros(3))

@@ -85,13 +85,13 @@ def cop_from_wrench(force: np.ndarray, torque: np.ndarray, origin: np.ndarray,
     The wrench (force, torque about ``origin``) acts on the foot; the COP is
     the point of that plane about which the horizontal moment vanishes.
     """
-    fz = float(force[2])
+    fx, fy, fz = (float(v) for v in force)
     if fz <= 1e-6:
         return None
-    dz = ground_z - origin[2]
-    px = origin[0] + (-torque[1] + dz * force[0]) / fz
-    py = origin[1] + (torque[0] + dz * force[1]) / fz
-    return np.array([px, py, ground_z])
+    ox, oy, oz = (float(v) for v in origin)
+    dz = ground_z - oz
+    return np.array([ox + (-float(torque[1]) + dz * fx) / fz,
+                     oy + (float(torque[0]) + dz * fy) / fz, ground_z])
 
 
 class Simulator:
@@ -138,6 +138,7 @@ class Simulator:
             [pybullet.getDynamicsInfo(self.robot, i, physicsClientId=c)[0]
              for i in [-1] + self.all_links])
         self.total_mass = float(self.masses.sum())
+        self._mass_list = self.masses.tolist()
         self.base_inertial_offset = np.array(
             pybullet.getDynamicsInfo(self.robot, -1, physicsClientId=c)[3])
         self.efforts = self.model.efforts()
@@ -256,10 +257,22 @@ class Simulator:
         links = pybullet.getLinkStates(body, self.all_links, computeLinkVelocity=1,
                                        computeForwardKinematics=1,
                                        physicsClientId=c)
-        positions = np.array([base_pos] + [s[0] for s in links])
-        velocities = np.array([base_vel] + [s[6] for s in links])
-        com = self.masses @ positions / self.total_mass
-        com_vel = self.masses @ velocities / self.total_mass
+        # whole-body COM and its velocity: mass-weighted link COM states (scalar sums)
+        masses = self._mass_list
+        m = masses[0]
+        cx, cy, cz = m * base_pos[0], m * base_pos[1], m * base_pos[2]
+        vx, vy, vz = m * base_vel[0], m * base_vel[1], m * base_vel[2]
+        for m, link in zip(masses[1:], links):
+            p, v = link[0], link[6]
+            cx += m * p[0]
+            cy += m * p[1]
+            cz += m * p[2]
+            vx += m * v[0]
+            vy += m * v[1]
+            vz += m * v[2]
+        inv = 1.0 / self.total_mass
+        com = np.array([cx * inv, cy * inv, cz * inv])
+        com_vel = np.array([vx * inv, vy * inv, vz * inv])
         rot_p = quat_to_matrix(base_orn)
         pelvis = np.array(base_pos) - rot_p @ self.base_inertial_offset
         sole_pos, sole_rot = {}, {}

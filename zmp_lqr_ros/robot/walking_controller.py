@@ -409,24 +409,25 @@ class WalkingController:
     def _stance_wrench(self, state, zmp, yaw):
         """Return the total ground force (3,) and trunk moment (3,) to apply."""
         g = self.gains
-        height = state.pelvis_position[2]
+        height = float(state.pelvis_position[2])
         fz = self.mass * (GRAVITY + g.height_kp * (self.pelvis_height - height)
-                          - g.height_kd * state.pelvis_velocity[2])
+                          - g.height_kd * float(state.pelvis_velocity[2]))
         fz = max(fz, 0.0)
-        com = state.com_position
-        lever = max(com[2], 0.3)
-        force = np.array([fz * (com[0] - zmp[0]) / lever, fz * (com[1] - zmp[1]) / lever, fz])
-        # orientation error of the pelvis against upright with the commanded yaw
-        rot = state.pelvis_rotation
-        err = rot_z(yaw).T @ rot
-        # small-angle rotation vector of err, expressed in the world frame
-        vec = 0.5 * np.array([err[2, 1] - err[1, 2], err[0, 2] - err[2, 0],
-                              err[1, 0] - err[0, 1]])
-        vec = rot_z(yaw) @ vec
-        omega = state.pelvis_angular_velocity
-        moment = np.array([-g.tilt_kp * vec[0] - g.tilt_kd * omega[0],
-                           -g.tilt_kp * vec[1] - g.tilt_kd * omega[1],
-                           -g.yaw_kp * vec[2] - g.yaw_kd * omega[2]])
+        cx, cy, cz = state.com_position.tolist()
+        lever = max(cz, 0.3)
+        force = np.array([fz * (cx - zmp[0]) / lever, fz * (cy - zmp[1]) / lever, fz])
+        # orientation error E = Rz(yaw)^T R of the pelvis against upright with the
+        # commanded yaw; its small-angle rotation vector, rotated back to the world
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, _) = state.pelvis_rotation.tolist()
+        c, s = math.cos(yaw), math.sin(yaw)
+        e21, e12 = r21, -s * r02 + c * r12
+        e02, e20 = c * r02 + s * r12, r20
+        e10, e01 = -s * r00 + c * r10, c * r01 + s * r11
+        v0, v1, v2 = 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
+        wx, wy, wz = c * v0 - s * v1, s * v0 + c * v1, v2
+        ox, oy, oz = state.pelvis_angular_velocity.tolist()
+        moment = np.array([-g.tilt_kp * wx - g.tilt_kd * ox, -g.tilt_kp * wy - g.tilt_kd * oy,
+                           -g.yaw_kp * wz - g.yaw_kd * oz])
         return force, moment
 
     def _contact_events(self, state, phase) -> None:
