@@ -116,7 +116,7 @@ def run(segments: Sequence[int] = DEFAULT_SEGMENTS, com_height: float = 1.0,
 def format_table(rows: List[dict], markdown: bool = False) -> str:
     """Format the benchmark rows as plain text or as a markdown table."""
     head = ['segments', 'ZmpLqr.solve', 'Drake Plan', 'ratio', 'ours / segment',
-            'Drake / segment', 'max |COM diff|']
+            'Drake / segment', 'max COM difference']
     body = [[
         '%d' % row['segments'],
         '%.1f us' % (row['ours'] * 1e6),

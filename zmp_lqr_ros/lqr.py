@@ -370,21 +370,21 @@ class ZmpLqr:
         t0 = breaks[0]
         single = breaks[-1] - t0 < self._span
         if single:
-            E = np.exp(self._lam_col * (breaks - t0))
+            E = np.exp(self._lam_col * (breaks - t0 if t0 else breaks))
         else:
             ids = np.floor((breaks - t0) / self._span)
             ref = t0 + self._span * ids
             E = np.exp(self._lam_col * (breaks - ref))
             cuts = (np.flatnonzero(ids[1:] != ids[:-1]) + 1).tolist()
         E1 = E[:, 1:]
-        QR = np.zeros((2 * nm, n + 1), dtype=complex)
-        q, r = QR[:nm], QR[nm:, :n]
+        q = np.empty((nm, n + 1), dtype=complex)
+        r = np.empty((nm, n), dtype=complex)
         # Unstable modes (s2, eq. 22; rate -lam) backward from s2(t_f) = 0, referenced at
         # the segment end: zeta_u = e^{-lam (t - t_{j+1})} r_j + p_j(tau), hence
         # r_j = e^{lam dt_{j+1}} r_{j+1} - g_j = -sum_{m >= j} e^{lam (t_{m+1} - t_{j+1})} g_m.
         weighted = gz[nm:] * E1
         if single:
-            np.cumsum(weighted[:, ::-1], axis=1, out=r[:, ::-1])
+            weighted[:, ::-1].cumsum(axis=1, out=r[:, ::-1])
             er0 = r[:, 0]               # = e^{lam dt_0} r_0 before the division below
             v = np.concatenate((x0, y_f, c[:, 0], er0.real, er0.imag))
             r /= E1
@@ -428,7 +428,7 @@ class ZmpLqr:
         if not cmath.isfinite(q[0, n]):   # NaN/inf reach every entry of q_n
             self._check_values(breaks, coefs, x0)
             raise ValueError('the solution overflowed: reference or x0 too large')
-        return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, QR))
+        return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, q, r))
 
     # ------------------------------------------------------------- reference path
     def _solve_reference(self, breaks: np.ndarray, coefs: np.ndarray,
@@ -521,7 +521,7 @@ class ZmpPlan:
         ybar = np.einsum('mi,mid->md', tau_pow, self.coefs[jc]) - self.zmp_final
         ybar[~inside] = 0.0
         if self.method == 'fast':
-            b, QR = self._data
+            b, q, r = self._data
             lqr = self.lqr
             shift = lqr._poly_maps(k1 - 1)['b00'] @ self.zmp_final
             nm = lqr._n_modes
@@ -529,7 +529,11 @@ class ZmpPlan:
             arg = np.empty((2 * nm, t.size), dtype=complex)
             arg[:nm] = lqr._lam_col * tau
             arg[nm:] = -lqr._lam_col * np.minimum(t - t_next[j], 0.0)
-            zt = (lqr._Zw @ (np.exp(arg) * QR[:, j])).real   # (8, m)
+            coef = np.empty((2 * nm, t.size), dtype=complex)
+            coef[:nm] = q[:, j]
+            coef[nm:] = r[:, jc]
+            coef[nm:, ~inside] = 0.0                        # s2 = 0 after t_f
+            zt = (lqr._Zw @ (np.exp(arg) * coef)).real      # (8, m)
             b3 = b.reshape(k1, 8, n)
             poly = b3[0][:, jc] - shift[:, None]
             for i in range(1, k1):
@@ -625,10 +629,10 @@ class ZmpPlan:
         """alpha_j of eq. 25 (s2's exponential coefficient at each t_j), (n, 4)."""
         if self.method == 'reference':
             return self._data[0]
-        QR = self._data[1]
+        r = self._data[2]
         lqr = self.lqr
         nm = lqr._n_modes
-        eps = np.exp(lqr._lam_col * np.diff(self.breaks)) * QR[nm:, :-1]
+        eps = np.exp(lqr._lam_col * np.diff(self.breaks)) * r
         return (lqr._Zw[4:, nm:] @ eps).real.T
 
     @property
