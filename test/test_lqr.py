@@ -484,8 +484,11 @@ def test_bench_reference_and_table(lqr):
     assert np.allclose(plan.zmp(breaks[:-1]), knots[:-1])
     row = dict(segments=35, ours=1e-4, drake=4e-4, ratio=0.25, ours_per_segment=3e-6,
                drake_per_segment=1.2e-5, max_com_difference=1e-15)
-    table = format_table([row], markdown=True).splitlines()
-    assert len(table) == 3 and table[2].startswith('| 35 | 100.0 us | 400.0 us | 0.250 |')
-    assert all(line.count('|') == 8 for line in table)
+    row2 = dict(row, segments=135, ours=2e-4)
+    table = format_table([row, row2], markdown=True).splitlines()
+    assert len(table) == 4 and table[2].startswith('| 35 | 100.0 us | 400.0 us | 0.250 |')
+    assert all(line.count('|') == 9 for line in table)
+    assert '| 1.00 us |' in table[3]            # marginal: 100 us more for 100 segments
+    assert len(format_table([row, row2]).splitlines()) == 3
     with pytest.raises(ValueError, match='n_segments'):
         footstep_reference(0)

@@ -116,16 +116,26 @@ def run(segments: Sequence[int] = DEFAULT_SEGMENTS, com_height: float = 1.0,
 def format_table(rows: List[dict], markdown: bool = False) -> str:
     """Format the benchmark rows as plain text or as a markdown table."""
     head = ['segments', 'ZmpLqr.solve', 'Drake Plan', 'ratio', 'ours / segment',
-            'Drake / segment', 'max COM difference']
-    body = [[
-        '%d' % row['segments'],
-        '%.1f us' % (row['ours'] * 1e6),
-        '%.1f us' % (row['drake'] * 1e6),
-        '%.3f' % row['ratio'],
-        '%.2f us' % (row['ours_per_segment'] * 1e6),
-        '%.2f us' % (row['drake_per_segment'] * 1e6),
-        '%.1e m' % row['max_com_difference'],
-    ] for row in rows]
+            'ours marginal / segment', 'Drake / segment', 'max COM difference']
+    body = []
+    previous = None
+    for row in rows:
+        # Marginal cost: time added per extra segment since the previous (smaller) size.
+        marginal = '-'
+        if previous is not None and row['segments'] > previous['segments']:
+            marginal = '%.2f us' % ((row['ours'] - previous['ours'])
+                                    / (row['segments'] - previous['segments']) * 1e6)
+        previous = row
+        body.append([
+            '%d' % row['segments'],
+            '%.1f us' % (row['ours'] * 1e6),
+            '%.1f us' % (row['drake'] * 1e6),
+            '%.3f' % row['ratio'],
+            '%.2f us' % (row['ours_per_segment'] * 1e6),
+            marginal,
+            '%.2f us' % (row['drake_per_segment'] * 1e6),
+            '%.1e m' % row['max_com_difference'],
+        ])
     if markdown:
         lines = ['| ' + ' | '.join(head) + ' |', '|' + '|'.join(['---:'] * len(head)) + '|']
         lines += ['| ' + ' | '.join(cells) + ' |' for cells in body]
