@@ -1,0 +1,41 @@
+"""The pure core never imports rclpy or ROS messages (the layout is the architecture)."""
+
+import importlib.util
+import subprocess
+import sys
+
+import pytest
+
+PURE_MODULES = [
+    'zmp_lqr_ros.lqr',
+    'zmp_lqr_ros.footsteps',
+    'zmp_lqr_ros.footstep_plans',
+    'zmp_lqr_ros.replanning',
+    'zmp_lqr_ros.trajectory_interpolation',
+    'zmp_lqr_ros.walk_analysis',
+    'zmp_lqr_ros.plotting',
+    'zmp_lqr_ros.robot.model',
+    'zmp_lqr_ros.robot.leg_ik',
+    'zmp_lqr_ros.robot.walking_controller',
+    'zmp_lqr_ros.robot.simulator',
+]
+
+ROS_MODULE_PREFIXES = ('rclpy', 'geometry_msgs', 'nav_msgs', 'trajectory_msgs',
+                       'std_msgs', 'sensor_msgs', 'rosgraph_msgs', 'visualization_msgs',
+                       'diagnostic_msgs')
+
+
+@pytest.mark.parametrize('module', PURE_MODULES)
+def test_pure_module_does_not_import_ros(module):
+    if importlib.util.find_spec(module) is None:
+        pytest.fail(f'{module} is missing from the package')
+    code = (
+        'import sys\n'
+        f'import {module}\n'
+        f'bad = sorted(m for m in sys.modules if m.split(".")[0] in {ROS_MODULE_PREFIXES!r})\n'
+        'print(",".join(bad))\n'
+    )
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '', f'{module} imports ROS modules: {result.stdout}'
