@@ -252,6 +252,7 @@ class ZmpLqr:
             for i in range(k1):
                 pick[:, i * 2 * k1 + 2 * i:i * 2 * k1 + 2 * i + 2] = np.eye(2)
             maps['last'] = np.vstack([pick, maps['b00'] @ pick])
+            maps['b_end_last'] = np.vstack([maps['b_end'], maps['last']])
             if self.fast_path_available:
                 nm = self._n_modes
                 Zs, L = self._Zs, self._s2_from_eps
@@ -356,14 +357,19 @@ class ZmpLqr:
         # ybar_d's shift c_{j,0} - y_d(t_f) only moves b_{j,0}, by -shift.
         U = np.multiply(dt_pow[:, None, :], c[None], order='C')  # dt_j^i c_{j,l}
         U2 = U.reshape(2 * k1 * k1, n)
-        R = maps['b_end'] @ U2 if n <= 256 else _wide(maps['b_end'], U2)
+        if n <= 256:
+            # Small n: the extra rows [y_d(t_f); b00 y_d(t_f)] cost less than a call.
+            R = maps['b_end_last'] @ U2
+            last = R[8 * k1 + 8:, -1]
+        else:
+            R = _wide(maps['b_end'], U2)
+            last = maps['last'] @ U2[:, -1]
+        y_f = last[:2]                                      # y_d(t_f) (eq. 6)
         b = R[:8 * k1]                                      # (8(k+1), n)
         # Jump of the particular solution at t_{j+1}: g_j = b_j(dt_j) - b_{j+1,0}, with
         # b_{n,0} = 0 (nothing is driven after t_f); the shifts cancel for j < n-1.
-        g = R[8 * k1:]
+        g = R[8 * k1:8 * k1 + 8]
         g[:, :-1] -= b[:8, 1:]
-        last = maps['last'] @ U[:, :, -1].ravel()           # [y_d(t_f); b00 y_d(t_f)]
-        y_f = last[:2]                                      # y_d(t_f) (eq. 6)
         g[:, -1] -= last[2:]
         gz = self._Zs_g @ g if n <= 256 else _wide(self._Zs_g, g)   # eigen-coords, unstable -g
         # e^{lam (t_j - T_j)}, T_j the start of t_j's time chunk.
