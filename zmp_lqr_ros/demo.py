@@ -499,7 +499,8 @@ def run_walk(opts: WalkOptions) -> dict:
               'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking
               else 1.0,
               'feedback_gain_scale': float(opts.feedback_gain_scale),
-              'wait_for_replan': bool(opts.replan)}
+              'wait_for_replan': bool(opts.replan),
+              'wait_for_plan': True, 'wait_for_subscribers': 2}   # planner + recorder
     if opts.push:
         bridge.update(push_force=float(opts.push), push_time=push_time, push_duration=0.1)
     planner_cfg = _yaml_params('zmp_planner')
@@ -543,11 +544,17 @@ def run_walk(opts: WalkOptions) -> dict:
         executor = _make_executor(context)
         executor.add_node(recorder.node)
         _say(opts, f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {out / 'logs'}")
-        procs.start('atlas_bridge', bridge)
-        procs.start('zmp_planner', planner)
         state = _Loop(opts, recorder, executor, procs, plan, wall_start)
-        state.wait_for(lambda: recorder.sim_time is not None and recorder.sim_time >= 0.5,
-                       opts.plan_timeout, 'the bridge publishing /clock')
+        # The planner first: its plans are latched with depth 1, so the recorder must be
+        # matched to it before the first plan goes out, or it would miss the early ones.
+        procs.start('zmp_planner', planner)
+        state.wait_for(lambda: all(recorder.node.count_publishers(topic) >= 1
+                                   for topic in ('com_reference', 'lqr_gains')),
+                       opts.plan_timeout, 'the planner')
+        # the bridge holds sim time at its start until the planner and this recorder
+        # subscribe and the first plan arrived (wait_for_plan): the walk starts from the
+        # standing robot, however long start-up and discovery take
+        procs.start('atlas_bridge', bridge)
         procs.start('footstep_publisher', publisher)
         state.wait_for(lambda: bool(recorder.plans), opts.plan_timeout, 'the first plan')
         state.walk()
@@ -796,6 +803,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument('--real-time-factor', type=float, default=None,
                    help='bridge real-time limit (0 = as fast as possible; default 0, '
                         'or 1 with --gui)')
+    p.add_argument('--bridge-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='extra atlas_bridge parameter (repeatable), e.g. publish_rate:=100.0')
+    p.add_argument('--planner-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='extra zmp_planner parameter (repeatable), e.g. interpolation:=cubic')
     p.add_argument('--timeout', type=float, default=600.0, help='wall seconds per walk')
     p.add_argument('--domain-id', type=int, default=None,
                    help='ROS_DOMAIN_ID of the run (default: a random private one)')
@@ -807,7 +818,24 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error('--timeout must be > 0')
     if args.plan is not None and not args.plan.is_file():
         p.error(f'--plan {args.plan}: no such file')
+    for flag in ('bridge_param', 'planner_param'):
+        parsed = {}
+        for item in getattr(args, flag):
+            name, sep, value = item.partition(':=')
+            if not sep or not name:
+                p.error(f"--{flag.replace('_', '-')} {item!r}: expected NAME:=VALUE")
+            parsed[name] = _yaml_value(value)
+        setattr(args, flag, parsed)
     return args
+
+
+def _yaml_value(text: str):
+    """Parse a parameter value as ROS does (YAML), e.g. '100.0' -> 100.0, 'true' -> True."""
+    import yaml
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
 
 
 def main(argv=None) -> int:
@@ -830,7 +858,8 @@ def main(argv=None) -> int:
                        poor_foot_tracking=args.poor_foot_tracking, replan=not args.no_replan,
                        timeout=args.timeout, real_time_factor=rtf,
                        feedback_gain_scale=args.feedback_gain_scale,
-                       domain_id=args.domain_id, quiet=args.quiet)
+                       domain_id=args.domain_id, quiet=args.quiet,
+                       bridge_params=args.bridge_param, planner_params=args.planner_param)
     try:
         if args.experiment:
             report = run_experiment(opts)

@@ -193,6 +193,10 @@ PARAMETERS = {
     'push_duration': (0.1, 'push duration (s)', 0.0, 10.0, False),
     'wait_for_replan': (True, 'lockstep: hold sim time after a contact change until the '
                               'replan arrives', None, None, False),
+    'wait_for_plan': (False, 'hold sim time at the start until the first plan arrives', None,
+                      None, False),
+    'wait_for_subscribers': (0, 'hold sim time at the start until this many com_state '
+                                'subscribers', 0, 100, False),
     'replan_wait_timeout': (0.5, 'longest wall-clock wait for a replan in lockstep (s)', 0.0,
                             10.0, False),
     'contact_force_threshold': (50.0, 'contact when the normal force exceeds this (N)', 0.0,
@@ -464,8 +468,13 @@ class AtlasBridge(Node):
         """Step the simulation until shutdown."""
         publish_every = max(1, int(round(1.0 / (self._p('publish_rate') * self.dt))))
         diag_every = max(1, int(round(1.0 / (self._p('diagnostics_rate') * self.dt))))
+        # one physics step before the first /clock: use_sim_time nodes read a clock of 0
+        # as "no clock yet", and a clock held at 0 (wait_for_plan) would never start them
+        self.backend.step(self.sim_ns * 1e-9, self._active_plan, self._schedule)
+        self.sim_ns += self._step_ns
         sensing = self.backend.sense()
         self._publish(sensing)
+        self._hold_at_start(sensing)
         wall0 = time.monotonic()
         sim0 = self.sim_ns
         tick = 0
@@ -493,6 +502,34 @@ class AtlasBridge(Node):
                     time.sleep(ahead)
             if rtf <= 0:
                 wall0, sim0 = time.monotonic(), self.sim_ns
+
+    def _hold_at_start(self, sensing) -> None:
+        """
+        Hold sim time at its start until the consumers are there (``wait_for_plan``).
+
+        Until ``wait_for_subscribers`` nodes subscribe to com_state and the
+        first plan has arrived, /clock and the sensing are republished every
+        50 ms wall at the same time stamp, so a planner and a footstep
+        publisher that start together with the bridge plan from the standing
+        robot, however long their start-up and discovery take.
+        """
+        if not self._p('wait_for_plan') and self._p('wait_for_subscribers') <= 0:
+            return
+        announced = False
+        while rclpy.ok(context=self.context) and not self._stop.is_set():
+            subscribers = self.count_subscribers(self.pub_com.topic_name)
+            ready = subscribers >= self._p('wait_for_subscribers')
+            if ready and self._p('wait_for_plan'):
+                self._adopt_messages(sensing)
+                ready = self._active_plan is not None
+            if ready:
+                return
+            if not announced:
+                self.get_logger().info('holding sim time until the planner is up '
+                                       f'(wait_for_plan, {subscribers} subscribers)')
+                announced = True
+            time.sleep(0.05)
+            self._publish(sensing)
 
     def stop(self) -> None:
         """Make :meth:`run` return (from another thread)."""

@@ -20,6 +20,7 @@ from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -106,7 +107,10 @@ class FootstepPublisherNode(Node):
         self.plan = self._load()
         self.published: Optional[Path] = None
         self.pub = self.create_publisher(Path, 'footsteps', LATCHED_QOS)
-        self._timer = self.create_timer(0.05, self._try_publish)
+        # poll on the steady clock: a sim clock that is held (the bridge waiting for a
+        # plan) would never fire a sim-time timer, and the plan would never go out
+        self._timer = self.create_timer(0.05, self._try_publish,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._try_publish()
 
     def _p(self, name: str):
