@@ -755,6 +755,10 @@ class PyBulletBackend:
     def _sample(self, t: float, plan):
         if plan is None:
             return self._sample_type.hold(t, self._stand_mid)
+        if t < plan.t_start:
+            # a plan stamped in the future (footstep_publisher's start_delay): stand until
+            # it starts, or the first k2 (which previews the first shift) moves the COM early
+            return self._sample_type.hold(t, plan.zmp(plan.t_start), plan.K1, plan.S1)
         return self._sample_type(t=t, com=plan.com(t), com_velocity=plan.com_velocity(t),
                                  com_acceleration=plan.com_acceleration(t), zmp=plan.zmp(t),
                                  k2=plan.k2(t), s2=plan.s2(t), K1=plan.K1, S1=plan.S1,
