@@ -7,7 +7,10 @@ test sessions on one machine (or a developer's nodes) never see each other.
 
 import os
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+# Always a domain of the session's own (an inherited ROS_DOMAIN_ID would put the tests
+# on a developer's running system); ZMP_LQR_TEST_DOMAIN_ID picks one explicitly.
+os.environ['ROS_DOMAIN_ID'] = os.environ.get('ZMP_LQR_TEST_DOMAIN_ID',
+                                             str(1 + os.getpid() % 100))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
