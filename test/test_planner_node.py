@@ -25,6 +25,7 @@ from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
 from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
 from zmp_lqr_ros.resources import config_path
+from zmp_lqr_ros.trajectory_interpolation import QuinticHermite
 
 ros_context = rf.ros_context
 NS = rf.NS
@@ -107,6 +108,10 @@ def _check_against_core(msg_com, msg_gains, plan, t0_ns, com_z):
     assert np.abs(com['com_velocity'][:, :2] - plan.com_velocity(t)).max() <= 1e-9
     assert np.abs(com['com_acceleration'][:, :2] - plan.com_acceleration(t)).max() <= 1e-8
     assert np.abs(com['zmp'][:, :2] - plan.zmp(t)).max() <= 1e-9
+    # ZMP derivatives jump at breaks: compare off them (1 us left-limit points included)
+    off = np.abs(t[:, None] - plan.breaks[None, :]).min(axis=1) > 1e-7
+    assert np.abs(com['zmp_velocity'][off, :2] - plan.zmp(t[off], 1)).max() <= 1e-9
+    assert np.abs(com['zmp_acceleration'][off, :2] - plan.zmp(t[off], 2)).max() <= 1e-8
     np.testing.assert_allclose(com['com'][:, 2], com_z)
     assert np.abs(gains['k2'] - plan.k2(t)).max() <= 1e-8
     assert np.abs(gains['s2'] - plan.s2(t)).max() <= 1e-8
@@ -139,6 +144,9 @@ def test_new_plan_matches_the_core_and_drake(harness, paper):
     plan = _core_plan(paper, t0, t0, path, X0)
     com, gains, t = _check_against_core(com_msg, gains_msg, plan, t0, 0.9)
     assert np.all(np.diff(t) <= 0.05 + 1e-9) and t[-1] == pytest.approx(plan.t_final)
+    breaks = harness.planner.session.last.reference.breaks  # a point at every ZMP break
+    t_session = (com['stamp_ns'] - harness.planner._epoch_ns + com['offsets_ns']) * 1e-9
+    assert np.abs(t_session[None, :] - breaks[:, None]).min(axis=1).max() < 1e-9
     np.testing.assert_allclose(gains['K1'], ZmpLqr(0.9, Q, R).K1, atol=1e-12)
     np.testing.assert_allclose(gains['S1'], ZmpLqr(0.9, Q, R).S1, atol=1e-12)
     drake, right = _drake_com(com, 0.9)
@@ -151,6 +159,23 @@ def test_new_plan_matches_the_core_and_drake(harness, paper):
         for d in harness.robot.diagnostics for st in d.status))
     names = {m.ns for m in harness.robot.markers[-1].markers}
     assert {'planned_footsteps', 'zmp', 'com'} <= names
+
+
+def test_published_points_reconstruct_the_exact_plan_at_1khz(harness, paper):
+    """Quintic Hermite through the received points stays within 0.1 mm of the exact plan."""
+    t0 = T_START - 2_345_000_000  # started 2.345 s ago: the plan is cut at now, mid-walk
+    path = plan_to_path(paper, t0)
+    _send_plan(harness, path)
+    com = conv.com_reference_from_msg(harness.robot.com_refs[-1])
+    assert com['stamp_ns'] == T_START
+    plan = harness.planner.session.last.plan  # exact (step 0, taken, is at its sensed foot)
+    times = com['offsets_ns'] * 1e-9
+    t = np.arange(0.0, times[-1], 1e-3)
+    exact = (T_START - harness.planner._epoch_ns) * 1e-9 + t
+    for name, truth in (('com', plan.com(exact)), ('zmp', plan.zmp(exact))):
+        interp = QuinticHermite(times, com[name][:, :2], com[name + '_velocity'][:, :2],
+                                com[name + '_acceleration'][:, :2])
+        assert np.abs(interp(t) - truth).max() <= 1e-4, name
 
 
 def test_zero_stamp_means_now_and_steps_taken_drop_out(harness, paper):
@@ -295,16 +320,22 @@ def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper,
     r.footsteps.publish(huge)
     h.spin_until(lambda: p.errors > errors, timeout=60.0)
     assert '100000 poses' in p.last_error and p.session.last is last
+    h.spin_until(lambda: any('100000 poses' in e for e in r.errors()))
     sensors = [
-        ('left foot pose', lambda: r.pose['left'].publish(rf.pose_msg(math.nan, 0.1))),
-        ('left foot pose', lambda: r.pose['left'].publish(rf.pose_msg(0.0, 0.13, frame='map'))),
-        ('right foot wrench', lambda: r.wrench['right'].publish(rf.wrench_msg(math.nan))),
-        ('com_state', lambda: r.com.publish(rf.odom_msg([0.0, math.inf, 0.0, 0.0]))),
+        ('left foot pose', 'NaN', lambda: r.pose['left'].publish(rf.pose_msg(math.nan, 0.1))),
+        ('left foot pose', "frame 'map'",
+         lambda: r.pose['left'].publish(rf.pose_msg(0.0, 0.13, frame='map'))),
+        ('right foot wrench', 'NaN', lambda: r.wrench['right'].publish(rf.wrench_msg(math.nan))),
+        ('com_state', 'NaN', lambda: r.com.publish(rf.odom_msg([0.0, math.inf, 0.0, 0.0]))),
+        ('com_state', "frame 'odom'",
+         lambda: r.com.publish(rf.odom_msg([0.5, 0.0, 0.0, 0.0], frame='odom'))),
     ]
-    for needle, publish in sensors:
+    for needle, detail, publish in sensors:
         errors = p.errors
-        h.spin_until(lambda: p.errors > errors, repeat=publish)
-        assert needle in p.last_error
+        h.spin_until(lambda: p.errors > errors and needle in p.last_error
+                     and detail in p.last_error, repeat=publish)
+        h.spin_until(lambda: any(needle in e and detail in e for e in r.errors()),
+                     repeat=publish)
     assert p.session.sensed['left'][:2] == (paper.initial_left.x, paper.initial_left.y)
     np.testing.assert_array_equal(p.session.com_state, X0)
     assert p.session.last is last
@@ -356,6 +387,17 @@ def test_parameter_updates(harness, paper):
     h.spin_until(lambda: any('positive definite' in e for e in h.robot.errors()))
     assert p.set_parameters([Parameter('interpolation', value='cubic')])[0].successful
     assert p.session.last.reference.degree == 3 and p.session.lqr_builds == builds + 1
+    # R alone: one more S1, one more replan; an unchanged value rebuilds nothing
+    n = len(h.robot.gains)
+    assert p.set_parameters([Parameter('input_weight', value=[2e-3, 0.0, 0.0, 1e-3])])[0] \
+        .successful
+    assert p.session.lqr_builds == builds + 2 and p.replans == replans + 3
+    h.spin_until(lambda: len(h.robot.gains) > n)
+    expected = ZmpLqr(0.85, [[2.0, 0.1], [0.1, 1.0]], np.diag([2e-3, 1e-3]))
+    np.testing.assert_allclose(conv.lqr_gains_from_msg(h.robot.gains[-1])['S1'], expected.S1,
+                               atol=1e-12)
+    assert p.set_parameters([Parameter('com_height', value=0.85)])[0].successful
+    assert p.session.lqr_builds == builds + 2 and p.replans == replans + 3
 
 
 def test_default_feet_and_rest_state_without_sensors(ros_context, paper):
@@ -371,6 +413,20 @@ def test_default_feet_and_rest_state_without_sensors(ros_context, paper):
         assert level == 'WARN' and 'no pose received' in message
     finally:
         h.close()
+
+
+def test_topic_names_are_relative(ros_context):
+    node = ZmpPlannerNode(context=ros_context, namespace='robot1')
+    try:
+        published = {pub.topic_name for pub in node.publishers}
+        subscribed = {sub.topic_name for sub in node.subscriptions}
+    finally:
+        node.destroy_node()
+    assert {'/robot1/com_reference', '/robot1/lqr_gains', '/robot1/footstep_markers',
+            '/robot1/diagnostics'} <= published
+    assert subscribed >= {'/robot1/footsteps', '/robot1/com_state', '/robot1/left_foot/pose',
+                          '/robot1/right_foot/pose', '/robot1/left_foot/wrench',
+                          '/robot1/right_foot/wrench'}
 
 
 def test_footstep_publisher_node_stamps_the_plan(ros_context, paper):
@@ -400,6 +456,29 @@ def test_footstep_publisher_node_stamps_the_plan(ros_context, paper):
         assert len(gen.plan.steps) == 5
     finally:
         gen.destroy_node()
+
+
+def test_footstep_publisher_publishes_while_the_sim_clock_is_held(ros_context, paper):
+    """A /clock held at one value (a bridge waiting for the plan) still lets the plan out."""
+    held = 1_000_000  # one 1 ms physics step in, then held: below the 50 ms retry period
+    h = rf.Harness(ros_context)
+    got = []
+    h.robot.create_subscription(type(plan_to_path(paper, 1)), 'footsteps', got.append,
+                                rf.LATCHED_QOS)
+    pub = FootstepPublisherNode(context=ros_context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('start_delay', value=0.5)])
+    h.executor.add_node(pub)
+    try:
+        assert pub.published is None  # no /clock yet: nothing stamped at time zero
+        h.spin_until(lambda: pub.get_clock().now().nanoseconds == held,
+                     repeat=lambda: h.robot.publish_clock(held))
+        h.spin_until(lambda: got, repeat=lambda: h.robot.publish_clock(held))
+        assert pub.get_clock().now().nanoseconds == held
+        assert conv.time_to_ns(got[-1].header.stamp) == held + NS // 2
+    finally:
+        h.executor.remove_node(pub)
+        pub.destroy_node()
+        h.close()
 
 
 def _script(name):
