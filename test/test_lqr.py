@@ -8,6 +8,8 @@ compared with perturbed policies; the fast eigen-coordinate path is compared
 with the reference path (Algorithms 1 and 2 with expm).
 """
 
+import sys
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -155,11 +157,13 @@ def test_solve_does_not_resolve_riccati(lqr, monkeypatch):
 
 
 # ------------------------------------------------------ against solve_ivp
-@pytest.mark.parametrize('k, continuous, seed', [(0, False, 0), (1, True, 1), (1, False, 2),
-                                                 (3, False, 3)])
-def test_against_integration(lqr, pm, k, continuous, seed):
+@pytest.mark.parametrize('n, k, continuous, seed', [(7, 0, False, 0), (7, 1, True, 1),
+                                                    (7, 1, False, 2), (7, 3, False, 3),
+                                                    (1, 1, False, 4), (1, 2, False, 6)])
+def test_against_integration(lqr, pm, n, k, continuous, seed):
+    """s2 (backward eq. 22) and the closed-loop COM (forward eq. 32) from solve_ivp."""
     rng = np.random.default_rng(seed)
-    breaks, coefs = random_reference(rng, 7, k, continuous=continuous)
+    breaks, coefs = random_reference(rng, n, k, continuous=continuous)
     x0 = np.r_[rng.normal(scale=0.3, size=2), rng.normal(scale=0.2, size=2)]
     s2_ivp = integrate_s2(pm, breaks, coefs)
     x_ivp = integrate_com(pm, breaks, coefs, x0, s2_ivp)
@@ -225,6 +229,41 @@ def test_hjb_residuals(lqr, pm):
     assert np.allclose(plan.com(1e4 + breaks[-1]), y_f, atol=1e-12)
 
 
+def test_hjb_holds_for_every_state(lqr, pm):
+    """
+    The HJB equation along the plan, for states away from the nominal.
+
+    With J = xbar^T S1 xbar + xbar^T s2 + s3 (eq. 15) and u* = control(t, x), the
+    residual dJ/dt + g(x, u*) + dJ/dx (A x + B u*) is quadratic in x with an
+    x-independent part -ds3/dt (s3 is not part of the plan): its differences
+    between states must vanish, which tests S1, s2 and ds2/dt together.
+    """
+    rng = np.random.default_rng(15)
+    breaks, coefs = random_reference(rng, 6, 3)
+    plan = lqr.solve(breaks, coefs, np.zeros(4))
+    ts = (breaks[:-1, None] + np.diff(breaks)[:, None] * np.linspace(0.05, 0.95, 7)).ravel()
+    h = 1e-5
+    ds2 = (plan.s2(ts + h) - plan.s2(ts - h)) / (2 * h)
+    s2, ybar = plan.s2(ts), plan.zmp(ts) - plan.zmp_final
+
+    def residual(xbar):
+        u = plan.control(ts, xbar + np.r_[plan.zmp_final, 0, 0])
+        err = xbar @ pm.C.T + u @ pm.D.T - ybar                 # y - y_d
+        g = np.einsum('mi,ij,mj->m', err, pm.Q, err) + np.einsum('mi,ij,mj->m', u, pm.R, u)
+        grad = 2 * xbar @ pm.S1 + s2                            # dJ/dx (S1 symmetric)
+        xdot = xbar @ pm.A.T + u @ pm.B.T
+        return np.sum(xbar * ds2, axis=1) + g + np.sum(grad * xdot, axis=1)
+    base = residual(np.zeros((ts.size, 4)))
+    assert np.max(np.abs(base)) > 1e-3                          # -ds3/dt is not trivial
+    for scale in (0.1, 1.0, 10.0):
+        xbar = rng.normal(scale=scale, size=(ts.size, 4))
+        assert np.max(np.abs(residual(xbar) - base)) <= 1e-7 * max(1.0, scale)
+    # A wrong s2 (or S1) leaves an x-dependent residual: the check has teeth.
+    xbar = rng.normal(size=(ts.size, 4))
+    s2 = 1.01 * s2
+    assert np.max(np.abs(residual(xbar) - residual(np.zeros((ts.size, 4))))) > 1e-4
+
+
 def policy_cost(pm, breaks, coefs, x0, policy, horizon=25.0):
     """Integrate the cost (4) of u = policy(t, x) over [t0, t_f + horizon]."""
     edges = list(breaks) + [breaks[-1] + horizon]
@@ -270,6 +309,19 @@ def test_policy_cost_beats_perturbations(lqr, pm):
     xb0, xb1 = x0 - np.r_[plan.zmp_final, 0, 0], x1 - np.r_[plan.zmp_final, 0, 0]
     predicted = xb1 @ lqr.S1 @ xb1 + xb1 @ s2_0 - xb0 @ lqr.S1 @ xb0 - xb0 @ s2_0
     assert abs((j1 - j_opt) - predicted) < 1e-7
+    # The value itself, J(x0) = xbar^T S1 xbar + xbar^T s2 + s3 (eq. 15): at xbar = 0 the
+    # HJB gives -ds3/dt = g(0, k2) + s2^T B k2, integrated here by Gauss-Legendre.
+    nodes, weights = np.polynomial.legendre.leggauss(40)
+    half = np.diff(breaks)[:, None] / 2
+    ts = (breaks[:-1, None] + half * (nodes + 1)).ravel()
+    w = (half * weights).ravel()
+    k2, s2 = plan.k2(ts), plan.s2(ts)
+    err = k2 @ pm.D.T - (plan.zmp(ts) - plan.zmp_final)
+    rate = (np.einsum('mi,ij,mj->m', err, pm.Q, err) + np.einsum('mi,ij,mj->m', k2, pm.R, k2)
+            + np.einsum('mi,ij,mj->m', s2, pm.B, k2))
+    value = xb0 @ lqr.S1 @ xb0 + xb0 @ s2_0 + w @ rate
+    assert abs(value - j_opt) < 1e-7 * max(1.0, j_opt)
+    assert j_opt > 0.01
 
 
 # ------------------------------------------------------- fast vs reference path
@@ -404,6 +456,100 @@ def test_zmp_reference_and_derivatives(lqr):
         plan.zmp(t, derivative=-1)
 
 
+@pytest.mark.parametrize('method', ['fast', 'reference'])
+@pytest.mark.parametrize('k, t0', [(0, 0.0), (1, 37.5), (3, -3.0), (1, 1000.0)])
+def test_no_jump_just_below_a_break(lqr, method, k, t0):
+    """Regression: a query at break - 1e-13 sees the same COM and s2 as at the break."""
+    rng = np.random.default_rng(20 + k)
+    breaks, coefs = random_reference(rng, 8, k)       # discontinuous reference
+    breaks += t0 - breaks[0]
+    plan = lqr.solve(breaks, coefs, rng.normal(size=4), method=method)
+    inner = breaks[1:]                                 # every break after the first
+    below = np.r_[inner - 1e-13, np.nextafter(inner, -np.inf)]
+    at = np.r_[inner, inner]
+    assert np.all(below < at)
+    assert np.max(np.abs(plan.com_state(below) - plan.com_state(at))) <= 1e-11
+    assert np.max(np.abs(plan.s2(below) - plan.s2(at))) <= 1e-11
+    # Scalar queries take the same path.
+    t = float(inner[2])
+    assert np.max(np.abs(plan.com(t - 1e-13) - plan.com(t))) <= 1e-11
+    # ... while the reference itself does jump there, so the segment changed.
+    assert np.max(np.abs(plan.zmp(below[:-1]) - plan.zmp(at[:-1]))) > 1e-3
+
+
+@pytest.mark.parametrize('method', ['fast', 'reference'])
+def test_hold_after_the_last_break_is_exact(lqr, method):
+    """After t_f: y_d = y_d(t_f), s2 = k2 = 0, closed-loop decay; no extrapolation."""
+    rng = np.random.default_rng(31)
+    breaks, coefs = random_reference(rng, 5, 2)
+    coefs[-1, 1:] = [[0.8, -0.6], [0.3, 0.2]]          # the last segment keeps moving
+    plan = lqr.solve(breaks, coefs, np.array([0.3, 0.1, -0.2, 0.4]), method=method)
+    t_f = breaks[-1]
+    y_f = np.polynomial.polynomial.polyval(t_f - breaks[-2], coefs[-1])
+    assert np.array_equal(plan.zmp_final, y_f)
+    after = t_f + np.array([0.0, 1e-13, 0.5, 3.0, 50.0, 1e4])
+    assert np.array_equal(plan.zmp(after), np.tile(y_f, (after.size, 1)))
+    assert np.all(plan.zmp(after, derivative=1) == 0)
+    assert np.all(plan.s2(after) == 0) and np.all(plan.k2(after) == 0)
+    xbar_f = plan.com_state(t_f) - np.r_[y_f, 0, 0]
+    expect = np.array([expm(lqr.A_cl * (t - t_f)) @ xbar_f for t in after])
+    xbar = plan.com_state(after) - np.r_[y_f, 0, 0]
+    assert np.max(np.abs(xbar - expect)) <= 1e-13
+    assert np.max(np.abs(plan.com_acceleration(after) - xbar @ lqr.K1.T)) <= 1e-13
+    assert np.max(np.abs(plan.com(t_f + 1e4) - y_f)) <= 1e-12
+    # Extrapolating the last segment would have moved the ZMP and the COM elsewhere.
+    assert np.max(np.abs(np.polynomial.polynomial.polyval(t_f + 3 - breaks[-2], coefs[-1])
+                         - y_f)) > 1.0
+    assert np.max(np.abs(xbar_f)) > 1e-2                # the decay is not trivially zero
+
+
+@pytest.mark.parametrize('method', ['fast', 'reference'])
+def test_queries_are_vectorized(lqr, method):
+    """The number of Python calls per query batch does not grow with the batch size."""
+    rng = np.random.default_rng(6)
+    breaks, coefs = random_reference(rng, 9, 3)
+    plan = lqr.solve(breaks, coefs, rng.normal(size=4), method=method)
+    x = rng.normal(size=4)
+
+    def calls(m):
+        # Same longest time into a segment and past t_f: the exponential's squaring
+        # steps depend on it.
+        ts = np.r_[np.linspace(breaks[0] - 1, breaks[-1] + 5, m), breaks[-1] + 60,
+                   np.nextafter(breaks[1:], -np.inf)]
+        xs = np.tile(x, (ts.size, 1))
+        count = [0]
+
+        def profile(frame, event, arg):
+            count[0] += event in ('call', 'c_call')
+        sys.setprofile(profile)
+        try:
+            for name in ('com', 'com_velocity', 'com_acceleration', 'com_state', 's2', 'k2',
+                         'zmp'):
+                getattr(plan, name)(ts)
+            plan.control(ts, xs)
+        finally:
+            sys.setprofile(None)
+        return count[0]
+    small, large = calls(20), calls(5000)
+    assert small > 50                                  # the profiler saw the work
+    assert large == small
+
+
+def test_scaled_expm_matches_scipy():
+    """The batched exponential of the reference path's queries, against scipy's expm."""
+    for R in (R_ND, 1e-9 * np.eye(2)):                 # fast path and fallback cases
+        lqr = ZmpLqr(HEIGHT, Q_ND, R)
+        for mat, expo in ((lqr.Az, lqr._expm_z), (lqr.A_cl, lqr._expm_cl)):
+            taus = np.r_[0.0, 1e-13, 1e-4, np.linspace(0.01, 3.0, 23), 8.0]
+            got = expo(taus)
+            assert got.shape == (taus.size, mat.shape[0], mat.shape[0])
+            for tau, e in zip(taus, got):
+                want = expm(mat * tau)
+                assert np.max(np.abs(e - want)) <= 1e-12 * max(1.0, np.max(np.abs(want)))
+        decay = lqr._expm_cl(np.array([1e4]))[0]
+        assert np.all(np.isfinite(decay)) and np.max(np.abs(decay)) < 1e-300
+
+
 def test_constant_reference_at_rest_is_stationary(lqr):
     """A single k = 0 segment with the COM on it: nothing moves, s2 = k2 = 0."""
     plan = lqr.solve([0.0, 2.0], [[[0.3, -0.2]]], [0.3, -0.2, 0, 0])
@@ -427,6 +573,13 @@ def test_constant_reference_at_rest_is_stationary(lqr):
     (dict(R=[[1.0, np.inf], [np.inf, 1.0]]), 'R must be finite'),
     (dict(R=[[1.0, 2.0], [2.0, 1.0]]), 'R must be positive definite'),
     (dict(com_height='high'), 'com_height'),
+    (dict(com_height=np.inf), 'com_height'),
+    (dict(gravity=np.nan), 'gravity'),
+    (dict(Q=[[np.nan, 0.0], [0.0, 1.0]]), 'Q must be finite'),
+    (dict(R=np.eye(3)), 'R must have shape'),
+    (dict(R=[1.0, 1.0]), 'R must have shape'),
+    (dict(R=[[0.1, 0.05], [0.0, 0.1]]), 'R must be symmetric'),
+    (dict(R=-0.1 * np.eye(2)), 'R must be positive definite'),
 ])
 def test_invalid_constructor_arguments(kwargs, match):
     args = dict(com_height=1.0, Q=np.eye(2), R=0.1 * np.eye(2), gravity=9.81)
@@ -443,21 +596,29 @@ GOOD = (np.array([0.0, 1.0, 2.0]), np.zeros((2, 2, 2)), np.zeros(4))
     (0, np.array([0.0, 1.0, 1.0]), 'strictly increasing'),
     (0, np.array([0.0, 2.0, 1.0]), 'strictly increasing'),
     (0, np.array([0.0, np.nan, 2.0]), 'breaks contains non-finite'),
+    (0, np.array([0.0, 1.0, np.inf]), 'breaks contains non-finite'),
+    (0, np.array([-np.inf, 1.0, 2.0]), 'breaks contains non-finite'),
+    (0, np.zeros((3, 1)), 'breaks must have shape'),
     (1, np.zeros((2, 2)), 'coefs must have shape'),
     (1, np.zeros((2, 2, 3)), 'coefs must have shape'),
     (1, np.zeros((0, 2, 2)), 'coefs must have shape'),
     (1, np.zeros((2, 0, 2)), 'coefs must have shape'),
     (1, np.full((2, 2, 2), np.inf), 'coefs contains non-finite'),
+    (1, np.where(np.arange(8).reshape(2, 2, 2) == 5, np.nan, 0.0), 'coefs contains non-finite'),
     (2, np.zeros(3), 'x0 must have shape'),
     (2, np.array([0.0, 0.0, np.nan, 0.0]), 'x0 contains non-finite'),
+    (2, np.array([np.inf, 0.0, 0.0, 0.0]), 'x0 contains non-finite'),
+    (2, np.zeros((1, 4)), 'x0 must have shape'),
     (2, 'x', 'numeric'),
 ])
+@pytest.mark.parametrize('method', ['auto', 'fast', 'reference'])
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')
-def test_invalid_solve_arguments(lqr, index, value, match):
+def test_invalid_solve_arguments(lqr, index, value, match, method):
+    """Every invalid input raises ValueError naming the problem, on both paths."""
     args = list(GOOD)
     args[index] = value
     with pytest.raises(ValueError, match=match):
-        lqr.solve(*args)
+        lqr.solve(*args, method=method)
     with pytest.raises(ValueError, match='method'):
         lqr.solve(*GOOD, method='magic')
 

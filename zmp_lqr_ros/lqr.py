@@ -11,8 +11,8 @@ corrected recursions of ../shared/reference/ERRATA.md.
 Two solvers produce the same plan:
 
 * the reference path (``method='reference'``): Algorithms 1 and 2 as printed in
-  the errata, one ``scipy.linalg.expm`` per segment, evaluated with batched
-  ``expm``;
+  the errata, one ``scipy.linalg.expm`` per segment duration; queries use a
+  batched scaling-and-squaring exponential (no Python loop per query time);
 * the fast path (``method='fast'``, the default whenever the eigenbasis is well
   conditioned): Az = [[A + B K1, -B R1^-1 B^T / 2], [0, A2]] is block upper
   triangular with A2 = -(A + B K1)^T, so with A + B K1 = V diag(lam) V^-1 and the
@@ -41,6 +41,12 @@ CHUNK_EXPONENT = 200.0
 WIDE_BLOCK = 1 << 17
 #: Largest condition number of Z (the eigenbasis of Az) for which the fast path is used.
 MAX_EIGENBASIS_CONDITION = 1e6
+#: Degree-13 Pade coefficients and their 1-norm bound (Higham 2005, as in scipy's expm).
+PADE13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
+                   1187353796428800.0, 129060195264000.0, 10559470521600.0,
+                   670442572800.0, 33522128640.0, 1323241920.0, 40840800.0,
+                   960960.0, 16380.0, 182.0, 1.0])
+THETA13 = 5.371920351148152
 
 
 def _wide(mat: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -59,6 +65,46 @@ def _wide(mat: np.ndarray, cols: np.ndarray) -> np.ndarray:
     for s in range(0, n, block):
         out[:, s:s + block] = mat @ cols[:, s:s + block]
     return out
+
+
+class _ScaledExpm:
+    """
+    exp(A tau) of one fixed matrix A for many scalars tau at once.
+
+    Scaling and squaring with the degree-13 Pade approximant: tau A / 2^s has
+    1-norm <= THETA13 and all its powers are tau^p / 2^(s p) A^p, so the Pade
+    numerators of every query are one product of precomputed powers of A.  The
+    Python loop runs over squaring steps (log2 of the largest |tau|), never over
+    the queries.
+    """
+
+    def __init__(self, mat: np.ndarray) -> None:
+        d = mat.shape[0]
+        powers = [np.eye(d)]
+        for _ in range(13):
+            powers.append(powers[-1] @ mat)
+        powers = np.array(powers).reshape(14, d * d)
+        self._even = PADE13[0::2, None] * powers[0::2]        # V = sum even terms
+        self._odd = PADE13[1::2, None] * powers[1::2]         # U = sum odd terms
+        self._norm = float(np.max(np.sum(np.abs(mat), axis=0)))
+        self._d = d
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """Return exp(A tau_i) for the times tau (m,), shape (m, d, d)."""
+        tau = np.asarray(tau, dtype=float)
+        d = self._d
+        with np.errstate(divide='ignore'):
+            s = np.ceil(np.log2(np.abs(tau) * self._norm / THETA13))
+        s = np.maximum(s, 0.0).astype(int)
+        c = np.ldexp(tau, -s)
+        c2 = (c * c)[:, None] ** np.arange(7)                 # c^(2p)
+        V = (c2 @ self._even).reshape(-1, d, d)
+        U = ((c2 * c[:, None]) @ self._odd).reshape(-1, d, d)
+        E = np.linalg.solve(V - U, V + U)
+        for step in range(int(s.max(initial=0))):
+            more = np.flatnonzero(s > step)
+            E[more] = E[more] @ E[more]
+        return E
 
 
 def _check_spd(name: str, mat: ArrayLike) -> np.ndarray:
@@ -163,6 +209,8 @@ class ZmpLqr:
         """Joint dynamics of z = [xbar; s2] (eq. 35)."""
         self.Bz = np.vstack([B @ self.K_y, self.B2])
         """Joint input matrix of z = [xbar; s2] (eq. 36)."""
+        self._expm_z = _ScaledExpm(self.Az)
+        self._expm_cl = _ScaledExpm(self.A_cl)
         self._setup_eigenbasis()
         self._maps = {}
 
@@ -552,12 +600,11 @@ class ZmpPlan:
             lqr = self.lqr
             z = np.zeros((t.size, 8))
             if np.any(inside):
-                ti = tau[inside]
-                E = expm(lqr.Az[None] * ti[:, None, None])
+                E = lqr._expm_z(tau[inside])
                 z[inside] = (np.einsum('mrc,mc->mr', E, a[j[inside]])
                              + np.einsum('mi,mik->mk', tau_pow[inside], b[j[inside]]))
             if not np.all(inside):
-                E = expm(lqr.A_cl[None] * tau[~inside][:, None, None])
+                E = lqr._expm_cl(tau[~inside])
                 z[~inside, :4] = np.einsum('mrc,c->mr', E, a[n, :4])
         return z[:, :4], z[:, 4:], ybar, scalar
 
