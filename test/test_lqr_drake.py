@@ -9,7 +9,9 @@ needs the reference's last segment to be stationary.
 import numpy as np
 import pytest
 
+from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.resources import config_path
 
 pydrake_planning = pytest.importorskip('pydrake.planning')
 pydrake_trajectories = pytest.importorskip('pydrake.trajectories')
@@ -85,7 +87,8 @@ def test_matches_drake(lqr, kind, seed, t0):
     breaks, coefs = coefs_of(pp)
     assert coefs.shape[1] - 1 == {'zoh': 0, 'foh': 1, 'cubic': 3, 'shape': 3}[kind]
     # Drake is evaluated on [t0, t_f) (it would extrapolate beyond t_f).
-    ts = np.r_[np.linspace(breaks[0], breaks[-1], 211)[:-1], breaks[:-1], breaks[1:-1] - 1e-9]
+    ts = np.r_[np.linspace(breaks[0], breaks[-1], 211)[:-1], breaks[:-1], breaks[1:-1] - 1e-9,
+               breaks[1:-1] - 1e-13]
     assert np.max(np.abs(planner.get_Vxx() - lqr.S1)) <= TOL
     for method in ('fast', 'reference'):
         plan = lqr.solve(breaks, coefs, x0, method=method)
@@ -170,3 +173,25 @@ def test_10000_segments_match_drake(lqr):
         got = ours(ts)
         assert np.all(np.isfinite(got))
         assert np.max(np.abs(got - drake_series(planner, ts, getter))) <= TOL
+
+
+@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+def test_paper_walk_matches_drake(lqr, interpolation):
+    """The paper's walk (config/paper_walk.yaml) through footsteps.py, against Drake."""
+    ref = load_plan(config_path('paper_walk.yaml')).zmp_reference(interpolation, t0=1.5)
+    points = ref.knot_points.T
+    if interpolation == 'linear':
+        pp = PiecewisePolynomial.FirstOrderHold(ref.knot_times, points)
+    else:   # footsteps.py's clamped cubic spline is Drake's C2 cubic with zero end slopes
+        pp = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            ref.knot_times, points, np.zeros((2, 1)), np.zeros((2, 1)))
+    x0 = np.r_[ref.value(ref.t_start), 0.05, -0.02]
+    planner = drake_plan(pp, x0)
+    plan = lqr.solve(ref.breaks, ref.coefs, x0)
+    assert ref.segment_count == 34
+    ts = np.r_[np.linspace(ref.t_start, ref.t_final, 401)[:-1], ref.breaks[1:-1] - 1e-13]
+    assert np.max(np.abs(plan.zmp(ts) - drake_series(planner, ts, 'get_desired_zmp'))) <= 1e-12
+    for ours, getter in ((plan.com, 'get_nominal_com'), (plan.com_velocity, 'get_nominal_comd'),
+                         (plan.com_acceleration, 'get_nominal_comdd'), (plan.s2, 'get_Vx')):
+        assert np.max(np.abs(ours(ts) - drake_series(planner, ts, getter))) <= TOL
+    assert np.max(np.abs(plan.com(ref.t_final) - [2.0, 0.0])) < 0.05   # walked 2 m
