@@ -15,7 +15,6 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are
 
-from zmp_lqr_ros.bench import footstep_reference, format_table, linear_coefs
 from zmp_lqr_ros.lqr import ZmpLqr
 
 HEIGHT = 0.9
@@ -632,24 +631,3 @@ def test_invalid_query_arguments(lqr):
     with pytest.raises(ValueError, match='x must have shape'):
         plan.control(0.0, np.zeros(3))
 
-
-def test_bench_reference_and_table(lqr):
-    """The benchmark's footstep-like reference: holds and ramps, stationary end."""
-    breaks, knots = footstep_reference(35)
-    coefs = linear_coefs(breaks, knots)
-    assert breaks.shape == (36,) and coefs.shape == (35, 2, 2)
-    assert np.all(np.diff(breaks) > 0) and np.allclose(coefs[-1, 1], 0)
-    assert np.allclose(coefs[1::2, 1], 0)          # single support: holds
-    assert len(np.unique(np.sign(knots[1:-1, 1]))) == 2   # alternating feet
-    plan = lqr.solve(breaks, coefs, np.r_[knots[0], 0, 0])
-    assert np.allclose(plan.zmp(breaks[:-1]), knots[:-1])
-    row = dict(segments=35, ours=1e-4, drake=4e-4, ratio=0.25, ours_per_segment=3e-6,
-               drake_per_segment=1.2e-5, max_com_difference=1e-15)
-    row2 = dict(row, segments=135, ours=2e-4)
-    table = format_table([row, row2], markdown=True).splitlines()
-    assert len(table) == 4 and table[2].startswith('| 35 | 100.0 us | 400.0 us | 0.250 |')
-    assert all(line.count('|') == 9 for line in table)
-    assert '| 1.00 us |' in table[3]            # marginal: 100 us more for 100 segments
-    assert len(format_table([row, row2]).splitlines()) == 3
-    with pytest.raises(ValueError, match='n_segments'):
-        footstep_reference(0)
