@@ -17,6 +17,8 @@ from zmp_lqr_ros.lqr import ZmpLqr
 @pytest.fixture(scope='module')
 def lqr():
     return ZmpLqr(1.0, np.eye(2), 0.1 * np.eye(2))
+
+
 def test_bench_reference_and_table(lqr):
     """The benchmark's footstep-like reference: holds and ramps, stationary end."""
     breaks, knots = footstep_reference(35)

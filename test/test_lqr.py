@@ -630,4 +630,3 @@ def test_invalid_query_arguments(lqr):
         plan.s2(np.zeros((2, 2)))
     with pytest.raises(ValueError, match='x must have shape'):
         plan.control(0.0, np.zeros(3))
-
