@@ -15,12 +15,14 @@ import sys
 
 import numpy as np
 import pytest
+import rclpy
 from rclpy.parameter import Parameter
 
 import ros_fixtures as rf
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference, StepTiming
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.nodes import latency_bench
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
 from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
@@ -545,3 +547,16 @@ def test_console_script_subprocess_and_echo(ros_context, paper):
             out, _ = proc.communicate()
     assert proc.returncode == 0, out
     assert 'zmp_planner ready' in out
+
+
+def test_latency_bench_runs_one_walk():
+    """zmp-lqr-node-bench part 1 on one walk: every contact change replans (no timing checks)."""
+    rclpy.init()
+    try:
+        result = latency_bench.latency_benchmark(repeats=1)
+    finally:
+        rclpy.try_shutdown()
+    assert result['contact_changes'] == 32  # a lift-off and a touchdown per step
+    assert result['points_max'] > result['points_median'] > 0
+    for key in latency_bench.KEYS:
+        assert result['%s_ms_median' % key] >= 0.0

@@ -9,7 +9,8 @@ changes that foot's contact.  For each contact change the node measures
 from the wrench callback's entry (message received) to both com_reference
 and lqr_gains published, with the breakdown: spline (ZMP reference rebuild
 and truncation), solve (ZmpLqr.solve), sample (evaluating the plan on the
-time grid), message (CDR bytes from the arrays), publish.
+time grid), message (CDR bytes from the arrays), publish, and other (the
+rest of the total: decoding the wrench, contact detection, Python overhead).
 
 Part 2 (sustain): a separate process floods ``left_foot/wrench`` with a
 contact change every message (1,000 changes/s by default) while the node
@@ -42,7 +43,8 @@ from zmp_lqr_ros.nodes.zmp_planner import LATCHED_QOS, ZmpPlannerNode
 from zmp_lqr_ros.resources import config_path
 
 SIM_START_NS = 1000 * conv.NS_PER_S
-KEYS = ('spline', 'solve', 'sample', 'message', 'publish', 'total')
+PARTS = ('spline', 'solve', 'sample', 'message', 'publish')
+KEYS = PARTS + ('other', 'total')  # other: decode, contact detection, callback overhead
 
 
 class _BenchPlanner(ZmpPlannerNode):
@@ -165,7 +167,9 @@ def latency_benchmark(repeats: int = 3, sample_period: float = 0.05) -> Dict[str
                 before = planner.replans
                 d.wrenches[step.side].publish(_wrench(800.0 if touchdown else 0.0, ns))
                 d.spin_until(lambda: planner.replans > before)
-                samples.append(dict(planner.last_latency))
+                sample = dict(planner.last_latency)
+                sample['other'] = sample['total'] - sum(sample[k] for k in PARTS)
+                samples.append(sample)
                 points.append(int(planner.session.last.samples.offsets_ns.size))
     finally:
         ex.shutdown()
