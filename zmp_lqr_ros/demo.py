@@ -528,23 +528,14 @@ def run_walk(opts: WalkOptions) -> dict:
     wall_start = time.monotonic()
     summary = {}
     interrupted = False
-    previous_term = signal.getsignal(signal.SIGTERM)
-
-    def on_term(signum, frame):
-        raise KeyboardInterrupt
-
-    if previous_term is not None:
-        try:
-            signal.signal(signal.SIGTERM, on_term)
-        except ValueError:      # not the main thread
-            previous_term = None
+    stop = _StopRequest()
     try:
         recorder = _Recorder(context, contact_threshold=float(
             _yaml_params('zmp_planner').get('contact_force_threshold', 50.0)))
         executor = _make_executor(context)
         executor.add_node(recorder.node)
         _say(opts, f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {out / 'logs'}")
-        state = _Loop(opts, recorder, executor, procs, plan, wall_start)
+        state = _Loop(opts, recorder, executor, procs, plan, wall_start, stop)
         # The planner first: its plans are latched with depth 1, so the recorder must be
         # matched to it before the first plan goes out, or it would miss the early ones.
         procs.start('zmp_planner', planner)
@@ -589,9 +580,8 @@ def run_walk(opts: WalkOptions) -> dict:
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
-        if previous_term is not None:
-            signal.signal(signal.SIGTERM, previous_term)
-    if interrupted:
+        stop.restore()
+    if interrupted or stop.requested:
         raise KeyboardInterrupt
     if error is not None:
         raise RunError(error)
@@ -608,10 +598,46 @@ def _make_executor(context):
         return SingleThreadedExecutor(context=context)
 
 
+class _StopRequest:
+    """
+    SIGINT / SIGTERM during a walk set a flag that the walk loop turns into KeyboardInterrupt.
+
+    Raising from the signal handler itself is not reliable: the handler often
+    runs inside a recorder callback called from the C++ executor, which may
+    swallow the exception, and the walk would then run to its end.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.requested = False
+        self._previous = {}
+        for sig in self.SIGNALS:
+            try:
+                self._previous[sig] = signal.signal(sig, self._on_signal)
+            except ValueError:      # not the main thread: default handling stays
+                pass
+
+    def _on_signal(self, signum, frame) -> None:
+        self.requested = True
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt once a stop was requested."""
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def restore(self) -> None:
+        """Put the previous signal handlers back."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+        self._previous = {}
+
+
 class _Loop:
     """Spin the recorder, watch the nodes, print progress, decide when the walk ends."""
 
-    def __init__(self, opts, recorder, executor, procs, plan, wall_start):
+    def __init__(self, opts, recorder, executor, procs, plan, wall_start, stop=None):
+        self.stop = stop if stop is not None else _StopRequest()
         self.opts = opts
         self.rec = recorder
         self.executor = executor
@@ -621,12 +647,14 @@ class _Loop:
         self._last_print = 0.0
 
     def spin(self) -> None:
+        self.stop.check()
         self.executor.spin_once(timeout_sec=0.02)
         for _ in range(200):   # drain what is ready without blocking
             before = self.rec.sim_time, len(self.rec.plans)
             self.executor.spin_once(timeout_sec=0.0)
             if (self.rec.sim_time, len(self.rec.plans)) == before:
                 break
+        self.stop.check()
         self.procs.check_alive()
         self.progress()
 
