@@ -48,6 +48,10 @@ def generate_launch_description():
         package=PACKAGE, executable='atlas_bridge', name='atlas_bridge', output='screen',
         parameters=[os.path.join(config, 'atlas_bridge.yaml'), {
             'use_sim_time': False,
+            # as zmp-lqr-demo: sim time held until the planner subscribes and the first plan
+            # arrives, so the walk starts from the standing robot however slow start-up is
+            'wait_for_plan': True,
+            'wait_for_subscribers': 1,
             'gui': arg('gui', bool),
             'real_time_factor': arg('real_time_factor', float),
             'foot_tracking_gain_scale': arg('foot_tracking_gain_scale', float),
