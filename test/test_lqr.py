@@ -529,6 +529,7 @@ def test_queries_are_vectorized(lqr, method):
         finally:
             sys.setprofile(None)
         return count[0]
+    calls(20)                                          # warm-up: lazy imports, caches
     small, large = calls(20), calls(5000)
     assert small > 50                                  # the profiler saw the work
     assert large == small
