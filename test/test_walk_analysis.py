@@ -98,7 +98,11 @@ def test_perfect_walk_summary():
     assert s['final_yaw_error_deg'] == pytest.approx(0.0, abs=1e-9)
     assert s['replans'] == 1
     assert s['replan_time_ms_median'] == pytest.approx(2.0)
-    assert s['real_time_factor'] == pytest.approx(2.0)
+    assert s['real_time_factor'] == pytest.approx(2.0)    # whole run, no clock timing
+    rec.sim_wall_elapsed = rec.sim_time_elapsed / 4.0       # the sim clock ran this long
+    s = wa.summarize(rec)
+    assert s['real_time_factor'] == pytest.approx(4.0)
+    assert s['wall_time_s'] == pytest.approx(rec.sim_time_elapsed / 2.0)
     assert [step['side'] for step in s['steps']] == ['left', 'right', 'left', 'right']
 
 
@@ -152,6 +156,7 @@ def test_active_reference_switches_at_arrival():
 
 def test_recording_round_trip(tmp_path):
     rec = synthetic_walk(fall_after=2)
+    rec.sim_wall_elapsed = 3.0
     np.savez(tmp_path / 'rec.npz', **rec.to_arrays())
     back = wa.WalkRecording.from_arrays(np.load(tmp_path / 'rec.npz'))
     assert wa.summarize(back) == wa.summarize(rec)

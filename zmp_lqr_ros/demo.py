@@ -322,6 +322,8 @@ class _Recorder:
         self.sim_time = None
         self.first_clock_wall = None
         self.first_clock_sim = None
+        self.advance_wall = None        # wall time the sim clock first moved on
+        self.last_clock_wall = None
         self.footsteps = None           # (sides, xy, yaw)
         self.plans: List[wa.PlanRecord] = []
         self.fall_time = None
@@ -361,8 +363,12 @@ class _Recorder:
 
     def _on_clock(self, msg) -> None:
         t = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        wall = time.monotonic()
         if self.first_clock_wall is None:
-            self.first_clock_wall, self.first_clock_sim = time.monotonic(), t
+            self.first_clock_wall, self.first_clock_sim = wall, t
+        elif self.advance_wall is None and t > self.first_clock_sim:
+            self.advance_wall = wall    # the bridge stops holding sim time at its start
+        self.last_clock_wall = wall
         self.sim_time = t
 
     def _on_pose(self, side, msg) -> None:
@@ -465,6 +471,8 @@ class _Recorder:
         if self.first_clock_sim is not None and self.sim_time is not None:
             rec.sim_time_elapsed = self.sim_time - self.first_clock_sim
         rec.wall_time_elapsed = wall_elapsed
+        if self.advance_wall is not None:
+            rec.sim_wall_elapsed = self.last_clock_wall - self.advance_wall
         median = self.planner_replan_ms_median()
         rec.replan_times_ms = [] if median is None else [median]
         rec.push_time = push_time
@@ -697,8 +705,8 @@ class _Loop:
         rec = self.rec
         sim = rec.sim_time or 0.0
         rtf = 0.0
-        if rec.first_clock_wall is not None and wall > rec.first_clock_wall:
-            rtf = (sim - rec.first_clock_sim) / (wall - rec.first_clock_wall)
+        if rec.advance_wall is not None and wall > rec.advance_wall:
+            rtf = (sim - rec.first_clock_sim) / (wall - rec.advance_wall)
         steps = len(rec.footsteps[0]) if rec.footsteps else len(self.plan.steps)
         text = (f'  steps {min(rec.touchdowns, steps)}/{steps}  sim {sim:6.2f} s  '
                 f'RTF {rtf:4.2f}  replans {max(0, len(rec.plans) - 1)}'

@@ -59,7 +59,8 @@ class WalkRecording:
     plans: list = field(default_factory=list)               # PlanRecord, in arrival order
     fall_time: Optional[float] = None
     sim_time_elapsed: float = 0.0
-    wall_time_elapsed: float = 0.0
+    wall_time_elapsed: float = 0.0      # the whole run, node start-up included
+    sim_wall_elapsed: float = 0.0       # wall time while the sim clock advanced
     replan_times_ms: list = field(default_factory=list)     # planner-reported, per replan
     push_time: Optional[float] = None
     push_duration: float = 0.0
@@ -75,6 +76,7 @@ class WalkRecording:
             'fall_time': np.array(np.nan if self.fall_time is None else self.fall_time),
             'sim_time_elapsed': np.array(self.sim_time_elapsed),
             'wall_time_elapsed': np.array(self.wall_time_elapsed),
+            'sim_wall_elapsed': np.array(self.sim_wall_elapsed),
             'replan_times_ms': np.asarray(self.replan_times_ms, float),
             'push_time': np.array(np.nan if self.push_time is None else self.push_time),
             'push_duration': np.array(self.push_duration),
@@ -106,6 +108,8 @@ class WalkRecording:
         rec.fall_time = None if math.isnan(fall) else fall
         rec.sim_time_elapsed = float(data['sim_time_elapsed'])
         rec.wall_time_elapsed = float(data['wall_time_elapsed'])
+        if 'sim_wall_elapsed' in data:
+            rec.sim_wall_elapsed = float(data['sim_wall_elapsed'])
         rec.replan_times_ms = list(np.asarray(data['replan_times_ms'], float))
         push = float(data['push_time'])
         rec.push_time = None if math.isnan(push) else push
@@ -430,8 +434,10 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
 
     Keys: steps_planned, steps_completed, fell, fall_time_s, final_position_error_m,
     final_yaw_error_deg, foot_placement_error_mean_m / _max_m, foot_yaw_error_mean_deg,
-    replans, replan_time_ms_median, real_time_factor, zmp_tracking_error_rms_m,
-    com_error_vs_first_plan_max_m, sim_time_s, wall_time_s, per-step errors, and,
+    replans, replan_time_ms_median, real_time_factor (sim seconds per wall second
+    while the sim clock advanced), zmp_tracking_error_rms_m,
+    com_error_vs_first_plan_max_m, sim_time_s, wall_time_s (whole run),
+    sim_wall_time_s, per-step errors, and,
     with a push, the COM error peak and its value 1.5-2 s later.
     """
     t0 = plan_start(rec)
@@ -479,10 +485,13 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
     lags = replan_lags(rec, tds)
     summary['replan_lag_sim_ms_median'] = _finite_stats(lags)[2]
     summary['replan_lag_sim_ms_max'] = _finite_stats(lags)[1]
-    summary['real_time_factor'] = (float(rec.sim_time_elapsed / rec.wall_time_elapsed)
-                                   if rec.wall_time_elapsed > 0 else None)
+    # simulation speed while the sim clock runs; node start-up is in wall_time_s only
+    walk_wall = rec.sim_wall_elapsed if rec.sim_wall_elapsed > 0 else rec.wall_time_elapsed
+    summary['real_time_factor'] = (float(rec.sim_time_elapsed / walk_wall)
+                                   if walk_wall > 0 else None)
     summary['sim_time_s'] = float(rec.sim_time_elapsed)
     summary['wall_time_s'] = float(rec.wall_time_elapsed)
+    summary['sim_wall_time_s'] = float(walk_wall)
     # ZMP tracking: measured centre of pressure against the reference in force
     t, zmp = measured_zmp(rec)
     rms = None
