@@ -436,6 +436,12 @@ def test_plan_api_shapes_and_vectorization(lqr):
                        atol=1e-12)
     # Times before breaks[0] are clamped to breaks[0].
     assert np.allclose(plan.com_state(breaks[0] - 5.0), plan.com_state(breaks[0]))
+    # evaluate() gives every quantity from one pass, equal to the single methods.
+    for t in (ts, ts[4]):
+        samples = plan.evaluate(t)
+        for name in samples._fields:
+            assert np.allclose(getattr(samples, name), getattr(plan, name)(t), rtol=0,
+                               atol=1e-14), name
 
 
 def test_zmp_reference_and_derivatives(lqr):

@@ -27,7 +27,7 @@ Two solvers produce the same plan:
 """
 
 import cmath
-from typing import Tuple, Union
+from typing import NamedTuple, Tuple, Union
 
 import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_sylvester
@@ -525,6 +525,17 @@ class ZmpLqr:
         return ZmpPlan(self, breaks, coefs, y_f, 'reference', (alpha, beta, a, b))
 
 
+class PlanSamples(NamedTuple):
+    """A plan at m query times (ZmpPlan.evaluate); each field (m, d), or (d,) for a scalar."""
+
+    com: np.ndarray
+    com_velocity: np.ndarray
+    com_acceleration: np.ndarray
+    zmp: np.ndarray
+    s2: np.ndarray
+    k2: np.ndarray
+
+
 class ZmpPlan:
     """
     Result of ZmpLqr.solve: s2, k2, the nominal COM and the policy, at any time.
@@ -635,6 +646,15 @@ class ZmpPlan:
         xbar, _, _, scalar = self._z(t)
         xbar[:, :2] += self.zmp_final
         return self._out(xbar, scalar)
+
+    def evaluate(self, t: ArrayLike) -> PlanSamples:
+        """Return COM, COM velocity, u (eq. 20), y_d, s2 and k2 at t from one closed-form pass."""
+        xbar, s2, ybar, scalar = self._z(t)
+        lqr = self.lqr
+        k2 = s2 @ lqr.K_s2.T + ybar @ lqr.K_y.T
+        u = xbar @ lqr.K1.T + k2
+        out = [xbar[:, :2] + self.zmp_final, xbar[:, 2:], u, ybar + self.zmp_final, s2, k2]
+        return PlanSamples(*(self._out(v, scalar) for v in out))
 
     def s2(self, t: ArrayLike) -> np.ndarray:
         """Linear cost-to-go term s2 of eqs. 22 and 25, (m, 4)."""
