@@ -52,9 +52,11 @@ def build_zmp_reference_figure(plan: FootstepPlan, lqr_plans: Optional[Mapping] 
     width, height = np.ptp(corners, axis=0) + 0.2
     stacked = width > 1.5 * height  # long walks: one panel above the other
     panel_width = 11.0 if stacked else min(max(7.0 * width / height, 3.5), 6.0)
-    panel_height = min(max(panel_width * height / width, 2.0), 8.0) + 0.8
-    figsize = (panel_width, 2 * panel_height + 1.0) if stacked else \
-        (2 * panel_width, panel_height + 1.0)
+    # the axes are equal-aspect: size the figure to them (+ title and tick labels), so
+    # constrained_layout leaves no blank bands; the legend below gets two rows
+    panel_height = min(max(0.8 * panel_width * height / width, 1.5), 8.0) + 0.6
+    figsize = (panel_width, 2 * panel_height + 1.1) if stacked else \
+        (2 * panel_width, panel_height + 1.1)
     figure = Figure(figsize=figsize, constrained_layout=True)
     axes = figure.subplots(2 if stacked else 1, 1 if stacked else 2, sharex=True,
                            sharey=True)
@@ -74,6 +76,8 @@ def build_zmp_reference_figure(plan: FootstepPlan, lqr_plans: Optional[Mapping] 
         ax.set_title(panel_title)
     for ax in axes:
         ax.set_ylabel('y (m)')
+    if stacked:
+        axes[0].set_xlabel('')      # shared x: the lower panel's label serves both
     handles, labels = {}, []
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels()):
@@ -81,7 +85,7 @@ def build_zmp_reference_figure(plan: FootstepPlan, lqr_plans: Optional[Mapping] 
                 handles[label] = handle
                 labels.append(label)
     figure.legend([handles[label] for label in labels], labels, loc='outside lower center',
-                  ncol=len(labels), fontsize=9)
+                  ncol=min(len(labels), 4), fontsize=9)
     figure.suptitle(title if title is not None else
                     f"{plan.name or 'footstep plan'}: {len(plan.steps)} footsteps")
     return figure
