@@ -384,6 +384,9 @@ def test_parameter_updates(harness, paper):
         assert not result.successful, param.name
         assert reason in result.reason
     assert p.get_parameter('com_height').value == 0.85
+    described = p.describe_parameter('interpolation')
+    assert "'linear' or 'cubic'" in described.additional_constraints and described.description
+    assert p.describe_parameter('com_height').floating_point_range[0].from_value == 0.05
     assert p.get_parameter('interpolation').value == 'linear'
     assert p.session.lqr_builds == builds + 1 and p.replans == replans + 1
     h.spin_until(lambda: any('positive definite' in e for e in h.robot.errors()))

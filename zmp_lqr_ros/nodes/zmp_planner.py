@@ -110,6 +110,20 @@ PARAMETERS = {
                        _float_range(0.01, 60.0)),
 }
 
+# checked by validate_config (rclpy cannot express these); shown by `ros2 param describe`
+CONSTRAINTS = {
+    'zmp_weight': '4 finite numbers: a symmetric positive definite 2x2 matrix, row-major',
+    'input_weight': '4 finite numbers: a symmetric positive definite 2x2 matrix, row-major',
+    'interpolation': "'linear' or 'cubic'",
+    'world_frame': 'not empty',
+    'left_foot_frame': 'not empty, differs from right_foot_frame',
+    'right_foot_frame': 'not empty, differs from left_foot_frame',
+    'contact_force_hysteresis': 'below contact_force_threshold',
+    'contact_force_threshold': 'above contact_force_hysteresis',
+    'default_left_foot': '3 finite numbers [x, y, yaw]',
+    'default_right_foot': '3 finite numbers [x, y, yaw]',
+}
+
 LQR_PARAMETERS = ('com_height', 'gravity', 'zmp_weight', 'input_weight')
 TIMING_PARAMETERS = ('single_support_duration', 'double_support_duration',
                      'initial_shift_duration', 'final_settle_duration')
@@ -164,7 +178,8 @@ class ZmpPlannerNode(Node):
         """Declare parameters, build the session, create topics and timers."""
         super().__init__(node_name, **kwargs)
         for name, (default, description, rng) in PARAMETERS.items():
-            descriptor = ParameterDescriptor(description=description)
+            descriptor = ParameterDescriptor(description=description,
+                                             additional_constraints=CONSTRAINTS.get(name, ''))
             if rng and isinstance(rng[0], FloatingPointRange):
                 descriptor.floating_point_range = rng
             elif rng:
