@@ -141,7 +141,7 @@ def test_public_fallback_evaluation_matches(paper):
             self.zmp_final = plan.zmp_final
 
         def __getattr__(self, name):
-            if name == '_z':
+            if name in ('evaluate', '_z'):
                 raise AttributeError(name)
             return getattr(self._p, name)
 

@@ -275,15 +275,12 @@ def evaluate_plan(plan, lqr: ZmpLqr, t: np.ndarray) -> Tuple[np.ndarray, ...]:
     """
     COM position, velocity, acceleration u, s2 and k2 of a plan at times t.
 
-    One pass over the plan's closed form (ZmpPlan._z) when available, else
-    through the public methods (com_state, s2) with eqs. 20 and 21.
+    One pass over the plan's closed form (ZmpPlan.evaluate) when available,
+    else through the separate methods (com_state, s2, zmp) with eqs. 20 and 21.
     """
-    z = getattr(plan, '_z', None)
-    if z is not None and hasattr(lqr, 'K_s2') and hasattr(lqr, 'K_y'):
-        xbar, s2, ybar, _ = z(t)
-        k2 = s2 @ lqr.K_s2.T + ybar @ lqr.K_y.T
-        u = xbar @ lqr.K1.T + k2
-        return xbar[:, :2] + plan.zmp_final, xbar[:, 2:], u, s2, k2
+    if hasattr(plan, 'evaluate'):
+        p = plan.evaluate(t)
+        return p.com, p.com_velocity, p.com_acceleration, p.s2, p.k2
     state = np.asarray(plan.com_state(t))
     s2 = np.asarray(plan.s2(t))
     ybar = np.asarray(plan.zmp(t)) - plan.zmp_final
