@@ -269,8 +269,9 @@ def test_bad_messages_are_logged_and_ignored(harness_factory):
 
 def test_lockstep_holds_sim_time_until_the_replan(harness_factory):
     backend = FakeBackend(lift_at=0.4)
+    # wait_for_plan: the sim must not reach the lift-off before the first plan is matched
     h = harness_factory(backend, real_time_factor=0.0, wait_for_replan=True,
-                        replan_wait_timeout=5.0)
+                        replan_wait_timeout=5.0, wait_for_plan=True)
     h.publish_plan(0)
     h.start()
     h.wait(lambda: len(backend.plans_seen) == 1)
@@ -288,9 +289,23 @@ def test_lockstep_holds_sim_time_until_the_replan(harness_factory):
     assert float(values['lockstep_wait_wall_ms_median']) >= 400.0
 
 
+def test_wait_for_plan_holds_sim_time_at_its_start(harness_factory):
+    h = harness_factory(FakeBackend(), real_time_factor=0.0, wait_for_plan=True)
+    h.start()
+    h.wait(lambda: len(h.clock) >= 2)
+    time.sleep(0.3)
+    # the held clock is republished, one physics step in (0 reads as "no clock" to
+    # use_sim_time nodes), and nothing is simulated until a plan arrives
+    assert set(h.clock) == {1_000_000}
+    assert h.bridge.sim_ns == 1_000_000
+    h.publish_plan(0)
+    h.wait(lambda: h.bridge.sim_ns > 100_000_000)
+
+
 def test_without_lockstep_the_lag_is_measured(harness_factory):
     backend = FakeBackend(lift_at=0.2)
-    h = harness_factory(backend, real_time_factor=1.0, wait_for_replan=False)
+    h = harness_factory(backend, real_time_factor=1.0, wait_for_replan=False,
+                        wait_for_plan=True)
     h.publish_plan(0)
     h.start()
     h.wait(lambda: h.bridge.diagnostic_values()['contact_changes'] == '1')
