@@ -708,9 +708,13 @@ class _Loop:
         if rec.advance_wall is not None and wall > rec.advance_wall:
             rtf = (sim - rec.first_clock_sim) / (wall - rec.advance_wall)
         steps = len(rec.footsteps[0]) if rec.footsteps else len(self.plan.steps)
-        text = (f'  steps {min(rec.touchdowns, steps)}/{steps}  sim {sim:6.2f} s  '
-                f'RTF {rtf:4.2f}  replans {max(0, len(rec.plans) - 1)}'
-                + ('  FALLEN' if rec.fallen else ''))
+        if rec.plans:
+            text = (f'  steps {min(rec.touchdowns, steps)}/{steps}  sim {sim:6.2f} s  '
+                    f'RTF {rtf:4.2f}  replans {max(0, len(rec.plans) - 1)}'
+                    + ('  FALLEN' if rec.fallen else ''))
+        else:
+            text = (f'  starting: {len(self.procs.procs)}/3 nodes started, waiting for the '
+                    f'first plan ({wall - self.wall_start:4.1f} s wall)')
         end = '\n' if final or not sys.stdout.isatty() else '\r'
         print(text, end=end, flush=True)
 
