@@ -114,6 +114,20 @@ def test_plan_only_prints_solve_time_and_writes_the_figure(tmp_path, capsys):
     assert not (tmp_path / 'summary.json').exists()     # no simulation
 
 
+@pytest.mark.parametrize('text, reason', [
+    ('footsteps: [1, 2\n', 'invalid YAML'),
+    ('generator:\n  distance: .nan\n', 'distance must be finite'),
+    ('generator:\n  distance: 1000\n', 'more than max_steps = 200'),
+])
+def test_a_bad_plan_stops_the_demo_with_the_reason(tmp_path, capsys, text, reason):
+    path = tmp_path / 'plan.yaml'
+    path.write_text(text)
+    assert demo.main(['--plan', str(path), '--output', str(tmp_path / 'out')]) == 2
+    err = capsys.readouterr().err
+    assert 'bad plan' in err and reason in err
+    assert not (tmp_path / 'out' / 'logs').exists()     # no node was started
+
+
 def test_push_time_is_mid_single_support():
     plan = demo.load_plan_file(None)
     t = demo.push_time_for(plan)

@@ -255,6 +255,24 @@ def _yaml_params(name: str) -> dict:
     return {}
 
 
+def check_plan(path: Optional[Path], planner_params: Optional[dict] = None) -> None:
+    """
+    Load the plan and check it against the planner's sanity limits.
+
+    ValueError (with the reason) for a plan the planner would reject, so the
+    demo stops at once with the reason instead of waiting for a plan that
+    never comes.
+    """
+    from zmp_lqr_ros.replanning import PlanLimits
+    plan = load_plan_file(path)
+    params = dict(_yaml_params('zmp_planner'))
+    params.update(planner_params or {})
+    limits = PlanLimits(max_steps=int(params.get('max_steps', PlanLimits.max_steps)),
+                        max_step_length=float(params.get('max_step_length',
+                                                         PlanLimits.max_step_length)))
+    limits.check({'left': plan.initial_left, 'right': plan.initial_right}, plan.steps)
+
+
 def plan_only(output: Path, plan_path: Optional[Path] = None, quiet: bool = False) -> dict:
     """
     Plan the walk with the core only (no simulation); write plan.png, plan.json.
@@ -882,6 +900,11 @@ def main(argv=None) -> int:
     """Run the demo; see the module docstring for the exit status."""
     args = parse_args(argv)
     out = args.output
+    try:
+        check_plan(args.plan, args.planner_param)
+    except (ValueError, OSError) as err:
+        print(f'zmp-lqr-demo: bad plan: {err}', file=sys.stderr)
+        return 2
     try:
         plan_result = plan_only(out, args.plan, quiet=args.quiet)
     except (ImportError, ValueError, OSError) as err:

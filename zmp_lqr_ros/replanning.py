@@ -304,6 +304,23 @@ class PlanLimits:
             raise ValueError('max_step_length must be positive, got %r'
                              % (self.max_step_length,))
 
+    def check(self, initial: Dict[str, Footstep], steps: Sequence[Footstep]) -> None:
+        """Raise ValueError if the steps from the ``initial`` feet break a limit."""
+        if not steps:
+            raise ValueError('footstep plan is empty')
+        if len(steps) > self.max_steps:
+            raise ValueError('footstep plan has %d steps, more than max_steps = %d'
+                             % (len(steps), self.max_steps))
+        feet = dict(initial)
+        for i, step in enumerate(steps):
+            stance = feet['right' if step.side == 'left' else 'left']
+            d = float(np.hypot(step.x - stance.x, step.y - stance.y))
+            if d > self.max_step_length:
+                raise ValueError('step %d (%s foot to (%.3f, %.3f)) is %.3f m from the stance '
+                                 'foot, more than max_step_length = %.3f m'
+                                 % (i, step.side, step.x, step.y, d, self.max_step_length))
+            feet[step.side] = step
+
 
 class WalkingSession:
     """
@@ -495,23 +512,6 @@ class WalkingSession:
                          else self.default_feet[side])
         return out
 
-    def _check_steps(self, initial: Dict[str, Footstep], steps: Sequence[Footstep]) -> None:
-        if not steps:
-            raise ValueError('footstep plan is empty')
-        if len(steps) > self.limits.max_steps:
-            raise ValueError('footstep plan has %d steps, more than max_steps = %d'
-                             % (len(steps), self.limits.max_steps))
-        feet = dict(initial)
-        for i, step in enumerate(steps):
-            stance = feet['right' if step.side == 'left' else 'left']
-            d = float(np.hypot(step.x - stance.x, step.y - stance.y))
-            if d > self.limits.max_step_length:
-                raise ValueError('step %d (%s foot to (%.3f, %.3f)) is %.3f m from the stance '
-                                 'foot, more than max_step_length = %.3f m'
-                                 % (i, step.side, step.x, step.y, d,
-                                    self.limits.max_step_length))
-            feet[step.side] = step
-
     def set_plan(self, steps: Sequence[Footstep], t0: float, now: float,
                  touchdown_times: Optional[Sequence[Optional[float]]] = None) -> Replan:
         """
@@ -535,7 +535,7 @@ class WalkingSession:
             raise ValueError('touchdown_times has %d entries for %d steps'
                              % (len(touchdown_times), len(steps)))
         initial = self.current_feet()
-        self._check_steps(initial, steps)
+        self.limits.check(initial, steps)
         full = build_zmp_reference(initial['left'], initial['right'], steps, self.timing,
                                    t0=t0, interpolation=self.interpolation,
                                    touchdown_times=touchdown_times)
