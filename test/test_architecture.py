@@ -18,6 +18,9 @@ PURE_MODULES = [
     'zmp_lqr_ros.robot.leg_ik',
     'zmp_lqr_ros.robot.walking_controller',
     'zmp_lqr_ros.robot.simulator',
+    'zmp_lqr_ros.robot.sim_backend',
+    'zmp_lqr_ros.bench',
+    'zmp_lqr_ros.resources',
 ]
 
 ROS_MODULE_PREFIXES = ('rclpy', 'geometry_msgs', 'nav_msgs', 'trajectory_msgs',

@@ -25,7 +25,8 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOF
                                  MultiDOFJointTrajectoryPoint)
 
 from zmp_lqr_ros.nodes import ros_conversions as conv
-from zmp_lqr_ros.nodes.atlas_bridge import AtlasBridge, MessagePlan
+from zmp_lqr_ros.nodes.atlas_bridge import AtlasBridge
+from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 from zmp_lqr_ros.robot.simulator import FootContact, RobotState
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -353,7 +354,7 @@ def test_config_file_declares_every_parameter_with_its_type():
 
 @pytest.mark.sim
 def test_pybullet_backend_stands_until_a_future_stamped_plan_starts():
-    from zmp_lqr_ros.nodes.atlas_bridge import PyBulletBackend
+    from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
     ref, gains = reference_msgs(1_000_000_000)      # starts at 1 s; k2_x = 0.3 at its start
     plan = MessagePlan(conv.com_reference_from_msg(ref), conv.lqr_gains_from_msg(gains))
     # the robot stands over the plan's first ZMP (0.05, 0)

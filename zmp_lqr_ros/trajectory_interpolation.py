@@ -31,6 +31,10 @@ consumer rebuilds the continuous signals with the functions here:
 
 Outside the published time span every function evaluates at the nearest end
 point (no extrapolation).
+
+:class:`MessagePlan` puts both together: the plan of one ``com_reference`` +
+``lqr_gains`` pair (as decoded by ``nodes.ros_conversions``) with the query
+methods of the core's plan, which is all a whole-body controller needs.
 """
 
 from typing import Tuple
@@ -39,7 +43,7 @@ import numpy as np
 
 __all__ = [
     'QuinticHermite', 'quintic_hermite', 'linear_interpolate', 'interval_index',
-    'quintic_error_bound', 'linear_error_bound',
+    'quintic_error_bound', 'linear_error_bound', 'MessagePlan',
 ]
 
 
@@ -166,3 +170,82 @@ def quintic_error_bound(h: float, max_sixth_derivative: float) -> float:
 def linear_error_bound(h: float, max_second_derivative: float) -> float:
     """Bound on the linear interpolation error on an interval of length h."""
     return h * h / 8.0 * max_second_derivative
+
+
+class MessagePlan:
+    """
+    A plan rebuilt from one ``com_reference`` + ``lqr_gains`` pair (only their content).
+
+    Same query methods as the core's plan (com, com_velocity, com_acceleration,
+    zmp, k2, s2, control, K1, S1, zmp_final, t_start, t_final); times absolute.
+    """
+
+    def __init__(self, ref: dict, gains: dict, feedback_gain_scale: float = 1.0):
+        """Build the interpolants; ValueError if the two messages do not belong together."""
+        if ref['stamp_ns'] != gains['stamp_ns']:
+            raise ValueError('com_reference and lqr_gains stamps differ')
+        t_ref = ref['offsets_ns'].astype(float) * 1e-9
+        t_gain = gains['offsets_ns'].astype(float) * 1e-9
+        for name, t in (('com_reference', t_ref), ('lqr_gains', t_gain)):
+            if len(t) < 2:
+                raise ValueError(f'{name} needs at least 2 points, got {len(t)}')
+            if np.any(np.diff(t) <= 0.0):
+                raise ValueError(f'{name} time_from_start is not strictly increasing')
+        for key in ('com', 'com_velocity', 'com_acceleration', 'zmp', 'zmp_velocity',
+                    'zmp_acceleration'):
+            if not np.all(np.isfinite(ref[key])):
+                raise ValueError(f'com_reference {key} contains NaN or inf')
+        if not np.all(np.isfinite(gains['values'])):
+            raise ValueError('lqr_gains contains NaN or inf')
+        self.stamp_ns = int(ref['stamp_ns'])
+        self.t_start = self.stamp_ns * 1e-9
+        self.times = self.t_start + t_ref
+        self.t_final = float(self.times[-1])
+        self.com_height = float(ref['com'][0, 2])
+        self._com = QuinticHermite(self.times, ref['com'][:, :2], ref['com_velocity'][:, :2],
+                                   ref['com_acceleration'][:, :2])
+        self._zmp = QuinticHermite(self.times, ref['zmp'][:, :2], ref['zmp_velocity'][:, :2],
+                                   ref['zmp_acceleration'][:, :2])
+        self._gain_t = self.t_start + t_gain
+        self._k2 = np.asarray(gains['k2'], float)
+        self._s2 = np.asarray(gains['s2'], float)
+        self.K1 = np.asarray(gains['K1'], float)
+        self.S1 = np.asarray(gains['S1'], float)
+        self.zmp_final = np.asarray(gains['zmp_final'], float)
+        self.feedback_gain_scale = float(feedback_gain_scale)
+
+    def com(self, t):
+        """Return the nominal COM position (2,) or (m, 2)."""
+        return self._com(t)
+
+    def com_velocity(self, t):
+        """Return the nominal COM velocity."""
+        return self._com(t, 1)
+
+    def com_acceleration(self, t):
+        """Return the nominal COM acceleration."""
+        return self._com(t, 2)
+
+    def zmp(self, t, derivative: int = 0):
+        """Return the desired ZMP y_d (or a derivative)."""
+        return self._zmp(t, derivative)
+
+    def k2(self, t):
+        """Return k2 at t (eq. 21), linearly interpolated (end values held, zero at t_f)."""
+        return linear_interpolate(self._gain_t, self._k2, t)
+
+    def s2(self, t):
+        """Return s2 at t (eq. 22), linearly interpolated."""
+        return linear_interpolate(self._gain_t, self._s2, t)
+
+    def control(self, t: float, x) -> np.ndarray:
+        """
+        Return the COM acceleration command u (2,) for the measured state x = [x, y, xd, yd].
+
+        u = K1 (x_nom - [y_f; 0]) + k2 + scale K1 (x - x_nom): eq. 20 for scale 1.
+        """
+        x = np.asarray(x, float)
+        x_nom = np.concatenate([self.com(t), self.com_velocity(t)])
+        xbar_nom = x_nom - np.concatenate([self.zmp_final, [0.0, 0.0]])
+        u = self.K1 @ xbar_nom + self.k2(t)
+        return u + self.feedback_gain_scale * (self.K1 @ (x - x_nom))

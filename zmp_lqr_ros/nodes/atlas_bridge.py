@@ -64,99 +64,15 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.replanning import ContactDetector
-from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
-from zmp_lqr_ros.trajectory_interpolation import linear_interpolate, QuinticHermite
+from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
+from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
 NS = 1_000_000_000
 SIDES = ('left', 'right')
 
 
-# ----------------------------------------------------------------------------- plan
-
-class MessagePlan:
-    """
-    A plan rebuilt from one ``com_reference`` + ``lqr_gains`` pair (only their content).
-
-    Same query methods as the core's plan (com, com_velocity, com_acceleration,
-    zmp, k2, s2, control, K1, S1, zmp_final, t_start, t_final); times absolute.
-    """
-
-    def __init__(self, ref: dict, gains: dict, feedback_gain_scale: float = 1.0):
-        """Build the interpolants; ValueError if the two messages do not belong together."""
-        if ref['stamp_ns'] != gains['stamp_ns']:
-            raise ValueError('com_reference and lqr_gains stamps differ')
-        t_ref = ref['offsets_ns'].astype(float) * 1e-9
-        t_gain = gains['offsets_ns'].astype(float) * 1e-9
-        for name, t in (('com_reference', t_ref), ('lqr_gains', t_gain)):
-            if len(t) < 2:
-                raise ValueError(f'{name} needs at least 2 points, got {len(t)}')
-            if np.any(np.diff(t) <= 0.0):
-                raise ValueError(f'{name} time_from_start is not strictly increasing')
-        for key in ('com', 'com_velocity', 'com_acceleration', 'zmp', 'zmp_velocity',
-                    'zmp_acceleration'):
-            if not np.all(np.isfinite(ref[key])):
-                raise ValueError(f'com_reference {key} contains NaN or inf')
-        if not np.all(np.isfinite(gains['values'])):
-            raise ValueError('lqr_gains contains NaN or inf')
-        self.stamp_ns = int(ref['stamp_ns'])
-        self.t_start = self.stamp_ns * 1e-9
-        self.times = self.t_start + t_ref
-        self.t_final = float(self.times[-1])
-        self.com_height = float(ref['com'][0, 2])
-        self._com = QuinticHermite(self.times, ref['com'][:, :2], ref['com_velocity'][:, :2],
-                                   ref['com_acceleration'][:, :2])
-        self._zmp = QuinticHermite(self.times, ref['zmp'][:, :2], ref['zmp_velocity'][:, :2],
-                                   ref['zmp_acceleration'][:, :2])
-        self._gain_t = self.t_start + t_gain
-        self._k2 = np.asarray(gains['k2'], float)
-        self._s2 = np.asarray(gains['s2'], float)
-        self.K1 = np.asarray(gains['K1'], float)
-        self.S1 = np.asarray(gains['S1'], float)
-        self.zmp_final = np.asarray(gains['zmp_final'], float)
-        self.feedback_gain_scale = float(feedback_gain_scale)
-
-    def com(self, t):
-        """Return the nominal COM position (2,) or (m, 2)."""
-        return self._com(t)
-
-    def com_velocity(self, t):
-        """Return the nominal COM velocity."""
-        return self._com(t, 1)
-
-    def com_acceleration(self, t):
-        """Return the nominal COM acceleration."""
-        return self._com(t, 2)
-
-    def zmp(self, t, derivative: int = 0):
-        """Return the desired ZMP y_d (or a derivative)."""
-        return self._zmp(t, derivative)
-
-    def k2(self, t):
-        """Return k2 at t (eq. 21), linearly interpolated (end values held, zero at t_f)."""
-        return linear_interpolate(self._gain_t, self._k2, t)
-
-    def s2(self, t):
-        """Return s2 at t (eq. 22), linearly interpolated."""
-        return linear_interpolate(self._gain_t, self._s2, t)
-
-    def control(self, t: float, x) -> np.ndarray:
-        """
-        Return the COM acceleration command u (2,) for the measured state x = [x, y, xd, yd].
-
-        u = K1 (x_nom - [y_f; 0]) + k2 + scale K1 (x - x_nom): eq. 20 for scale 1.
-        """
-        x = np.asarray(x, float)
-        x_nom = np.concatenate([self.com(t), self.com_velocity(t)])
-        xbar_nom = x_nom - np.concatenate([self.zmp_final, [0.0, 0.0]])
-        u = self.K1 @ xbar_nom + self.k2(t)
-        return u + self.feedback_gain_scale * (self.K1 @ (x - x_nom))
-
-
 # ----------------------------------------------------------------------------- helpers
-
-def _yaw(rotation) -> float:
-    return math.atan2(rotation[1, 0], rotation[0, 0])
-
 
 def _descriptor(description: str, lo=None, hi=None, read_only=False, integer=False):
     d = ParameterDescriptor(description=description, read_only=read_only)
@@ -238,7 +154,7 @@ class AtlasBridge(Node):
     ``dt``, ``joint_names``, ``torques``, ``sense()`` (a simulator RobotState),
     ``step(t, plan, schedule)``, ``push(force_xyz, duration)``,
     ``set_gains(foot_tracking_gain_scale)``, ``fall_reason()`` and ``close()``
-    (see :class:`PyBulletBackend`).
+    (see :class:`zmp_lqr_ros.robot.sim_backend.PyBulletBackend`).
     """
 
     def __init__(self, backend=None, **node_kwargs):
@@ -424,7 +340,7 @@ class AtlasBridge(Node):
     def _build_schedule(self, steps, t0_ns: int, sensing) -> None:
         feet = {s: Footstep(s, float(sensing.sole_positions[s][0]),
                             float(sensing.sole_positions[s][1]),
-                            _yaw(sensing.sole_rotations[s])) for s in SIDES}
+                            yaw_of(sensing.sole_rotations[s])) for s in SIDES}
         footsteps = [Footstep(s, float(p[0]), float(p[1]), float(p[3]))
                      for s, p in zip(steps.sides, steps.poses)]
         touchdowns = [ns * 1e-9 if ns else None for ns in steps.touchdown_ns]
@@ -697,98 +613,6 @@ def _fill_pose(pose, position, rotation) -> None:
 
 
 # ----------------------------------------------------------------------------- backend
-
-class PyBulletBackend:
-    """
-    The PyBullet robot (robot.simulator) and the whole-body walking controller.
-
-    Physics at ``rate`` Hz; the controller runs every ``control_period`` s and
-    its torques are held in between. Before the first plan the robot stands:
-    the controller gets a standing reference (ReferenceSample.hold: COM over
-    the feet midpoint, u = K1 (x - [mid; 0])) and a double-support schedule.
-    """
-
-    def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
-                 stance_width: float = 0.26, fall_height: float = 0.55,
-                 fall_tilt: float = math.radians(40.0), control_period: float = 0.002,
-                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0):
-        """Create the simulator (robot standing at ``initial_pose``) and the controller."""
-        from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
-        from zmp_lqr_ros.robot.simulator import Simulator
-        from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
-        self._sample_type = ReferenceSample
-        self.dt = 1.0 / float(rate)
-        self.sim = Simulator(gui=gui, time_step=self.dt, fall_pelvis_height=fall_height,
-                             fall_tilt=fall_tilt)
-        x, y, yaw = (float(v) for v in initial_pose)
-        half = 0.5 * stance_width
-        left = (x - half * math.sin(yaw), y + half * math.cos(yaw), yaw)
-        right = (x + half * math.sin(yaw), y - half * math.cos(yaw), yaw)
-        state = self.sim.reset_standing(left, right)
-        self.joint_names = list(ACTUATED_JOINTS)
-        self.torques = np.zeros(len(self.joint_names))
-        self.control_every = max(1, int(round(control_period / self.dt)))
-        self.controller = WalkingController(control_period=self.control_every * self.dt,
-                                            foot_tracking_gain_scale=foot_tracking_gain_scale,
-                                            feedback_gain_scale=feedback_gain_scale)
-        self.controller.reset(state)
-        feet = {s: Footstep(s, float(state.sole_positions[s][0]),
-                            float(state.sole_positions[s][1]), _yaw(state.sole_rotations[s]))
-                for s in SIDES}
-        self._stand_schedule = build_zmp_reference(feet['left'], feet['right'], [],
-                                                   StepTiming()).schedule
-        self._stand_mid = 0.5 * (feet['left'].position + feet['right'].position)
-        self._ticks = 0
-
-    def set_gains(self, foot_tracking_gain_scale: float) -> None:
-        """Scale the swing-foot position tracking gains (from the next swing on)."""
-        self.controller.foot_tracking_gain_scale = float(foot_tracking_gain_scale)
-
-    def set_feedback_gain_scale(self, scale: float) -> None:
-        """Scale the LQR feedback about the nominal COM state."""
-        self.controller.feedback_gain_scale = float(scale)
-
-    def sense(self):
-        """Return the sensed RobotState."""
-        return self.sim.state()
-
-    def _sample(self, t: float, plan):
-        if plan is None:
-            return self._sample_type.hold(t, self._stand_mid)
-        if t < plan.t_start:
-            # a plan stamped in the future (footstep_publisher's start_delay): stand until
-            # it starts, or the first k2 (which previews the first shift) moves the COM early
-            return self._sample_type.hold(t, plan.zmp(plan.t_start), plan.K1, plan.S1)
-        return self._sample_type(t=t, com=plan.com(t), com_velocity=plan.com_velocity(t),
-                                 com_acceleration=plan.com_acceleration(t), zmp=plan.zmp(t),
-                                 k2=plan.k2(t), s2=plan.s2(t), K1=plan.K1, S1=plan.S1,
-                                 zmp_final=plan.zmp_final)
-
-    def step(self, t: float, plan, schedule) -> None:
-        """Run the controller on the sensed state (every control period), then one step."""
-        if self._ticks % self.control_every == 0:
-            if schedule is None:
-                plan = None
-            sample = self._sample(t, plan)
-            tau = self.controller.update(self.sim.state(), sample,
-                                         schedule if schedule is not None
-                                         else self._stand_schedule)
-            self.torques = self.sim.set_torques(tau)
-        self._ticks += 1
-        self.sim.step()
-
-    def push(self, force, duration: float) -> None:
-        """Push the pelvis with a world-frame force for ``duration`` s."""
-        self.sim.push(force, duration)
-
-    def fall_reason(self):
-        """Return why the robot fell, or None."""
-        return self.sim.fall_reason()
-
-    def close(self) -> None:
-        """Disconnect PyBullet."""
-        self.sim.close()
-
 
 # ----------------------------------------------------------------------------- main
 

@@ -1,0 +1,110 @@
+"""
+The simulated robot as the bridge drives it: PyBullet physics plus the walking controller.
+
+Pure Python (no ROS): :class:`PyBulletBackend` steps the simulator at a fixed
+rate, runs the whole-body controller on the sensed state every control
+period with the plan it is given (anything with the query methods of
+``trajectory_interpolation.MessagePlan`` or the core's plan) and the
+contact schedule, and reports the sensed state. The ``atlas_bridge`` node
+owns one and feeds it what its topics carry.
+"""
+
+import math
+
+import numpy as np
+
+from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
+from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
+from zmp_lqr_ros.robot.leg_ik import yaw_of
+from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
+
+SIDES = ('left', 'right')
+
+
+class PyBulletBackend:
+    """
+    The PyBullet robot (robot.simulator) and the whole-body walking controller.
+
+    Physics at ``rate`` Hz; the controller runs every ``control_period`` s and
+    its torques are held in between. Before the first plan the robot stands:
+    the controller gets a standing reference (ReferenceSample.hold: COM over
+    the feet midpoint, u = K1 (x - [mid; 0])) and a double-support schedule.
+    """
+
+    def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
+                 stance_width: float = 0.26, fall_height: float = 0.55,
+                 fall_tilt: float = math.radians(40.0), control_period: float = 0.002,
+                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0):
+        """Create the simulator (robot standing at ``initial_pose``) and the controller."""
+        from zmp_lqr_ros.robot.simulator import Simulator   # imports pybullet
+        self.dt = 1.0 / float(rate)
+        self.sim = Simulator(gui=gui, time_step=self.dt, fall_pelvis_height=fall_height,
+                             fall_tilt=fall_tilt)
+        x, y, yaw = (float(v) for v in initial_pose)
+        half = 0.5 * stance_width
+        left = (x - half * math.sin(yaw), y + half * math.cos(yaw), yaw)
+        right = (x + half * math.sin(yaw), y - half * math.cos(yaw), yaw)
+        state = self.sim.reset_standing(left, right)
+        self.joint_names = list(ACTUATED_JOINTS)
+        self.torques = np.zeros(len(self.joint_names))
+        self.control_every = max(1, int(round(control_period / self.dt)))
+        self.controller = WalkingController(control_period=self.control_every * self.dt,
+                                            foot_tracking_gain_scale=foot_tracking_gain_scale,
+                                            feedback_gain_scale=feedback_gain_scale)
+        self.controller.reset(state)
+        feet = {s: Footstep(s, float(state.sole_positions[s][0]),
+                            float(state.sole_positions[s][1]), yaw_of(state.sole_rotations[s]))
+                for s in SIDES}
+        self._stand_schedule = build_zmp_reference(feet['left'], feet['right'], [],
+                                                   StepTiming()).schedule
+        self._stand_mid = 0.5 * (feet['left'].position + feet['right'].position)
+        self._ticks = 0
+
+    def set_gains(self, foot_tracking_gain_scale: float) -> None:
+        """Scale the swing-foot position tracking gains (from the next swing on)."""
+        self.controller.foot_tracking_gain_scale = float(foot_tracking_gain_scale)
+
+    def set_feedback_gain_scale(self, scale: float) -> None:
+        """Scale the LQR feedback about the nominal COM state."""
+        self.controller.feedback_gain_scale = float(scale)
+
+    def sense(self):
+        """Return the sensed RobotState."""
+        return self.sim.state()
+
+    def _sample(self, t: float, plan):
+        if plan is None:
+            return ReferenceSample.hold(t, self._stand_mid)
+        if t < plan.t_start:
+            # a plan stamped in the future (footstep_publisher's start_delay): stand until
+            # it starts, or the first k2 (which previews the first shift) moves the COM early
+            return ReferenceSample.hold(t, plan.zmp(plan.t_start), plan.K1, plan.S1)
+        return ReferenceSample(t=t, com=plan.com(t), com_velocity=plan.com_velocity(t),
+                               com_acceleration=plan.com_acceleration(t), zmp=plan.zmp(t),
+                               k2=plan.k2(t), s2=plan.s2(t), K1=plan.K1, S1=plan.S1,
+                               zmp_final=plan.zmp_final)
+
+    def step(self, t: float, plan, schedule) -> None:
+        """Run the controller on the sensed state (every control period), then one step."""
+        if self._ticks % self.control_every == 0:
+            if schedule is None:
+                plan = None
+            sample = self._sample(t, plan)
+            tau = self.controller.update(self.sim.state(), sample,
+                                         schedule if schedule is not None
+                                         else self._stand_schedule)
+            self.torques = self.sim.set_torques(tau)
+        self._ticks += 1
+        self.sim.step()
+
+    def push(self, force, duration: float) -> None:
+        """Push the pelvis with a world-frame force for ``duration`` s."""
+        self.sim.push(force, duration)
+
+    def fall_reason(self):
+        """Return why the robot fell, or None."""
+        return self.sim.fall_reason()
+
+    def close(self) -> None:
+        """Disconnect PyBullet."""
+        self.sim.close()
