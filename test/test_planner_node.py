@@ -390,8 +390,11 @@ def test_parameter_updates(harness, paper):
     assert p.get_parameter('interpolation').value == 'linear'
     assert p.session.lqr_builds == builds + 1 and p.replans == replans + 1
     h.spin_until(lambda: any('positive definite' in e for e in h.robot.errors()))
+    assert 'zmp_support' not in p.warnings          # the linear reference stays in the soles
     assert p.set_parameters([Parameter('interpolation', value='cubic')])[0].successful
     assert p.session.last.reference.degree == 3 and p.session.lqr_builds == builds + 1
+    assert 'leaves the support polygon' in p.warnings['zmp_support']   # cubic overshoot
+    assert p.status()[0] == 'WARN'
     # R alone: one more S1, one more replan; an unchanged value rebuilds nothing
     n = len(h.robot.gains)
     assert p.set_parameters([Parameter('input_weight', value=[2e-3, 0.0, 0.0, 1e-3])])[0] \

@@ -42,7 +42,7 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from zmp_lqr_ros.footsteps import Footstep, StepTiming
+from zmp_lqr_ros.footsteps import Footstep, StepTiming, support_polygon_violations
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.replanning import ContactDetector, PlanLimits, Replan, WalkingSession
 
@@ -487,6 +487,23 @@ class ZmpPlannerNode(Node):
         if len(self.latencies) > 10000:
             del self.latencies[:5000]
         self._markers_dirty = True
+        if replan.cause == 'new plan' or replan.cause.startswith('parameters'):
+            self._check_support(replan)   # after publishing: not on the latency path
+
+    def _check_support(self, replan: Replan) -> None:
+        """Warn while the plan's ZMP reference leaves the support polygon (cubic overshoot)."""
+        violations = support_polygon_violations(replan.reference)
+        if not violations:
+            self.warnings.pop('zmp_support', None)
+            return
+        text = ('the %s ZMP reference leaves the support polygon %d times, by up to %.1f cm: '
+                'a controller that keeps the centre of pressure in the soles cannot track it '
+                '(interpolation linear stays inside)'
+                % (self.session.interpolation, len(violations),
+                   100.0 * max(v.max_distance for v in violations)))
+        if self.warnings.get('zmp_support') != text:
+            self.get_logger().warn(text)
+        self.warnings['zmp_support'] = text
 
     def _publish_markers_if_dirty(self) -> None:
         if self._markers_dirty:
