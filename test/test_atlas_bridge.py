@@ -7,6 +7,9 @@ clock, the sensing topics, bad-input handling, lockstep and the control law
 rebuilt from the messages can be checked exactly and quickly.
 """
 
+import os
+import subprocess
+import sys
 import threading
 import time
 
@@ -380,3 +383,13 @@ def test_pybullet_backend_stands_until_a_future_stamped_plan_starts():
         assert backend.fall_reason() is None
     finally:
         backend.close()
+
+
+def test_invalid_parameter_stops_the_console_script_with_the_reason():
+    script = os.path.join(os.path.dirname(sys.executable), 'atlas_bridge')
+    out = subprocess.run([script, '--ros-args', '-p', 'physics_rate:=-3'],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    assert 'cannot start' in out.stderr + out.stdout
+    assert 'physics_rate' in out.stderr + out.stdout
+    assert 'Traceback' not in out.stderr + out.stdout

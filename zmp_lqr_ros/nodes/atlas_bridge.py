@@ -40,6 +40,7 @@ schedule stay in force.
 
 import math
 import signal
+import sys
 import threading
 import time
 from typing import Dict, Optional
@@ -49,6 +50,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -629,6 +631,7 @@ def main(args=None) -> int:
     executor = None
     spin_thread = None
     stop_requested = threading.Event()
+    code = 0
 
     def on_signal(signum, frame):
         stop_requested.set()
@@ -647,6 +650,9 @@ def main(args=None) -> int:
         node.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ValueError, ParameterException) as err:     # invalid parameters (file or -p)
+        rclpy.logging.get_logger('atlas_bridge').error(f'cannot start: {err}')
+        code = 1
     finally:
         if node is not None:
             node.stop()
@@ -663,7 +669,7 @@ def main(args=None) -> int:
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    return 0
+    return code
 
 
 def _spin(executor) -> None:
@@ -677,4 +683,4 @@ def _spin(executor) -> None:
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
