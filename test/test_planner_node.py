@@ -277,6 +277,18 @@ def test_invalid_params_file_stops_the_console_script(tmp_path):
     assert 'positive definite' in out.stderr + out.stdout
 
 
+@pytest.mark.parametrize('args, reason', [
+    (['-p', 'step_length:=-1.0'], 'step_length'),
+    (['-p', 'plan_file:=/nonexistent/plan.yaml'], 'No such file'),
+])
+def test_footstep_publisher_stops_on_bad_parameters_with_the_reason(args, reason):
+    out = subprocess.run([_script('footstep_publisher'), '--ros-args'] + args,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    text = out.stderr + out.stdout
+    assert 'cannot publish a plan' in text and reason in text and 'Traceback' not in text
+
+
 def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper, ros_context):
     h, p, r = harness, harness.planner, harness.robot
     good = plan_to_path(paper, T_START + NS)

@@ -21,6 +21,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -160,7 +161,7 @@ def main(args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, OSError) as e:  # a bad plan file or generator parameters
+    except (ValueError, OSError, ParameterException) as e:  # bad plan file or parameters
         rclpy.logging.get_logger('footstep_publisher').error('cannot publish a plan: %s' % e)
         code = 1
     finally:
