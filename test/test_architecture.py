@@ -21,6 +21,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.robot.sim_backend',
     'zmp_lqr_ros.bench',
     'zmp_lqr_ros.resources',
+    'zmp_lqr_ros.node_processes',
 ]
 
 ROS_MODULE_PREFIXES = ('rclpy', 'geometry_msgs', 'nav_msgs', 'trajectory_msgs',

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from zmp_lqr_ros import demo
+from zmp_lqr_ros import demo, node_processes, resources
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH = ROOT / 'launch' / 'walk.launch.py'
@@ -47,7 +47,7 @@ def test_launch_file_compiles_and_names_existing_nodes_and_configs(tmp_path):
         assert config in strings
         assert (ROOT / 'config' / config).is_file(), config
     # the launch file and the demo start the same nodes with the same parameter files
-    assert set(demo.NODE_CONFIGS.values()) <= strings
+    assert set(node_processes.NODE_CONFIGS.values()) <= strings
     assert "('share/' + package_name + '/launch', glob('launch/*.py'))" in setup
 
 
@@ -56,7 +56,7 @@ def test_stop_kills_the_whole_process_group(tmp_path):
     script = tmp_path / 'stubborn.sh'
     script.write_text('#!/bin/sh\ntrap "" INT\nsleep 600 &\nwhile true; do sleep 0.1; done\n')
     script.chmod(0o755)
-    proc = demo.ManagedProcess('stubborn', [str(script)], dict(os.environ), tmp_path)
+    proc = node_processes.ManagedProcess('stubborn', [str(script)], dict(os.environ), tmp_path)
     time.sleep(0.3)
     assert _group_alive(proc.pid)
     start = time.monotonic()
@@ -67,32 +67,33 @@ def test_stop_kills_the_whole_process_group(tmp_path):
 
 
 def test_process_set_reports_a_dead_node(tmp_path):
-    procs = demo.ProcessSet(dict(os.environ), tmp_path)
-    procs.procs.append(demo.ManagedProcess('crasher', ['sh', '-c', 'echo boom; exit 3'],
-                                           dict(os.environ), tmp_path))
+    procs = node_processes.ProcessSet(dict(os.environ), tmp_path)
+    crasher = ['sh', '-c', 'echo boom; exit 3']
+    procs.procs.append(node_processes.ManagedProcess('crasher', crasher, dict(os.environ),
+                                                     tmp_path))
     time.sleep(0.3)
-    with pytest.raises(demo.RunError, match='crasher exited with code 3'):
+    with pytest.raises(node_processes.RunError, match='crasher exited with code 3'):
         procs.check_alive()
     assert 'boom' in (tmp_path / 'crasher.log').read_text()
     procs.stop_all()
 
 
 def test_node_command_uses_config_and_overrides():
-    cmd = demo.node_command('atlas_bridge', {'gui': False, 'push_force': 150.0,
-                                             'initial_pose': [0.0, 1.0, 0.5]})
+    cmd = node_processes.node_command('atlas_bridge', {'gui': False, 'push_force': 150.0,
+                                                       'initial_pose': [0.0, 1.0, 0.5]})
     assert cmd[0].endswith('atlas_bridge') or cmd[0] == sys.executable
     i = cmd.index('--ros-args')
-    assert cmd[i + 1:i + 3] == ['--params-file', str(demo.resources.config_path(
+    assert cmd[i + 1:i + 3] == ['--params-file', str(resources.config_path(
         'atlas_bridge.yaml'))]
     assert 'gui:=false' in cmd and 'push_force:=150.0' in cmd
     assert 'initial_pose:=[0.0,1.0,0.5]' in cmd
 
 
 def test_private_environment():
-    env = demo.private_environment(None)
+    env = node_processes.private_environment(None)
     assert 110 <= int(env['ROS_DOMAIN_ID']) <= 200
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    assert demo.private_environment(7)['ROS_DOMAIN_ID'] == '7'
+    assert node_processes.private_environment(7)['ROS_DOMAIN_ID'] == '7'
 
 
 def test_bad_arguments_exit_with_usage(tmp_path, capsys):

@@ -21,35 +21,24 @@ import json
 import math
 import os
 from pathlib import Path
-import random
-import shutil
 import signal
-import subprocess
 import sys
 import time
-from typing import List, Optional
+from typing import Optional
 
 import numpy as np
 
 from zmp_lqr_ros import resources
 from zmp_lqr_ros import walk_analysis as wa
+from zmp_lqr_ros.node_processes import NODE_CONFIGS, private_environment, ProcessSet, RunError
 
 PAPER_PLAN = 'paper_walk.yaml'
-NODE_CONFIGS = {
-    'atlas_bridge': 'atlas_bridge.yaml',
-    'zmp_planner': 'planner.yaml',
-    'footstep_publisher': 'footstep_publisher.yaml',
-}
 EXPERIMENT_RUNS = (
     ('nominal', dict(poor_foot_tracking=False, replan=True)),
     ('poor tracking, replanning', dict(poor_foot_tracking=True, replan=True)),
     ('poor tracking, no replanning', dict(poor_foot_tracking=True, replan=False)),
 )
 POOR_TRACKING_SCALE = 0.1
-
-
-class RunError(RuntimeError):
-    """The run itself failed (process died, no plan, timeout)."""
 
 
 @dataclass
@@ -71,159 +60,6 @@ class WalkOptions:
     bridge_params: dict = field(default_factory=dict)
     planner_params: dict = field(default_factory=dict)
     quiet: bool = False
-
-
-# ----------------------------------------------------------------------------- processes
-
-def executable(name: str) -> List[str]:
-    """Return the command starting console script ``name`` of this venv."""
-    path = Path(sys.executable).parent / name
-    if path.is_file() and os.access(path, os.X_OK):
-        return [str(path)]
-    found = shutil.which(name)
-    if found:
-        return [found]
-    module = {'atlas_bridge': 'atlas_bridge', 'zmp_planner': 'zmp_planner',
-              'footstep_publisher': 'footstep_publisher'}[name]
-    return [sys.executable, '-c',
-            f'import sys; from zmp_lqr_ros.nodes.{module} import main; sys.exit(main())']
-
-
-def ros_param(value) -> str:
-    """Format a parameter value for ``-p name:=value`` (YAML syntax)."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, (list, tuple)):
-        return '[' + ','.join(ros_param(v) for v in value) + ']'
-    return str(value)
-
-
-def node_command(name: str, params: dict) -> List[str]:
-    """Return the command line of one node: params file from config/ plus overrides."""
-    cmd = executable(name) + ['--ros-args']
-    config = resources.config_path(NODE_CONFIGS[name])
-    if config.is_file():
-        cmd += ['--params-file', str(config)]
-    for key, value in params.items():
-        cmd += ['-p', f'{key}:={ros_param(value)}']
-    return cmd
-
-
-class ManagedProcess:
-    """A node process in its own process group, its output in a log file."""
-
-    def __init__(self, name: str, cmd: List[str], env: dict, log_dir: Path):
-        self.name = name
-        self.cmd = cmd
-        log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_path = log_dir / f'{name}.log'
-        self._log = open(self.log_path, 'w')
-        self._log.write(' '.join(cmd) + '\n')
-        self._log.flush()
-        self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
-
-    @property
-    def pid(self) -> int:
-        """Return the process id (also its process group id)."""
-        return self.proc.pid
-
-    def poll(self) -> Optional[int]:
-        """Return the exit code, or None while running."""
-        return self.proc.poll()
-
-    def log_tail(self, lines: int = 15) -> str:
-        """Return the last lines of the process log."""
-        try:
-            return ''.join(self.log_path.read_text(errors='replace').splitlines(True)[-lines:])
-        except OSError:
-            return ''
-
-    def _signal_group(self, sig) -> None:
-        try:
-            os.killpg(self.proc.pid, sig)
-        except (ProcessLookupError, PermissionError):
-            pass
-
-    def stop(self, sigint_timeout: float = 5.0, sigterm_timeout: float = 3.0) -> Optional[int]:
-        """Stop the process group: SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
-        steps = ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
-                 (signal.SIGKILL, 5.0))
-        for sig, timeout in steps:
-            if self.proc.poll() is not None:
-                break
-            self._signal_group(sig)
-            try:
-                self.proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                continue
-        # the node may have left children behind in its group: make sure none survive
-        self._signal_group(signal.SIGKILL)
-        try:
-            self.proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            pass
-        deadline = time.monotonic() + 5.0
-        while self.group_alive() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        self._log.close()
-        return self.proc.returncode
-
-    def group_alive(self) -> bool:
-        """Tell whether any process of the group still exists."""
-        try:
-            os.killpg(self.proc.pid, 0)
-        except ProcessLookupError:
-            return False
-        except PermissionError:
-            return True
-        return True
-
-
-class ProcessSet:
-    """The node processes of one run; stops all of them, last started first."""
-
-    def __init__(self, env: dict, log_dir: Path):
-        self.env = env
-        self.log_dir = log_dir
-        self.procs: List[ManagedProcess] = []
-
-    def start(self, name: str, params: dict) -> ManagedProcess:
-        """Start node ``name`` with parameter overrides."""
-        proc = ManagedProcess(name, node_command(name, params), self.env, self.log_dir)
-        self.procs.append(proc)
-        pids = {p.name: p.pid for p in self.procs}
-        (self.log_dir / 'pids.json').write_text(json.dumps(pids) + '\n')
-        return proc
-
-    def check_alive(self) -> None:
-        """Raise RunError if a node process exited."""
-        for proc in self.procs:
-            code = proc.poll()
-            if code is not None:
-                raise RunError(f'{proc.name} exited with code {code}; log {proc.log_path}:\n'
-                               f'{proc.log_tail()}')
-
-    def stop_all(self) -> dict:
-        """Stop every process; return their exit codes."""
-        codes = {}
-        for proc in reversed(self.procs):
-            codes[proc.name] = proc.stop()
-        return codes
-
-
-def private_environment(domain_id: Optional[int]) -> dict:
-    """Return the environment of a run: private domain, localhost discovery."""
-    env = dict(os.environ)
-    if domain_id is None:
-        domain_id = random.SystemRandom().randint(110, 200)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONUNBUFFERED'] = '1'
-    env.setdefault('MPLBACKEND', 'Agg')
-    return env
 
 
 # ----------------------------------------------------------------------------- plan helpers
@@ -318,186 +154,6 @@ def plan_only(output: Path, plan_path: Optional[Path] = None, quiet: bool = Fals
     return result
 
 
-# ----------------------------------------------------------------------------- recorder
-
-class _Recorder:
-    """In-process node recording everything the outputs need (rclpy imported lazily)."""
-
-    def __init__(self, context, left_frame: str = 'l_foot', right_frame: str = 'r_foot',
-                 contact_threshold: float = 50.0):
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseStamped, WrenchStamped
-        from nav_msgs.msg import Odometry, Path as PathMsg
-        from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
-        from std_msgs.msg import Bool
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
-
-        self.node = Node('walk_recorder', context=context)
-        self.frames = {left_frame: 'left', right_frame: 'right'}
-        self.threshold = contact_threshold
-        self.sim_time = None
-        self.first_clock_wall = None
-        self.first_clock_sim = None
-        self.advance_wall = None        # wall time the sim clock first moved on
-        self.last_clock_wall = None
-        self.footsteps = None           # (sides, xy, yaw)
-        self.plans: List[wa.PlanRecord] = []
-        self.fall_time = None
-        self.fallen = False
-        self.bridge_diag = {}
-        self.planner_diag = {}
-        self.feet = {s: [] for s in wa.SIDES}
-        self.wrenches = {s: [] for s in wa.SIDES}
-        self.com = []
-        self.pelvis = []
-        self._contact = {s: True for s in wa.SIDES}
-        self._lifted = {s: None for s in wa.SIDES}
-        self.touchdowns = 0
-        sensing = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        n = self.node
-        n.create_subscription(Clock, '/clock', self._on_clock, 50)
-        for side in wa.SIDES:
-            n.create_subscription(PoseStamped, f'{side}_foot/pose',
-                                  lambda m, s=side: self._on_pose(s, m), sensing)
-            n.create_subscription(WrenchStamped, f'{side}_foot/wrench',
-                                  lambda m, s=side: self._on_wrench(s, m), sensing)
-        n.create_subscription(Odometry, 'com_state', self._on_com, sensing)
-        n.create_subscription(PoseStamped, 'pelvis/pose', self._on_pelvis, sensing)
-        n.create_subscription(Bool, 'fallen', self._on_fallen, latched)
-        n.create_subscription(PathMsg, 'footsteps', self._on_footsteps, latched)
-        plans = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        n.create_subscription(MultiDOFJointTrajectory, 'com_reference', self._on_reference,
-                              plans)
-        n.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 50)
-
-    @staticmethod
-    def _stamp(msg) -> float:
-        return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-
-    def _on_clock(self, msg) -> None:
-        t = msg.clock.sec + 1e-9 * msg.clock.nanosec
-        wall = time.monotonic()
-        if self.first_clock_wall is None:
-            self.first_clock_wall, self.first_clock_sim = wall, t
-        elif self.advance_wall is None and t > self.first_clock_sim:
-            self.advance_wall = wall    # the bridge stops holding sim time at its start
-        self.last_clock_wall = wall
-        self.sim_time = t
-
-    def _on_pose(self, side, msg) -> None:
-        p, q = msg.pose.position, msg.pose.orientation
-        self.feet[side].append((self._stamp(msg), p.x, p.y, p.z,
-                                wa.yaw_from_quaternion(q.x, q.y, q.z, q.w)))
-
-    def _on_wrench(self, side, msg) -> None:
-        f, tau = msg.wrench.force, msg.wrench.torque
-        t = self._stamp(msg)
-        self.wrenches[side].append((t, f.x, f.y, f.z, tau.x, tau.y, tau.z))
-        # live step count (the summary recomputes it from the arrays)
-        if self.plans and t >= self.plans[0].stamp:
-            if self._contact[side] and f.z < 0.5 * self.threshold:
-                self._contact[side] = False
-                self._lifted[side] = t
-            elif not self._contact[side] and f.z > self.threshold:
-                self._contact[side] = True
-                lifted = self._lifted[side]
-                if lifted is not None and t - lifted >= 0.1:    # not a bounce
-                    self.touchdowns += 1
-        else:
-            self._contact[side] = f.z > self.threshold
-
-    def _on_com(self, msg) -> None:
-        p, v = msg.pose.pose.position, msg.twist.twist.linear
-        self.com.append((self._stamp(msg), p.x, p.y, p.z, v.x, v.y, v.z))
-
-    def _on_pelvis(self, msg) -> None:
-        p, q = msg.pose.position, msg.pose.orientation
-        self.pelvis.append((self._stamp(msg), p.x, p.y, p.z,
-                            wa.yaw_from_quaternion(q.x, q.y, q.z, q.w)))
-
-    def _on_fallen(self, msg) -> None:
-        if msg.data and not self.fallen:
-            self.fallen = True
-            self.fall_time = self.sim_time if self.sim_time is not None else 0.0
-
-    def _on_footsteps(self, msg) -> None:
-        sides, xy, yaw = [], [], []
-        for pose in msg.poses:
-            side = self.frames.get(pose.header.frame_id)
-            if side is None:
-                continue
-            p, q = pose.pose.position, pose.pose.orientation
-            sides.append(side)
-            xy.append((p.x, p.y))
-            yaw.append(wa.yaw_from_quaternion(q.x, q.y, q.z, q.w))
-        self.footsteps = (sides, np.array(xy, float).reshape(-1, 2), np.array(yaw, float))
-
-    def _on_reference(self, msg) -> None:
-        stamp = self._stamp(msg)
-        n = len(msg.points)
-        t = np.empty(n)
-        com = np.empty((n, 2))
-        zmp = np.empty((n, 2))
-        for i, point in enumerate(msg.points):
-            t[i] = point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec
-            c, z = point.transforms[0].translation, point.transforms[1].translation
-            com[i] = (c.x, c.y)
-            zmp[i] = (z.x, z.y)
-        received = self.sim_time if self.sim_time is not None else stamp
-        self.plans.append(wa.PlanRecord(stamp, max(received, stamp), stamp + t, com, zmp))
-
-    def _on_diagnostics(self, msg) -> None:
-        for status in msg.status:
-            values = {kv.key: kv.value for kv in status.values}
-            name = status.name.lower()
-            if 'bridge' in name:
-                self.bridge_diag = {'message': status.message, **values}
-            elif 'planner' in name:
-                self.planner_diag = {'message': status.message, **values}
-
-    def planner_replan_ms_median(self) -> Optional[float]:
-        """Return the planner's median replan time (contact change to published), ms."""
-        try:
-            value = float(self.planner_diag.get('total_ms_median', 'nan'))
-        except ValueError:
-            return None
-        return value if math.isfinite(value) else None
-
-    def recording(self, wall_elapsed: float, push_time=None, push_duration=0.0):
-        """Return the recorded data as a WalkRecording."""
-        rec = wa.WalkRecording()
-        if self.footsteps is not None:
-            rec.planned_sides, rec.planned_xy, rec.planned_yaw = self.footsteps
-        for side in wa.SIDES:
-            f = np.array(self.feet[side], float).reshape(-1, 5)
-            w = np.array(self.wrenches[side], float).reshape(-1, 7)
-            f = f[np.argsort(f[:, 0], kind='stable')]
-            w = w[np.argsort(w[:, 0], kind='stable')]
-            rec.foot_t[side], rec.foot_pose[side] = f[:, 0], f[:, 1:]
-            rec.wrench_t[side], rec.wrench[side] = w[:, 0], w[:, 1:]
-        c = np.array(self.com, float).reshape(-1, 7)
-        rec.com_t, rec.com = c[:, 0], c[:, 1:]
-        p = np.array(self.pelvis, float).reshape(-1, 5)
-        rec.pelvis_t, rec.pelvis = p[:, 0], p[:, 1:]
-        rec.plans = list(self.plans)
-        rec.fall_time = self.fall_time
-        if self.first_clock_sim is not None and self.sim_time is not None:
-            rec.sim_time_elapsed = self.sim_time - self.first_clock_sim
-        rec.wall_time_elapsed = wall_elapsed
-        if self.advance_wall is not None:
-            rec.sim_wall_elapsed = self.last_clock_wall - self.advance_wall
-        median = self.planner_replan_ms_median()
-        rec.replan_times_ms = [] if median is None else [median]
-        rec.push_time = push_time
-        rec.push_duration = push_duration
-        return rec
-
-
 # ----------------------------------------------------------------------------- one walk
 
 def _say(opts: WalkOptions, text: str, end: str = '\n') -> None:
@@ -514,6 +170,8 @@ def run_walk(opts: WalkOptions) -> dict:
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+
+    from zmp_lqr_ros.nodes.walk_recorder import make_executor, WalkRecorder
 
     out = opts.output
     out.mkdir(parents=True, exist_ok=True)
@@ -556,9 +214,9 @@ def run_walk(opts: WalkOptions) -> dict:
     interrupted = False
     stop = _StopRequest()
     try:
-        recorder = _Recorder(context, contact_threshold=float(
+        recorder = WalkRecorder(context, contact_threshold=float(
             _yaml_params('zmp_planner').get('contact_force_threshold', 50.0)))
-        executor = _make_executor(context)
+        executor = make_executor(context)
         executor.add_node(recorder.node)
         _say(opts, f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {out / 'logs'}")
         state = _Loop(opts, recorder, executor, procs, plan, wall_start, stop)
@@ -612,16 +270,6 @@ def run_walk(opts: WalkOptions) -> dict:
     if error is not None:
         raise RunError(error)
     return summary
-
-
-def _make_executor(context):
-    """Return the recorder's executor: the C++ events executor if rclpy has it."""
-    try:
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    except ImportError:
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor(context=context)
 
 
 class _StopRequest:
@@ -737,7 +385,7 @@ class _Loop:
         print(text, end=end, flush=True)
 
 
-def _write_outputs(out: Path, rec: wa.WalkRecording, recorder: _Recorder, opts: WalkOptions,
+def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions,
                    plan, codes: dict, error: Optional[str]) -> dict:
     np.savez_compressed(out / 'recording.npz', **rec.to_arrays())
     summary = wa.summarize(rec, recorder.threshold)
