@@ -271,6 +271,32 @@ def test_bad_messages_are_logged_and_ignored(harness_factory):
     assert backend.plans_seen[1].stamp_ns == 500_000_000
 
 
+def test_footsteps_in_single_support_are_rejected_like_the_planner_does(harness_factory):
+    from zmp_lqr_ros.footstep_plans import generate_plan
+    from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
+    path = plan_to_path(generate_plan(1.0, 0.0), 2_000_000_000)
+    before = harness_factory(FakeBackend(lift_at=0.1), real_time_factor=2.0)
+    before.start()
+    before.wait(lambda: before.bridge._contacts['left'].in_contact is False)
+    before.bridge._on_footsteps(path)       # no plan yet (standing up, start-up): taken
+    assert before.bridge._steps is not None
+    standing = harness_factory(FakeBackend(), real_time_factor=2.0, wait_for_plan=True)
+    standing.publish_plan(0)
+    standing.start()
+    standing.wait(lambda: standing.bridge._active_plan is not None)
+    standing.bridge._on_footsteps(path)     # walking, both feet down: taken
+    assert standing.bridge._steps is not None
+    lifted = harness_factory(FakeBackend(lift_at=0.1), real_time_factor=2.0,
+                             wait_for_plan=True)
+    lifted.publish_plan(0)
+    lifted.start()
+    lifted.wait(lambda: lifted.bridge._contacts['left'].in_contact is False)
+    lifted.bridge._on_footsteps(path)       # walking, left foot in the air: rejected
+    assert lifted.bridge._steps is None
+    values = lifted.bridge.diagnostic_values()
+    assert values['errors'] == '1' and 'left foot is off the ground' in values['last_error']
+
+
 def test_lockstep_holds_sim_time_until_the_replan(harness_factory):
     backend = FakeBackend(lift_at=0.4)
     # wait_for_plan: the sim must not reach the lift-off before the first plan is matched

@@ -278,6 +278,21 @@ def test_touchdown_of_the_wrong_foot_does_not_complete_a_step(paper):
     assert s.steps_taken(1.25) == 0
 
 
+def test_a_new_plan_in_single_support_is_rejected_and_the_last_plan_stays(paper):
+    s = _session(paper)
+    good = s.set_plan(paper.steps, 0.0, 0.0)
+    swing = paper.steps[0].side
+    s.contact_changed(swing, False, 2.0)
+    with pytest.raises(ValueError, match='%s foot is off the ground' % swing):
+        s.set_plan(paper.steps[2:], 2.1, 2.1)
+    assert s.last is good and len(s.steps) == 16
+    s.contact_changed(swing, True, 2.8)          # both feet down again: accepted
+    assert len(s.set_plan(paper.steps[2:], 2.9, 2.9).plan.breaks) > 2 and len(s.steps) == 14
+    fresh = _session(paper)                       # no plan yet: a lifted foot does not matter
+    fresh.contact_changed(swing, False, 0.5)
+    assert len(fresh.set_plan(paper.steps, 1.0, 1.0).plan.breaks) > 2
+
+
 @pytest.mark.parametrize('steps, match', [
     ([], 'empty'),
     ([Footstep('left', 0.25, 0.13)] * 300, 'max_steps'),

@@ -534,6 +534,12 @@ class WalkingSession:
         if len(touchdown_times) != len(steps):
             raise ValueError('touchdown_times has %d entries for %d steps'
                              % (len(touchdown_times), len(steps)))
+        lifted = [side for side in SIDES if self.contact[side] is False]
+        if lifted and self.has_plan and self.active(now):
+            # mid-walk in single support: the new reference would start between the feet
+            # while one of them is in the air
+            raise ValueError('a new footstep plan while the %s foot is off the ground: send it '
+                             'while both feet are down' % ' and '.join(lifted))
         initial = self.current_feet()
         self.limits.check(initial, steps)
         full = build_zmp_reference(initial['left'], initial['right'], steps, self.timing,

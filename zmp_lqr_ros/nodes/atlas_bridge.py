@@ -328,6 +328,13 @@ class AtlasBridge(Node):
         except (ValueError, IndexError, AttributeError) as err:
             self._reject('footsteps', err)
             return
+        lifted = [side for side in SIDES if self._contacts[side].in_contact is False]
+        walking = self._plan is not None and self.sim_ns * 1e-9 < self._plan.t_final
+        if lifted and walking:      # the planner refuses it too (same rule, same wrenches)
+            self._reject('footsteps', ValueError(
+                'a new footstep plan while the %s foot is off the ground: send it while '
+                'both feet are down' % ' and '.join(lifted)))
+            return
         with self._lock:
             self._steps = steps
             self._steps_received_ns = self.sim_ns
