@@ -51,6 +51,50 @@ def test_launch_file_compiles_and_names_existing_nodes_and_configs(tmp_path):
     assert "('share/' + package_name + '/launch', glob('launch/*.py'))" in setup
 
 
+def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypatch):
+    """Run generate_launch_description against stand-ins of launch / launch_ros."""
+    import types
+
+    from zmp_lqr_ros.nodes import atlas_bridge, footstep_publisher, zmp_planner
+
+    class Recorded:
+        def __init__(self, *args, **kwargs):
+            self.args, self.kwargs = args, kwargs
+
+    stubs = {
+        'ament_index_python.packages': {'get_package_share_directory':
+                                        lambda name: str(ROOT)},
+        'launch': {'LaunchDescription': Recorded},
+        'launch.actions': {'DeclareLaunchArgument': Recorded},
+        'launch.substitutions': {'LaunchConfiguration': Recorded},
+        'launch_ros.actions': {'Node': Recorded},
+        'launch_ros.parameter_descriptions': {'ParameterValue': Recorded},
+    }
+    for name, attrs in stubs.items():
+        module = types.ModuleType(name)
+        module.__dict__.update(attrs)
+        monkeypatch.setitem(sys.modules, name, module)
+    scope = {'__name__': 'walk_launch'}
+    exec(compile(LAUNCH.read_text(), str(LAUNCH), 'exec'), scope)
+    description = scope['generate_launch_description']()
+    actions = description.args[0]
+    declared_args = {a.args[0] for a in actions if 'default_value' in a.kwargs}
+    nodes = {a.kwargs['executable']: a.kwargs for a in actions if 'executable' in a.kwargs}
+    known = {'atlas_bridge': atlas_bridge.PARAMETERS, 'zmp_planner': zmp_planner.PARAMETERS,
+             'footstep_publisher': footstep_publisher.PARAMETERS}
+    assert set(nodes) == set(known)
+    for exe, kwargs in nodes.items():
+        assert kwargs['package'] == 'zmp_lqr_ros' and kwargs['name'] == exe
+        files, overrides = kwargs['parameters']
+        assert Path(files).is_file() and Path(files).name == node_processes.NODE_CONFIGS[exe]
+        for key, value in overrides.items():
+            assert key == 'use_sim_time' or key in known[exe], f'{exe}: {key} not declared'
+            if isinstance(value, Recorded):          # a launch argument: declared above
+                inner = value.args[0]                # ParameterValue(LaunchConfiguration)
+                name = inner.args[0] if isinstance(inner, Recorded) else inner
+                assert name in declared_args, key
+
+
 def test_stop_kills_the_whole_process_group(tmp_path):
     # a node that ignores SIGINT and leaves a grandchild behind in its group
     script = tmp_path / 'stubborn.sh'
