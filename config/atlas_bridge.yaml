@@ -18,7 +18,7 @@ atlas_bridge:
     wait_for_replan: true           # lockstep: hold sim time after a contact change until
                                     # the planner's replan arrives
     replan_wait_timeout: 0.5        # wall s, longest lockstep wait
-    wait_for_plan: false            # hold sim time at 0 until the first plan arrives
+    wait_for_plan: false            # hold sim time at its start until the first plan arrives
     wait_for_subscribers: 0         # ... and until this many com_state subscribers exist
     # contact detection: the same numbers as the planner (zmp_planner)
     contact_force_threshold: 50.0   # N
