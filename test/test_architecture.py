@@ -1,6 +1,8 @@
-"""The pure core never imports rclpy or ROS messages (the layout is the architecture)."""
+"""The pure core never imports rclpy or ROS messages; the README documents every parameter."""
 
+import importlib
 import importlib.util
+from pathlib import Path
 import subprocess
 import sys
 
@@ -43,3 +45,10 @@ def test_pure_module_does_not_import_ros(module):
                             timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == '', f'{module} imports ROS modules: {result.stdout}'
+
+
+@pytest.mark.parametrize('node', ['zmp_planner', 'atlas_bridge', 'footstep_publisher'])
+def test_readme_documents_every_node_parameter(node):
+    declared = importlib.import_module(f'zmp_lqr_ros.nodes.{node}').PARAMETERS
+    readme = (Path(__file__).resolve().parent.parent / 'README.md').read_text()
+    assert [name for name in declared if f'`{name}`' not in readme] == []
