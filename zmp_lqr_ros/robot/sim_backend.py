@@ -19,6 +19,8 @@ from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
 
 SIDES = ('left', 'right')
+#: Physics time the robot stands before the clock starts (s).
+SETTLE_TIME = 0.05
 
 
 class PyBulletBackend:
@@ -59,6 +61,14 @@ class PyBulletBackend:
                                                    StepTiming()).schedule
         self._stand_mid = 0.5 * (feet['left'].position + feet['right'].position)
         self._ticks = 0
+        # Settle on the soles before the clock starts: right after the reset a foot can
+        # read no contact force yet, which the contact detectors would take for a lift-off
+        # and a touchdown at the start of every run.
+        for _ in range(int(round(SETTLE_TIME / self.dt))):
+            self.step(0.0, None, None)
+        self.sim.time = 0.0
+        self._ticks = 0
+        self.controller.reset(self.sim.state())
 
     def set_gains(self, foot_tracking_gain_scale: float) -> None:
         """Scale the swing-foot position tracking gains (from the next swing on)."""
