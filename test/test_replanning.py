@@ -6,7 +6,7 @@ import pytest
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.lqr import ZmpLqr
-from zmp_lqr_ros.replanning import (ContactDetector, evaluate_plan, PlanLimits, poly_eval,
+from zmp_lqr_ros.replanning import (ContactDetector, PlanLimits, poly_eval,
                                     sample_grid, WalkingSession)
 from zmp_lqr_ros.resources import config_path
 
@@ -131,24 +131,15 @@ def test_new_plan_matches_the_core_exactly(paper):
     assert r.steps_taken == 0 and r.steps_remaining == 16
 
 
-def test_public_fallback_evaluation_matches(paper):
+def test_sampled_plan_matches_the_public_methods(paper):
     s = _session(paper)
     r = s.set_plan(paper.steps, 0.0, 3.0)
-
-    class PublicOnly:
-        def __init__(self, plan):
-            self._p = plan
-            self.zmp_final = plan.zmp_final
-
-        def __getattr__(self, name):
-            if name in ('evaluate', '_z'):
-                raise AttributeError(name)
-            return getattr(self._p, name)
-
     t = r.samples.times
-    fast = evaluate_plan(r.plan, s.lqr, t)
-    slow = evaluate_plan(PublicOnly(r.plan), s.lqr, t)
-    for a, b in zip(fast, slow):
+    fast = r.plan.evaluate(t)
+    slow = (r.plan.com(t), r.plan.com_velocity(t), r.plan.com_acceleration(t),
+            r.plan.s2(t), r.plan.k2(t))
+    for a, b in zip((fast.com, fast.com_velocity, fast.com_acceleration, fast.s2, fast.k2),
+                    slow):
         np.testing.assert_allclose(a, b, atol=1e-10)
 
 

@@ -271,25 +271,6 @@ def poly_eval(coefs: np.ndarray, seg: np.ndarray, tau: np.ndarray
     return p, v, a
 
 
-def evaluate_plan(plan, lqr: ZmpLqr, t: np.ndarray) -> Tuple[np.ndarray, ...]:
-    """
-    COM position, velocity, acceleration u, s2 and k2 of a plan at times t.
-
-    One pass over the plan's closed form (ZmpPlan.evaluate) when available,
-    else through the separate methods (com_state, s2, zmp) with eqs. 20 and 21.
-    """
-    if hasattr(plan, 'evaluate'):
-        p = plan.evaluate(t)
-        return p.com, p.com_velocity, p.com_acceleration, p.s2, p.k2
-    state = np.asarray(plan.com_state(t))
-    s2 = np.asarray(plan.s2(t))
-    ybar = np.asarray(plan.zmp(t)) - plan.zmp_final
-    k2 = -(lqr.R1_inv @ (0.5 * s2 @ lqr.B - ybar @ (lqr.D.T @ lqr.Q.T)).T).T
-    xbar = state.copy()
-    xbar[:, :2] -= plan.zmp_final
-    return state[:, :2], state[:, 2:], xbar @ lqr.K1.T + k2, s2, k2
-
-
 @dataclass(frozen=True)
 class PlanLimits:
     """Sanity limits for footstep plans."""
@@ -684,7 +665,7 @@ class WalkingSession:
         zmp = np.concatenate([first[0], zmp_g[i:]])
         zmp_v = np.concatenate([first[1], zmp_vg[i:]])
         zmp_a = np.concatenate([first[2], zmp_ag[i:]])
-        com, com_v, com_a, s2, k2 = evaluate_plan(plan, self.lqr, t)
+        com, com_v, com_a, _, s2, k2 = plan.evaluate(t)    # one closed-form pass
         m = t.size
         gains = np.empty((m, 32))
         gains[:, 0:2] = k2
