@@ -91,9 +91,9 @@ def _yaml_params(name: str) -> dict:
     return {}
 
 
-def check_plan(path: Optional[Path], planner_params: Optional[dict] = None) -> None:
+def check_plan(path: Optional[Path], planner_params: Optional[dict] = None):
     """
-    Load the plan and check it against the planner's sanity limits.
+    Load the plan, check it against the planner's sanity limits and return it.
 
     ValueError (with the reason) for a plan the planner would reject, so the
     demo stops at once with the reason instead of waiting for a plan that
@@ -107,17 +107,17 @@ def check_plan(path: Optional[Path], planner_params: Optional[dict] = None) -> N
                         max_step_length=float(params.get('max_step_length',
                                                          PlanLimits.max_step_length)))
     limits.check({'left': plan.initial_left, 'right': plan.initial_right}, plan.steps)
+    return plan
 
 
-def plan_only(output: Path, plan_path: Optional[Path] = None, quiet: bool = False) -> dict:
+def plan_only(output: Path, plan, quiet: bool = False) -> dict:
     """
-    Plan the walk with the core only (no simulation); write plan.png, plan.json.
+    Plan the walk (a FootstepPlan) with the core only (no simulation); write plan.png, plan.json.
 
     Returns the timing numbers (solve time of the linear and cubic references).
     """
     from zmp_lqr_ros.lqr import ZmpLqr
     output.mkdir(parents=True, exist_ok=True)
-    plan = load_plan_file(plan_path)
     params = _yaml_params('zmp_planner')
     height = float(params.get('com_height', 1.0))
     gravity = float(params.get('gravity', 9.81))
@@ -549,12 +549,12 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     out = args.output
     try:
-        check_plan(args.plan, args.planner_param)
+        plan = check_plan(args.plan, args.planner_param)
     except (ValueError, OSError) as err:
         print(f'zmp-lqr-demo: bad plan: {err}', file=sys.stderr)
         return 2
     try:
-        plan_result = plan_only(out, args.plan, quiet=args.quiet)
+        plan_result = plan_only(out, plan, quiet=args.quiet)
     except (ImportError, ValueError, OSError) as err:
         print(f'plan-only step failed: {err}', file=sys.stderr)
         if args.plan_only:

@@ -621,8 +621,6 @@ def _fill_pose(pose, position, rotation) -> None:
     q.x, q.y, q.z, q.w = (float(v) for v in matrix_to_quat(rotation))
 
 
-# ----------------------------------------------------------------------------- backend
-
 # ----------------------------------------------------------------------------- main
 
 def main(args=None) -> int:
