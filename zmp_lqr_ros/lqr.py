@@ -637,9 +637,7 @@ class ZmpPlan:
     def com_acceleration(self, t: ArrayLike) -> np.ndarray:
         """Nominal COM acceleration u = K1 xbar + k2 (eq. 20), (m, 2)."""
         xbar, s2, ybar, scalar = self._z(t)
-        lqr = self.lqr
-        u = xbar @ lqr.K1.T + s2 @ lqr.K_s2.T + ybar @ lqr.K_y.T
-        return self._out(u, scalar)
+        return self._out(xbar @ self.lqr.K1.T + self._k2(s2, ybar), scalar)
 
     def com_state(self, t: ArrayLike) -> np.ndarray:
         """Nominal COM state [x, y, xd, yd], (m, 4)."""
@@ -650,9 +648,8 @@ class ZmpPlan:
     def evaluate(self, t: ArrayLike) -> PlanSamples:
         """Return COM, COM velocity, u (eq. 20), y_d, s2 and k2 at t from one closed-form pass."""
         xbar, s2, ybar, scalar = self._z(t)
-        lqr = self.lqr
-        k2 = s2 @ lqr.K_s2.T + ybar @ lqr.K_y.T
-        u = xbar @ lqr.K1.T + k2
+        k2 = self._k2(s2, ybar)
+        u = xbar @ self.lqr.K1.T + k2
         out = [xbar[:, :2] + self.zmp_final, xbar[:, 2:], u, ybar + self.zmp_final, s2, k2]
         return PlanSamples(*(self._out(v, scalar) for v in out))
 
@@ -664,8 +661,11 @@ class ZmpPlan:
     def k2(self, t: ArrayLike) -> np.ndarray:
         """Feedforward k2 = -R1^-1 (B^T s2 / 2 - D Q ybar_d) (eq. 21), (m, 2)."""
         _, s2, ybar, scalar = self._z(t)
-        lqr = self.lqr
-        return self._out(s2 @ lqr.K_s2.T + ybar @ lqr.K_y.T, scalar)
+        return self._out(self._k2(s2, ybar), scalar)
+
+    def _k2(self, s2: np.ndarray, ybar: np.ndarray) -> np.ndarray:
+        """k2 = -R1^-1 (B^T s2 / 2 - D Q ybar_d) (eq. 21) from s2 and ybar_d rows."""
+        return s2 @ self.lqr.K_s2.T + ybar @ self.lqr.K_y.T
 
     def control(self, t: ArrayLike, x: ArrayLike) -> np.ndarray:
         """Optimal policy u = K1 (x - [y_f; 0]) + k2(t) (eq. 20) for states x (4,) or (m, 4)."""
