@@ -14,8 +14,8 @@ import math
 import numpy as np
 
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
-from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
 from zmp_lqr_ros.robot.leg_ik import yaw_of
+from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
 from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
 
 SIDES = ('left', 'right')
