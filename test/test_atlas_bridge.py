@@ -29,8 +29,8 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOF
 
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.atlas_bridge import AtlasBridge
-from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 from zmp_lqr_ros.robot.simulator import FootContact, RobotState
+from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
