@@ -29,7 +29,10 @@ setup(
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib'],
     extras_require={
         'ros': ROS_FROM_PYPI,
-        'sim': ['pybullet'],
+        # simulation side: physics, the whole-body QP (rigid-body dynamics + QP solver),
+        # video rendering and rosbag2 MCAP recordings
+        'sim': ['pybullet', 'pin', 'proxsuite', 'imageio', 'imageio-ffmpeg', 'mcap',
+                'mcap-ros2-support'],
         'test': [
             'pytest',
             'drake',

@@ -1,4 +1,4 @@
-"""The pure core never imports rclpy or ROS messages; the README documents every parameter."""
+"""The pure core never imports rclpy or ROS messages; the docs document every parameter."""
 
 import importlib
 import importlib.util
@@ -48,7 +48,8 @@ def test_pure_module_does_not_import_ros(module):
 
 
 @pytest.mark.parametrize('node', ['zmp_planner', 'atlas_bridge', 'footstep_publisher'])
-def test_readme_documents_every_node_parameter(node):
+def test_docs_document_every_node_parameter(node):
     declared = importlib.import_module(f'zmp_lqr_ros.nodes.{node}').PARAMETERS
-    readme = (Path(__file__).resolve().parent.parent / 'README.md').read_text()
-    assert [name for name in declared if f'`{name}`' not in readme] == []
+    root = Path(__file__).resolve().parent.parent
+    docs = ''.join(p.read_text() for p in [root / 'README.md', *sorted(root.glob('doc/*.md'))])
+    assert [name for name in declared if f'`{name}`' not in docs] == []
