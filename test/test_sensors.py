@@ -43,7 +43,7 @@ def within(samples, mean, std, what):
 
 
 def test_noise_statistics_at_rest():
-    params = SensorParameters(joint_position_resolution=0.0, delay=0.0, seed=3)
+    params = SensorParameters(joint_position_resolution=0.0, seed=3)
     states = [true_state(i * DT) for i in range(SAMPLES)]
     sensors, readings = run(params, states, torques=np.full(16, 10.0))
     q0 = nominal_joint_positions()
@@ -80,7 +80,7 @@ def test_biases_are_drawn_once_with_the_configured_size_and_reproducible():
 
 def test_filtered_velocity_statistics_and_tracking():
     """At rest: zero mean, the variance of a first-order filter of differenced noise."""
-    params = SensorParameters(joint_position_resolution=0.0, delay=0.0, seed=5)
+    params = SensorParameters(joint_position_resolution=0.0, seed=5)
     sensors, readings = run(params, [true_state(i * DT) for i in range(SAMPLES)])
     alpha = 1.0 - math.exp(-2 * math.pi * params.joint_velocity_cutoff_hz * DT)
     # y_k = (1 - a) y_{k-1} + a (n_k - n_{k-1}) / dt has the variance 2 a^2 sigma^2 /
@@ -104,13 +104,17 @@ def test_quantization_without_noise():
 
 
 def test_delay_returns_the_sample_taken_delay_ago():
-    params = SensorParameters(delay=0.006)
+    params = SensorParameters(joint_delay=0.004, imu_delay=0.006, force_torque_delay=0.0)
     states = [true_state(i * DT, nominal_joint_positions() + i) for i in range(10)]
+    for i, state in enumerate(states):
+        state.contacts['left'].force = np.array([0.0, 0.0, 100.0 * i])
     sensors, readings = run(params, states)
-    assert sensors.delay_samples == 3
+    assert sensors.delay_samples == {'joint': 2, 'imu': 3, 'force_torque': 0}
     expected = [0.0] * 4 + [i * DT for i in range(1, 7)]
-    assert [r.time for r in readings] == pytest.approx(expected)
-    assert np.allclose(readings[-1].q, states[6].q, atol=0.01)
+    assert [r.time for r in readings] == pytest.approx(expected)   # the IMU's sample time
+    assert np.allclose(readings[-1].q, states[7].q, atol=0.01)
+    assert np.allclose(readings[2].q, states[0].q, atol=0.01)
+    assert [round(r.forces['left'][2] / 100.0) for r in readings] == list(range(10))
 
 
 def test_imu_yaw_drifts_at_the_configured_rate():
@@ -153,7 +157,7 @@ def test_ideal_sensing_is_exact_and_immediate():
             assert np.array_equal(r.torques[side], s.contacts[side].torque)
 
 
-@pytest.mark.parametrize('field, value', [('gyro_noise', -1.0), ('delay', float('nan')),
+@pytest.mark.parametrize('field, value', [('gyro_noise', -1.0), ('imu_delay', float('nan')),
                                           ('seed', -2), ('force_noise', float('inf'))])
 def test_invalid_parameters_are_rejected(field, value):
     with pytest.raises(ValueError, match=field):

@@ -17,7 +17,8 @@ torques) into what the robot's sensors would read, one sample per call:
   differentiated from successive true velocities;
 - foot force/torque sensors: the true contact wrench (world axes, torque
   about the sole centre, the convention of the simulator) plus white noise;
-- a delay of ``delay`` seconds, rounded to whole samples (a ring buffer).
+- delays (``joint_delay``, ``imu_delay``, ``force_torque_delay``) in
+  seconds, rounded to whole samples (a ring buffer of samples).
 
 Default figures (Atlas-class hydraulic humanoid, see doc/state_estimation.md):
 joint position 1e-4 rad noise and 2e-4 rad resolution (the 1e-4..1e-3 rad
@@ -26,7 +27,11 @@ like Atlas's KVH 1750 (datasheet: gyro angle random walk 0.012 deg/sqrt(h),
 bias instability 0.05 deg/h; accelerometer velocity random walk
 0.12 mg/sqrt(Hz)), here rounded up to gyro 1e-3 rad/s and accelerometer
 3e-2 m/s^2 per sample with biases 1e-4 rad/s and 1e-2 m/s^2; F/T noise 3 N
-and 0.3 N m; 2 ms sensing-to-control delay (1-3 ms on such robots).
+and 0.3 N m; a 2 ms F/T delay (1-3 ms on such robots). The encoders and the
+IMU default to no delay beyond the controller's own sample-and-hold: the
+walking controller's joint and trunk loops lose stability standing with
+2 ms on either (measured, doc/state_estimation.md), so those delays are
+parameters for a controller that tolerates them.
 ``SensorParameters.ideal()`` switches every imperfection off: the readings
 are then exactly the true state, with no delay.
 """
@@ -61,7 +66,9 @@ class SensorParameters:
     accelerometer_bias: float = 1e-2            # m/s^2 (per axis, drawn once)
     force_noise: float = 3.0                    # N (per axis)
     torque_noise: float = 0.3                   # N m (per axis)
-    delay: float = 0.002                        # s, sensing to control
+    joint_delay: float = 0.0                    # s, encoders to control
+    imu_delay: float = 0.0                      # s, IMU to control
+    force_torque_delay: float = 0.002           # s, foot F/T to control
     seed: int = 0
 
     def __post_init__(self):
@@ -90,7 +97,7 @@ class SensorParameters:
 class SensorReadings:
     """One sample of every sensor (what the estimator and the bridge's topics see)."""
 
-    time: float                      # true time the sample was taken (s)
+    time: float                      # true time the IMU sample was taken (s)
     q: np.ndarray                    # (16,) joint positions (rad)
     qd: np.ndarray                   # (16,) joint velocities (rad/s)
     effort: np.ndarray               # (16,) joint torques (N m)
@@ -113,7 +120,19 @@ class RobotSensors:
         # the IMU sits at the pelvis frame origin; the simulator reports the velocity of
         # the pelvis link's centre of mass, this far from it (pelvis frame)
         self._pelvis_com = np.array(load_model().links['pelvis'].com)
-        self.delay_samples = int(round(self.params.delay / self.sample_period))
+        self.delay_samples = {
+            group: int(round(getattr(self.params, f'{group}_delay') / self.sample_period))
+            for group in ('joint', 'imu', 'force_torque')}
+        n = 16
+        p = self.params
+        # standard deviations of one draw of every white noise, in _measure's order
+        self._stds = np.concatenate([
+            np.full(n, p.joint_position_noise), np.full(n, p.joint_effort_noise),
+            np.full(2, p.imu_orientation_noise), np.full(3, p.gyro_noise),
+            np.full(3, p.accelerometer_noise), np.full(3, p.force_noise),
+            np.full(3, p.torque_noise), np.full(3, p.force_noise), np.full(3, p.torque_noise),
+            [p.imu_yaw_random_walk * math.sqrt(self.sample_period)]])
+        self._noisy = bool(np.any(self._stds > 0.0))
         self.reset()
 
     def reset(self) -> None:
@@ -127,7 +146,7 @@ class RobotSensors:
         self._qd_filtered: Optional[np.ndarray] = None
         self._last_velocity: Optional[np.ndarray] = None
         self._last_time: Optional[float] = None
-        self._buffer = deque(maxlen=self.delay_samples + 1)
+        self._buffer = deque(maxlen=max(self.delay_samples.values()) + 1)
 
     def imu_velocity(self, state) -> np.ndarray:
         """Return the true world velocity of the IMU point (pelvis frame origin)."""
@@ -137,11 +156,19 @@ class RobotSensors:
     def sample(self, state, applied_torques) -> SensorReadings:
         """Take one sample of the true state; return the reading due now (delayed)."""
         reading = self._measure(state, np.asarray(applied_torques, dtype=float))
-        self._buffer.append(reading)
-        return self._buffer[0]
-
-    def _noise(self, std: float, size: int) -> np.ndarray:
-        return self.rng.normal(0.0, std, size) if std > 0.0 else np.zeros(size)
+        buffer = self._buffer
+        buffer.append(reading)
+        last = len(buffer) - 1
+        joints = buffer[max(last - self.delay_samples['joint'], 0)]
+        imu = buffer[max(last - self.delay_samples['imu'], 0)]
+        wrenches = buffer[max(last - self.delay_samples['force_torque'], 0)]
+        if joints is imu is wrenches:
+            return joints
+        return SensorReadings(time=imu.time, q=joints.q, qd=joints.qd, effort=joints.effort,
+                              imu_orientation=imu.imu_orientation,
+                              imu_angular_velocity=imu.imu_angular_velocity,
+                              imu_linear_acceleration=imu.imu_linear_acceleration,
+                              forces=wrenches.forces, torques=wrenches.torques)
 
     def _measure(self, state, applied_torques) -> SensorReadings:
         p = self.params
@@ -149,16 +176,18 @@ class RobotSensors:
         dt = self.sample_period
         if self._last_time is not None and state.time > self._last_time:
             dt = state.time - self._last_time
+        noise = self.rng.standard_normal(len(self._stds)) * self._stds if self._noisy \
+            else np.zeros(len(self._stds))
         # joint encoders: quantize, add noise, differentiate and low-pass
         q = np.array(state.q, dtype=float)
         if p.joint_position_resolution > 0.0:
             q = np.round(q / p.joint_position_resolution) * p.joint_position_resolution
-        q = q + self._noise(p.joint_position_noise, n)
+        q = q + noise[:n]
         if p.joint_velocity_cutoff_hz <= 0.0 and p.joint_position_noise == 0.0 \
                 and p.joint_position_resolution == 0.0:
             qd = np.array(state.qd, dtype=float)      # ideal encoders: exact velocity
         elif self._last_q is None:
-            qd = np.array(state.qd, dtype=float)      # start from rest, as the robot does
+            qd = np.array(state.qd, dtype=float)      # the first sample: no history yet
         else:
             raw = (q - self._last_q) / dt
             if p.joint_velocity_cutoff_hz > 0.0:
@@ -167,16 +196,18 @@ class RobotSensors:
             else:
                 qd = raw
         self._last_q, self._qd_filtered = q, qd
-        effort = applied_torques + self._noise(p.joint_effort_noise, n)
+        effort = applied_torques + noise[n:2 * n]
+        i = 2 * n
         # IMU: the attitude filter's output, gyro, accelerometer (specific force)
         rot = state.pelvis_rotation
-        if p.imu_yaw_random_walk > 0.0:
-            self._yaw_walk += p.imu_yaw_random_walk * math.sqrt(dt) * self.rng.normal()
-        tilt = self._noise(p.imu_orientation_noise, 2)
+        self._yaw_walk += noise[-1]
         yaw_error = p.imu_yaw_drift_rate * state.time + self._yaw_walk
-        imu_rot = rot_z(yaw_error) @ rot @ rot_x(tilt[0]) @ rot_y(tilt[1])
-        gyro = rot.T @ state.pelvis_angular_velocity + self.gyro_bias \
-            + self._noise(p.gyro_noise, 3)
+        imu_rot = rot
+        if yaw_error != 0.0:
+            imu_rot = rot_z(yaw_error) @ imu_rot
+        if p.imu_orientation_noise > 0.0:
+            imu_rot = imu_rot @ rot_x(noise[i]) @ rot_y(noise[i + 1])
+        gyro = rot.T @ state.pelvis_angular_velocity + self.gyro_bias + noise[i + 2:i + 5]
         velocity = self.imu_velocity(state)
         if self._last_velocity is None:
             acceleration = np.zeros(3)
@@ -184,9 +215,13 @@ class RobotSensors:
             acceleration = (velocity - self._last_velocity) / dt
         self._last_velocity, self._last_time = velocity, state.time
         accel = rot.T @ (acceleration - GRAVITY_VECTOR) + self.accelerometer_bias \
-            + self._noise(p.accelerometer_noise, 3)
-        forces = {s: state.contacts[s].force + self._noise(p.force_noise, 3) for s in SIDES}
-        torques = {s: state.contacts[s].torque + self._noise(p.torque_noise, 3) for s in SIDES}
+            + noise[i + 5:i + 8]
+        i += 8
+        forces, torques = {}, {}
+        for side in SIDES:
+            forces[side] = state.contacts[side].force + noise[i:i + 3]
+            torques[side] = state.contacts[side].torque + noise[i + 3:i + 6]
+            i += 6
         return SensorReadings(time=state.time, q=q, qd=qd, effort=effort,
                               imu_orientation=imu_rot, imu_angular_velocity=gyro,
                               imu_linear_acceleration=accel, forces=forces, torques=torques)

@@ -7,20 +7,30 @@ period with the plan it is given (anything with the query methods of
 ``trajectory_interpolation.MessagePlan`` or the core's plan) and the
 contact schedule, and reports the sensed state. The ``atlas_bridge`` node
 owns one and feeds it what its topics carry.
+
+Sensing (``sensing='estimated'``, the default): every control tick the
+sensors (robot.sensors) sample the simulator's true state and the state
+estimator (estimation.state_estimator) turns the readings into the
+RobotState the controller and :meth:`PyBulletBackend.sense` use; the truth
+is only available from :meth:`PyBulletBackend.ground_truth`, for analysis.
+``sensing='ideal'`` gives the controller the simulator's state itself.
 """
 
 import math
 
 import numpy as np
 
+from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
+from zmp_lqr_ros.robot.sensors import RobotSensors, SensorParameters
 from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
 
 SIDES = ('left', 'right')
 #: Physics time the robot stands before the clock starts (s).
 SETTLE_TIME = 0.05
+SENSING_MODES = ('estimated', 'ideal')
 
 
 class PyBulletBackend:
@@ -36,9 +46,14 @@ class PyBulletBackend:
     def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
                  stance_width: float = 0.26, fall_height: float = 0.55,
                  fall_tilt: float = math.radians(40.0), control_period: float = 0.002,
-                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0):
+                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0,
+                 sensing: str = 'estimated', sensor_parameters: SensorParameters = None,
+                 estimator_parameters: EstimatorParameters = None):
         """Create the simulator (robot standing at ``initial_pose``) and the controller."""
         from zmp_lqr_ros.robot.simulator import Simulator   # imports pybullet
+        if sensing not in SENSING_MODES:
+            raise ValueError(f'sensing must be one of {SENSING_MODES}, got {sensing!r}')
+        self.sensing = sensing
         self.dt = 1.0 / float(rate)
         self.sim = Simulator(gui=gui, time_step=self.dt, fall_pelvis_height=fall_height,
                              fall_tilt=fall_tilt)
@@ -50,6 +65,12 @@ class PyBulletBackend:
         self.joint_names = list(ACTUATED_JOINTS)
         self.torques = np.zeros(len(self.joint_names))
         self.control_every = max(1, int(round(control_period / self.dt)))
+        period = self.control_every * self.dt
+        self.sensors = RobotSensors(sensor_parameters, period)
+        self.estimator = StateEstimator(estimator_parameters, period)
+        self.readings = None
+        self._initial_feet = {'left': left, 'right': right}
+        state = self._estimate(reset=True)
         self.controller = WalkingController(control_period=self.control_every * self.dt,
                                             foot_tracking_gain_scale=foot_tracking_gain_scale,
                                             feedback_gain_scale=feedback_gain_scale)
@@ -68,7 +89,7 @@ class PyBulletBackend:
             self.step(0.0, None, None)
         self.sim.time = 0.0
         self._ticks = 0
-        self.controller.reset(self.sim.state())
+        self.controller.reset(self._estimated)
 
     def set_gains(self, foot_tracking_gain_scale: float) -> None:
         """Scale the swing-foot position tracking gains (from the next swing on)."""
@@ -78,8 +99,25 @@ class PyBulletBackend:
         """Scale the LQR feedback about the nominal COM state."""
         self.controller.feedback_gain_scale = float(scale)
 
+    def _estimate(self, reset: bool = False):
+        """Sample the sensors and run the estimator (or pass the truth through, if ideal)."""
+        truth = self.sim.state()
+        if self.sensing == 'ideal':
+            self._estimated = truth
+            return truth
+        self.readings = self.sensors.sample(truth, self.torques)
+        if reset:
+            self._estimated = self.estimator.reset(self.readings, self._initial_feet)
+        else:
+            self._estimated = self.estimator.update(self.readings)
+        return self._estimated
+
     def sense(self):
-        """Return the sensed RobotState."""
+        """Return the RobotState the controller works on (estimated, or the truth if ideal)."""
+        return self._estimated
+
+    def ground_truth(self):
+        """Return the simulator's true RobotState (for analysis and ground_truth topics)."""
         return self.sim.state()
 
     def _sample(self, t: float, plan):
@@ -100,7 +138,7 @@ class PyBulletBackend:
             if schedule is None:
                 plan = None
             sample = self._sample(t, plan)
-            tau = self.controller.update(self.sim.state(), sample,
+            tau = self.controller.update(self._estimate(), sample,
                                          schedule if schedule is not None
                                          else self._stand_schedule)
             self.torques = self.sim.set_torques(tau)

@@ -1,0 +1,215 @@
+"""
+The state estimator: its kinematics, the filter on exact data, and a 20 s walk in PyBullet.
+
+The walk drives the PyBullet robot with the walking controller on the
+ESTIMATED state (robot.sim_backend, default sensor noise) along the paper's
+plan (16 steps with a 90 degree turn, about 21 s) and compares the estimate
+with the simulator's truth. A second, deliberately wrong estimator (no leg
+odometry: IMU dead reckoning) runs on the same sensor readings beside it and
+must fail the same bounds.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from zmp_lqr_ros.estimation.kinematics import EstimatorKinematics
+from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
+from zmp_lqr_ros.footstep_plans import load_plan
+from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.resources import config_path
+from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_x, rot_z, yaw_of
+from zmp_lqr_ros.robot.model import LEG_SLICE, nominal_joint_positions, SIDES, WALK_COM_HEIGHT
+from zmp_lqr_ros.robot.sensors import SensorParameters, SensorReadings
+from zmp_lqr_ros.robot.walking_controller import PlanSampler
+
+#: Bounds over the paper walk (measured on this branch: pelvis drift 4 mm, yaw 3 mrad,
+#: COM 2.5 mm rms, touchdown 5 mm; the bounds leave room for other seeds and machines,
+#: and are well under the errors that matter to the walk, a few cm of foothold)
+DRIFT_BOUND_M = 0.03
+YAW_BOUND_RAD = 0.01
+COM_RMS_BOUND_M = 0.01
+FOOT_BOUND_M = 0.02
+
+
+def test_kinematics_match_the_leg_fk_and_the_com_derivative():
+    rng = np.random.default_rng(0)
+    kinematics = EstimatorKinematics()
+    body = BodyKinematics()
+    q = nominal_joint_positions() + rng.normal(0.0, 0.1, 16)
+    q[:4] = 0.0
+    qd = rng.normal(0.0, 1.0, 16)
+    qd[:4] = 0.0
+    result = kinematics.evaluate(q, qd)
+    for side in SIDES:
+        position, rotation = body.legs[side].fk(q[LEG_SLICE[side]])
+        assert np.allclose(result.sole_positions[side], position, atol=1e-12)
+        assert np.allclose(result.sole_rotations[side], rotation, atol=1e-12)
+
+    def com(qq):
+        return body.com_in_pelvis(qq[LEG_SLICE['left']], qq[LEG_SLICE['right']])
+    h = 1e-6
+    numeric = (com(q + h * qd) - com(q - h * qd)) / (2 * h)
+    assert np.allclose(result.com, com(q), atol=1e-12)
+    assert np.allclose(result.com_rate, numeric, atol=1e-8)
+
+
+def _readings(t, q, rot, accel=(0.0, 0.0, 9.81), fz=(800.0, 800.0)):
+    return SensorReadings(time=t, q=q, qd=np.zeros(16), effort=np.zeros(16),
+                          imu_orientation=rot, imu_angular_velocity=np.zeros(3),
+                          imu_linear_acceleration=rot.T @ np.array(accel),
+                          forces={s: np.array([0.0, 0.0, f]) for s, f in zip(SIDES, fz)},
+                          torques={s: np.zeros(3) for s in SIDES})
+
+
+def test_standing_on_exact_data_the_estimate_is_the_kinematic_pose():
+    """Pelvis placed by the kinematics of the feet; it stays there, at rest."""
+    rot = rot_z(0.3) @ rot_x(0.02)
+    q = nominal_joint_positions()
+    body = BodyKinematics()
+    pelvis = np.array([0.4, -0.2, 0.84])
+    feet = {}
+    for side in SIDES:
+        sole = pelvis + rot @ body.legs[side].fk(q[LEG_SLICE[side]])[0]
+        feet[side] = (sole[0], sole[1], 0.3)
+    # put the feet on the ground: the pelvis is above them by the kinematics
+    pelvis[2] -= np.mean([(pelvis + rot @ body.legs[s].fk(q[LEG_SLICE[s]])[0])[2]
+                          for s in SIDES])
+    estimator = StateEstimator(dt=0.002)
+    estimator.reset(_readings(0.0, q, rot), feet)
+    for i in range(1, 500):
+        state = estimator.update(_readings(i * 0.002, q, rot))
+    assert np.allclose(state.pelvis_position, pelvis, atol=1e-6)
+    assert np.allclose(state.pelvis_velocity, 0.0, atol=1e-6)
+    assert np.allclose(state.pelvis_rotation, rot)
+    for side in SIDES:
+        assert np.allclose(state.sole_positions[side][:2], feet[side][:2], atol=1e-6)
+        assert state.contacts[side].normal_force == 800.0
+    assert np.allclose(state.com_position, pelvis + rot @ body.com_in_pelvis(
+        q[LEG_SLICE['left']], q[LEG_SLICE['right']]), atol=1e-6)
+
+
+def test_leg_odometry_rejects_a_biased_accelerometer_dead_reckoning_does_not():
+    """A 0.05 m/s^2 accelerometer error: leg odometry holds, dead reckoning drifts."""
+    q = nominal_joint_positions()
+    rot = np.eye(3)
+    feet = {'left': (0.0, 0.13, 0.0), 'right': (0.0, -0.13, 0.0)}
+    drift = {}
+    for odometry in (True, False):
+        estimator = StateEstimator(EstimatorParameters(leg_odometry=odometry), dt=0.002)
+        start = estimator.reset(_readings(0.0, q, rot), feet).pelvis_position
+        for i in range(1, 1000):
+            state = estimator.update(_readings(i * 0.002, q, rot, accel=(0.05, 0.0, 9.81)))
+        drift[odometry] = np.linalg.norm(state.pelvis_position - start)
+    assert drift[True] < 1e-3
+    assert drift[False] > 0.05       # 1/2 0.05 t^2 = 0.1 m at 2 s
+
+
+@pytest.mark.parametrize('field, value', [('kinematics_noise', 0.0),
+                                          ('acceleration_noise', float('nan'))])
+def test_invalid_estimator_parameters_are_rejected(field, value):
+    with pytest.raises(ValueError, match=field):
+        EstimatorParameters(**{field: value})
+
+
+class SampledPlan:
+    """A core plan behind the query methods the backend samples (tabulated once)."""
+
+    def __init__(self, plan):
+        self._sampler = PlanSampler(plan)
+        self.t_start = float(plan.breaks[0])
+        self.K1, self.S1 = self._sampler.K1, self._sampler.S1
+        self.zmp_final = self._sampler.zmp_final
+        self._t, self._sample = None, None
+
+    def _at(self, t):
+        if t != self._t:
+            self._t, self._sample = t, self._sampler(t)
+        return self._sample
+
+    def com(self, t):
+        return self._at(t).com
+
+    def com_velocity(self, t):
+        return self._at(t).com_velocity
+
+    def com_acceleration(self, t):
+        return self._at(t).com_acceleration
+
+    def zmp(self, t):
+        return self._at(t).zmp
+
+    def k2(self, t):
+        return self._at(t).k2
+
+    def s2(self, t):
+        return self._at(t).s2
+
+
+@pytest.fixture(scope='module')
+def paper_walk():
+    """Walk the paper plan on the estimated state; log estimate, truth and a bad estimator."""
+    from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+    plan = load_plan(config_path('paper_walk.yaml'))
+    left, right = plan.initial_left, plan.initial_right
+    midline = (0.5 * (left.x + right.x), 0.5 * (left.y + right.y), left.yaw)
+    backend = PyBulletBackend(initial_pose=midline, sensor_parameters=SensorParameters(seed=1))
+    try:
+        dead_reckoning = StateEstimator(EstimatorParameters(leg_odometry=False),
+                                        backend.estimator.dt)
+        dead_reckoning.reset(backend.readings, backend._initial_feet)
+        state = backend.sense()
+        lqr = ZmpLqr(WALK_COM_HEIGHT, np.eye(2), 1e-3 * np.eye(2))
+        reference = plan.zmp_reference(t0=0.0)
+        x0 = np.concatenate([state.com_position[:2], state.com_velocity[:2]])
+        sampled = SampledPlan(lqr.solve(reference.breaks, reference.coefs, x0))
+        log = {'t': [], 'pelvis': [], 'yaw': [], 'com': [], 'bad_pelvis': [],
+               'stance_foot': [], 'fell': None}
+        t, readings = 0.0, None
+        while t < reference.t_final + 1.0:
+            backend.step(t, sampled, reference.schedule)
+            t += backend.dt
+            if backend.readings is not readings:         # a control tick: a new sample
+                readings = backend.readings
+                bad = dead_reckoning.update(readings)
+                estimate, truth = backend.sense(), backend.ground_truth()
+                log['t'].append(t)
+                log['pelvis'].append(estimate.pelvis_position - truth.pelvis_position)
+                log['yaw'].append(yaw_of(estimate.pelvis_rotation.T @ truth.pelvis_rotation))
+                log['com'].append(estimate.com_position - truth.com_position)
+                log['bad_pelvis'].append(bad.pelvis_position - truth.pelvis_position)
+                log['stance_foot'].append(max(
+                    np.hypot(*(estimate.sole_positions[s] - truth.sole_positions[s])[:2])
+                    for s in SIDES if backend.estimator.in_contact[s]) if any(
+                        backend.estimator.in_contact.values()) else 0.0)
+            if backend.fall_reason():
+                log['fell'] = backend.fall_reason()
+                break
+        log['touchdowns'] = len(backend.controller.touchdowns)
+        log['steps'] = len(plan.steps)
+        log['duration'] = t
+        return {k: np.array(v) if isinstance(v, list) else v for k, v in log.items()}
+    finally:
+        backend.close()
+
+
+@pytest.mark.sim
+def test_paper_walk_on_the_estimate_completes_with_bounded_drift(paper_walk):
+    log = paper_walk
+    assert log['fell'] is None
+    assert log['touchdowns'] == log['steps']
+    assert log['duration'] > 20.0
+    drift = np.hypot(log['pelvis'][:, 0], log['pelvis'][:, 1])
+    assert drift.max() < DRIFT_BOUND_M, drift.max()
+    assert np.abs(log['pelvis'][:, 2]).max() < DRIFT_BOUND_M
+    assert np.abs(log['yaw']).max() < YAW_BOUND_RAD
+    com_rms = math.sqrt(np.mean(np.sum(log['com'][:, :2] ** 2, axis=1)))
+    assert com_rms < COM_RMS_BOUND_M, com_rms
+    assert log['stance_foot'].max() < FOOT_BOUND_M
+
+
+@pytest.mark.sim
+def test_dead_reckoning_on_the_same_readings_fails_the_bound(paper_walk):
+    drift = np.hypot(paper_walk['bad_pelvis'][:, 0], paper_walk['bad_pelvis'][:, 1])
+    assert drift[-1] > 10 * DRIFT_BOUND_M, drift[-1]
