@@ -38,3 +38,24 @@ atlas_bridge:
     left_foot_frame: l_foot
     right_foot_frame: r_foot
     max_steps: 1000
+    # sensing: sensor models + state estimator (doc/state_estimation.md); read-only
+    sensing: estimated              # estimated | ideal (the simulator's exact state)
+    ground_truth_rate: 50.0         # Hz, ground_truth/* (analysis only)
+    imu_frame: pelvis               # frame id of imu/data
+    sensor_seed: 0
+    joint_position_resolution: 0.0002   # encoder quantization step (rad)
+    joint_position_noise: 0.0001        # encoder white noise std (rad)
+    joint_velocity_cutoff_hz: 50.0      # Hz, low-pass on the differentiated encoder positions
+    joint_effort_noise: 2.0             # joint torque white noise std (N m)
+    imu_orientation_noise: 0.001        # roll/pitch noise std of the IMU attitude filter (rad)
+    imu_yaw_drift_rate: 0.0001          # yaw drift of the IMU attitude filter (rad/s)
+    imu_yaw_random_walk: 0.0001         # yaw random walk of the IMU attitude filter (rad/sqrt(s))
+    gyro_noise: 0.001                   # gyro white noise std (rad/s)
+    gyro_bias: 0.0001                   # gyro bias std per axis, drawn once (rad/s)
+    accelerometer_noise: 0.03           # accelerometer white noise std (m/s^2)
+    accelerometer_bias: 0.01            # accelerometer bias std per axis, drawn once (m/s^2)
+    force_noise: 3.0                    # foot F/T force white noise std per axis (N)
+    torque_noise: 0.3                   # foot F/T torque white noise std per axis (N m)
+    joint_delay: 0.0                    # encoder to controller delay (s, whole control periods)
+    imu_delay: 0.0                      # IMU to controller delay (s, whole control periods)
+    force_torque_delay: 0.002           # foot F/T to controller delay (s, whole control periods)

@@ -62,6 +62,7 @@ def odom_msg(x0, z: float = 1.0, stamp_ns: int = 0, frame: str = 'world') -> Odo
     """Return an Odometry COM state from [x, y, xd, yd]."""
     o = Odometry()
     o.header.frame_id = frame
+    o.child_frame_id = conv.COM_FRAME
     o.header.stamp = conv.ns_to_time(stamp_ns)
     o.pose.pose.position.x, o.pose.pose.position.y = float(x0[0]), float(x0[1])
     o.pose.pose.position.z = float(z)

@@ -1,5 +1,6 @@
 """The pure core never imports rclpy or ROS messages; the docs document every parameter."""
 
+import ast
 import importlib
 import importlib.util
 from pathlib import Path
@@ -57,3 +58,54 @@ def test_docs_document_every_node_parameter(node):
     root = Path(__file__).resolve().parent.parent
     docs = ''.join(p.read_text() for p in [root / 'README.md', *sorted(root.glob('doc/*.md'))])
     assert [name for name in declared if f'`{name}`' not in docs] == []
+
+
+#: The only modules that may name the simulator's truth: the bridge publishes it, the
+#: backend provides it, the recorder and the analysis read it back after the fact.
+GROUND_TRUTH_READERS = {'nodes/atlas_bridge.py', 'nodes/walk_recorder.py', 'walk_analysis.py',
+                        'robot/sim_backend.py'}
+
+
+def _ground_truth_uses(tree):
+    """Return the code (not docstring) uses of ground_truth: names, attributes, topics."""
+    docstrings = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                docstrings.add(id(first.value))
+    uses = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and 'ground_truth' in node.attr:
+            uses.append(f'line {node.lineno}: .{node.attr}')
+        elif isinstance(node, ast.Name) and 'ground_truth' in node.id:
+            uses.append(f'line {node.lineno}: {node.id}')
+        elif (isinstance(node, ast.Constant) and isinstance(node.value, str)
+              and 'ground_truth' in node.value and id(node) not in docstrings):
+            uses.append(f'line {node.lineno}: {node.value!r}')
+    return uses
+
+
+def test_no_planning_or_control_code_reads_ground_truth():
+    package = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros'
+    offenders = []
+    for path in sorted(package.rglob('*.py')):
+        name = path.relative_to(package).as_posix()
+        if name in GROUND_TRUTH_READERS - {'robot/sim_backend.py'}:
+            continue
+        # sim_backend defines ground_truth() (a FunctionDef, not a use) and never calls it
+        offenders += [f'{name} {use}' for use in _ground_truth_uses(ast.parse(path.read_text()))]
+    assert offenders == []
+
+
+def test_the_controller_and_estimator_import_no_simulator():
+    package = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros'
+    paths = [package / 'robot' / 'walking_controller.py', *sorted(
+        (package / 'estimation').glob('*.py'))]
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [getattr(node, 'module', None) or ''] + [a.name for a in node.names]
+                assert not any('simulator' in n or 'pybullet' in n for n in names), path.name
+    backend = (package / 'robot' / 'sim_backend.py').read_text()
+    assert 'self.controller.update(self._estimate()' in backend

@@ -7,6 +7,7 @@ clock, the sensing topics, bad-input handling, lockstep and the control law
 rebuilt from the messages can be checked exactly and quickly.
 """
 
+import math
 import os
 import subprocess
 import sys
@@ -15,7 +16,7 @@ import time
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Transform, Twist, WrenchStamped
+from geometry_msgs.msg import PoseStamped, Transform, Twist, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -23,6 +24,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
                                  MultiDOFJointTrajectoryPoint)
@@ -409,6 +411,47 @@ def test_pybullet_backend_stands_until_a_future_stamped_plan_starts():
         assert backend.fall_reason() is None
     finally:
         backend.close()
+
+
+@pytest.mark.sim
+def test_real_backend_publishes_noisy_sensing_the_estimate_and_the_ground_truth(
+        harness_factory):
+    """Standing PyBullet robot: imu/data, joint_states, estimate vs ground_truth topics."""
+    from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+    h = harness_factory(PyBulletBackend(), publish_rate=250.0, ground_truth_rate=50.0)
+    got = {name: [] for name in ('imu', 'joints', 'truth_pelvis', 'truth_com', 'truth_left',
+                                 'left')}
+    p = h.probe
+    p.create_subscription(Imu, 'imu/data', got['imu'].append, 100)
+    p.create_subscription(JointState, 'joint_states', got['joints'].append, 100)
+    p.create_subscription(Odometry, 'ground_truth/pelvis', got['truth_pelvis'].append, 100)
+    p.create_subscription(Odometry, 'ground_truth/com', got['truth_com'].append, 100)
+    p.create_subscription(PoseStamped, 'ground_truth/left_foot/pose', got['truth_left'].append,
+                          100)
+    p.create_subscription(PoseStamped, 'left_foot/pose', got['left'].append, 100)
+    h.start()
+    h.wait(lambda: len(got['truth_com']) > 10 and len(got['joints']) > 5, timeout=60.0)
+    imu = got['imu'][-1]
+    assert imu.header.frame_id == 'pelvis'
+    assert imu.linear_acceleration.z == pytest.approx(9.81, abs=0.5)   # standing: -g
+    assert imu.orientation.w == pytest.approx(1.0, abs=1e-3)
+    for cov in (imu.orientation_covariance, imu.angular_velocity_covariance,
+                imu.linear_acceleration_covariance):
+        assert cov[0] > 0.0 and cov[4] > 0.0 and cov[8] > 0.0 and cov[1] == 0.0
+    truth = got['truth_pelvis'][-1]
+    assert truth.header.frame_id == 'world' and truth.child_frame_id == 'pelvis'
+    assert truth.pose.pose.position.z == pytest.approx(0.84, abs=0.02)
+    assert h.com[-1].child_frame_id == conv.COM_FRAME == got['truth_com'][-1].child_frame_id
+    # the estimate is close to the truth but not equal (noisy sensors)
+    stamps = {conv.time_to_ns(m.header.stamp): m for m in got['left']}
+    pairs = [(stamps[conv.time_to_ns(m.header.stamp)], m) for m in got['truth_left']
+             if conv.time_to_ns(m.header.stamp) in stamps]
+    assert pairs
+    errors = [math.hypot(e.pose.position.x - t.pose.position.x,
+                         e.pose.position.y - t.pose.position.y) for e, t in pairs]
+    assert 0.0 < max(errors) < 0.01
+    joints = got['joints'][-1]
+    assert len(set(joints.position)) > 1 and np.all(np.isfinite(joints.velocity))
 
 
 def test_invalid_parameter_stops_the_console_script_with_the_reason():

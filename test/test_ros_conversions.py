@@ -166,6 +166,7 @@ def test_sensor_parsers():
         conv.normal_force_from_msg(w)
     o = Odometry()
     o.header.frame_id = 'world'
+    o.child_frame_id = conv.COM_FRAME
     o.pose.pose.position.x, o.pose.pose.position.z = 0.1, 0.9
     o.twist.twist.linear.y = -0.2
     x0, z = conv.com_state_from_msg(o, 'world')
@@ -174,6 +175,20 @@ def test_sensor_parsers():
     o.twist.twist.linear.x = math.nan
     with pytest.raises(ValueError, match='com_state'):
         conv.com_state_from_msg(o, 'world')
+
+
+def test_com_state_twist_must_be_in_a_world_aligned_child_frame():
+    """nav_msgs/Odometry: twist in child_frame_id; a body-frame twist is refused."""
+    o = Odometry()
+    o.header.frame_id = 'world'
+    o.twist.twist.linear.x = 0.3
+    for child in (conv.COM_FRAME, 'world'):
+        o.child_frame_id = child
+        assert conv.com_state_from_msg(o, 'world')[0][2] == 0.3
+    for child in ('pelvis', ''):
+        o.child_frame_id = child
+        with pytest.raises(ValueError, match='child frame'):
+            conv.com_state_from_msg(o, 'world')
 
 
 def test_markers_diagnostics_and_echo_summaries(arrays, paper):

@@ -3,10 +3,25 @@ ROS 2 node ``atlas_bridge``: the PyBullet Atlas simulation closing the planner's
 
 The node owns simulated time: a loop steps the physics at ``physics_rate``
 (1 kHz) and every ``1 / publish_rate`` s publishes ``/clock`` and the sensing
-(``joint_states``, ``left_foot/pose``, ``right_foot/pose``, ``left_foot/wrench``,
-``right_foot/wrench``, ``com_state``, ``pelvis/pose``), ``fallen`` on change
-and ``diagnostics`` at ``diagnostics_rate``. ``real_time_factor`` limits the
-speed (0 = as fast as possible).
+(``joint_states``, ``imu/data``, ``left_foot/pose``, ``right_foot/pose``,
+``left_foot/wrench``, ``right_foot/wrench``, ``com_state``, ``pelvis/pose``),
+``fallen`` on change and ``diagnostics`` at ``diagnostics_rate``.
+``real_time_factor`` limits the speed (0 = as fast as possible).
+
+Sensing (``sensing``, default ``estimated``): joint_states, imu/data and the
+wrenches are the sensor models' noisy readings (robot.sensors, parameters
+below), and the foot poses, com_state and pelvis/pose are the state
+estimator's (estimation.state_estimator), which the walking controller uses
+too. ``sensing:=ideal`` gives exact readings and the simulator's state. The
+simulator's truth goes to ``ground_truth/pelvis`` (Odometry, twist in the
+pelvis frame), ``ground_truth/left_foot/pose``, ``ground_truth/right_foot/pose``
+and ``ground_truth/com`` (Odometry) at ``ground_truth_rate``, for analysis
+only: nothing that plans or controls subscribes to them.
+
+Odometry as ROS defines it: pose in header.frame_id (the world), twist in
+child_frame_id. ``com_state`` and ``ground_truth/com`` use the child frame
+``com`` (conv.COM_FRAME): at the COM, axes parallel to the world's, so their
+twist is the COM velocity in world axes.
 
 It subscribes to ``com_reference``, ``lqr_gains`` and ``footsteps`` and uses
 only what they carry: the reference between points is rebuilt with
@@ -59,7 +74,7 @@ from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -67,7 +82,8 @@ from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.replanning import ContactDetector
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
-from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+from zmp_lqr_ros.robot.sensors import SensorParameters
+from zmp_lqr_ros.robot.sim_backend import PyBulletBackend, SENSING_MODES
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
 NS = 1_000_000_000
@@ -143,7 +159,38 @@ PARAMETERS = {
     'right_foot_frame': ('r_foot', 'frame id naming the right foot in footsteps', None, None,
                          False),
     'max_steps': (1000, 'largest footstep plan accepted', 1, 100000, False),
+    'sensing': ('estimated', "'estimated': sensor models and the state estimator feed the "
+                             "controller and the published state; 'ideal': the simulator's "
+                             'exact state', None, None, True),
+    'ground_truth_rate': (50.0, 'ground_truth/* rate in sim time (Hz, at most publish_rate)',
+                          1.0, 1000.0, True),
+    'imu_frame': ('pelvis', 'frame id of imu/data (the IMU sits at the pelvis frame origin)',
+                  None, None, True),
+    'sensor_seed': (0, 'seed of the sensor noise and biases', 0, 2 ** 31 - 1, True),
 }
+#: Sensor model parameters (robot.sensors.SensorParameters): description, upper bound.
+SENSOR_PARAMETERS = {
+    'joint_position_resolution': ('encoder quantization step (rad)', 0.1),
+    'joint_position_noise': ('encoder white noise std (rad)', 0.1),
+    'joint_velocity_cutoff_hz': ('cut-off of the filter on the differentiated encoder '
+                                 'positions (Hz, 0 = unfiltered)', 1000.0),
+    'joint_effort_noise': ('joint torque white noise std (N m)', 100.0),
+    'imu_orientation_noise': ('roll/pitch noise std of the IMU attitude filter (rad)', 0.1),
+    'imu_yaw_drift_rate': ('yaw drift of the IMU attitude filter (rad/s)', 0.1),
+    'imu_yaw_random_walk': ('yaw random walk of the IMU attitude filter (rad/sqrt(s))', 0.1),
+    'gyro_noise': ('gyro white noise std (rad/s)', 1.0),
+    'gyro_bias': ('gyro bias std per axis, drawn once (rad/s)', 1.0),
+    'accelerometer_noise': ('accelerometer white noise std (m/s^2)', 10.0),
+    'accelerometer_bias': ('accelerometer bias std per axis, drawn once (m/s^2)', 10.0),
+    'force_noise': ('foot F/T force white noise std per axis (N)', 1000.0),
+    'torque_noise': ('foot F/T torque white noise std per axis (N m)', 100.0),
+    'joint_delay': ('encoder to controller delay (s, whole control periods)', 0.05),
+    'imu_delay': ('IMU to controller delay (s, whole control periods)', 0.05),
+    'force_torque_delay': ('foot F/T to controller delay (s, whole control periods)', 0.05),
+}
+_SENSOR_DEFAULTS = SensorParameters()
+for _name, (_text, _upper) in SENSOR_PARAMETERS.items():
+    PARAMETERS[_name] = (float(getattr(_SENSOR_DEFAULTS, _name)), _text, 0.0, _upper, True)
 
 
 # ----------------------------------------------------------------------------- node
@@ -156,7 +203,9 @@ class AtlasBridge(Node):
     ``dt``, ``joint_names``, ``torques``, ``sense()`` (a simulator RobotState),
     ``step(t, plan, schedule)``, ``push(force_xyz, duration)``,
     ``set_gains(foot_tracking_gain_scale)``, ``fall_reason()`` and ``close()``
-    (see :class:`zmp_lqr_ros.robot.sim_backend.PyBulletBackend`).
+    (see :class:`zmp_lqr_ros.robot.sim_backend.PyBulletBackend`); optionally
+    ``readings`` (robot.sensors.SensorReadings, for imu/data and the measured
+    efforts) and ``ground_truth()`` (for the ground_truth topics).
     """
 
     def __init__(self, backend=None, **node_kwargs):
@@ -212,6 +261,11 @@ class AtlasBridge(Node):
                            for s in SIDES}
         self.pub_com = self.create_publisher(Odometry, 'com_state', sensing)
         self.pub_pelvis = self.create_publisher(PoseStamped, 'pelvis/pose', sensing)
+        self.pub_imu = self.create_publisher(Imu, 'imu/data', sensing)
+        self.pub_truth_pelvis = self.create_publisher(Odometry, 'ground_truth/pelvis', sensing)
+        self.pub_truth_com = self.create_publisher(Odometry, 'ground_truth/com', sensing)
+        self.pub_truth_pose = {s: self.create_publisher(PoseStamped, f'ground_truth/{s}_foot/pose',
+                                                        sensing) for s in SIDES}
         self.pub_fallen = self.create_publisher(Bool, 'fallen', latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(MultiDOFJointTrajectory, 'com_reference',
@@ -224,11 +278,13 @@ class AtlasBridge(Node):
         self._make_messages()
         self._joint_state_every = max(1, int(round(self._p('publish_rate')
                                                    / self._p('joint_state_rate'))))
+        self._ground_truth_every = max(1, int(round(self._p('publish_rate')
+                                                    / self._p('ground_truth_rate'))))
         self.get_logger().info(
             f'atlas_bridge: physics {1.0 / self.dt:.0f} Hz, publish '
             f'{self._p("publish_rate"):.0f} Hz, real-time factor limit '
             f'{self._p("real_time_factor")} (0 = unlimited), lockstep '
-            f'{self._p("wait_for_replan")}')
+            f'{self._p("wait_for_replan")}, sensing {self._p("sensing")}')
 
     # -- parameters
     def _p(self, name: str):
@@ -239,7 +295,13 @@ class AtlasBridge(Node):
                                self._p('contact_force_hysteresis'), self._p('contact_debounce'))
 
     def _make_backend(self):
+        if self._p('sensing') not in SENSING_MODES:
+            raise ValueError(f"sensing must be one of {SENSING_MODES}, got "
+                             f"{self._p('sensing')!r}")
+        sensors = SensorParameters(seed=self._p('sensor_seed'),
+                                   **{name: self._p(name) for name in SENSOR_PARAMETERS})
         return PyBulletBackend(gui=self._p('gui'), rate=self._p('physics_rate'),
+                               sensing=self._p('sensing'), sensor_parameters=sensors,
                                initial_pose=list(self._p('initial_pose')),
                                stance_width=self._p('stance_width'),
                                fall_height=self._p('fall_height'),
@@ -519,14 +581,39 @@ class AtlasBridge(Node):
         self._m_pelvis.header.frame_id = world
         self._m_com = Odometry()
         self._m_com.header.frame_id = world
-        self._m_com.child_frame_id = 'com'
+        self._m_com.child_frame_id = conv.COM_FRAME
         self._m_com.pose.pose.orientation.w = 1.0
+        self._m_truth_com = Odometry()
+        self._m_truth_com.header.frame_id = world
+        self._m_truth_com.child_frame_id = conv.COM_FRAME
+        self._m_truth_com.pose.pose.orientation.w = 1.0
+        self._m_truth_pelvis = Odometry()
+        self._m_truth_pelvis.header.frame_id = world
+        self._m_truth_pelvis.child_frame_id = self._p('imu_frame')
+        self._m_truth_pose = {s: PoseStamped() for s in SIDES}
+        self._m_imu = Imu()
+        self._m_imu.header.frame_id = self._p('imu_frame')
+        self._imu_covariances()
         self._m_pose = {s: PoseStamped() for s in SIDES}
         self._m_wrench = {s: WrenchStamped() for s in SIDES}
         for side in SIDES:
             self._m_pose[side].header.frame_id = world
             self._m_wrench[side].header.frame_id = world
+            self._m_truth_pose[side].header.frame_id = world
         self._publish_count = 0
+
+    def _imu_covariances(self) -> None:
+        """Fill the imu/data covariances (diagonal) from the sensor parameters."""
+        exact = self._p('sensing') == 'ideal'
+        tiny = 1e-12      # an all-zero covariance would mean "unknown" in sensor_msgs/Imu
+        tilt = self._p('imu_orientation_noise') ** 2
+        yaw = self._p('imu_yaw_random_walk') ** 2 + self._p('imu_yaw_drift_rate') ** 2
+        gyro = self._p('gyro_noise') ** 2 + self._p('gyro_bias') ** 2
+        accel = self._p('accelerometer_noise') ** 2 + self._p('accelerometer_bias') ** 2
+        m = self._m_imu
+        m.orientation_covariance = _diagonal(*([tiny] * 3 if exact else (tilt, tilt, yaw)))
+        m.angular_velocity_covariance = _diagonal(*([tiny if exact else gyro] * 3))
+        m.linear_acceleration_covariance = _diagonal(*([tiny if exact else accel] * 3))
 
     def _publish(self, s) -> bool:
         """Publish clock and sensing; wrenches last, so a contact change sees fresh state."""
@@ -538,8 +625,13 @@ class AtlasBridge(Node):
             js.header.stamp = stamp
             js.position = s.q.tolist()
             js.velocity = s.qd.tolist()
-            js.effort = np.asarray(self.backend.torques, float).tolist()
+            readings = getattr(self.backend, 'readings', None)
+            effort = readings.effort if readings is not None else self.backend.torques
+            js.effort = np.asarray(effort, float).tolist()
             self.pub_joints.publish(js)
+        self._publish_imu(stamp)
+        if self._publish_count % self._ground_truth_every == 0:
+            self._publish_ground_truth(stamp)
         pelvis = self._m_pelvis
         pelvis.header.stamp = stamp
         _fill_pose(pelvis.pose, s.pelvis_position, s.pelvis_rotation)
@@ -570,6 +662,47 @@ class AtlasBridge(Node):
             if self._contacts[side].update(f[2], t) is not None:
                 changed = True
         return changed
+
+    def _publish_imu(self, stamp) -> None:
+        readings = getattr(self.backend, 'readings', None)
+        if readings is None:
+            return
+        m = self._m_imu
+        m.header.stamp = stamp
+        q = m.orientation
+        q.x, q.y, q.z, q.w = (float(v) for v in matrix_to_quat(readings.imu_orientation))
+        w, a = m.angular_velocity, m.linear_acceleration
+        w.x, w.y, w.z = readings.imu_angular_velocity.tolist()
+        a.x, a.y, a.z = readings.imu_linear_acceleration.tolist()
+        self.pub_imu.publish(m)
+
+    def _publish_ground_truth(self, stamp) -> None:
+        """Publish the simulator's truth (analysis only; nothing that controls reads it)."""
+        ground_truth = getattr(self.backend, 'ground_truth', None)
+        if ground_truth is None:
+            return
+        truth = ground_truth()
+        rot = truth.pelvis_rotation
+        pelvis = self._m_truth_pelvis
+        pelvis.header.stamp = stamp
+        _fill_pose(pelvis.pose.pose, truth.pelvis_position, rot)
+        # twist in the child (pelvis) frame, of the pelvis frame origin
+        velocity = self.backend.sensors.imu_velocity(truth)
+        linear, angular = pelvis.twist.twist.linear, pelvis.twist.twist.angular
+        linear.x, linear.y, linear.z = (rot.T @ velocity).tolist()
+        angular.x, angular.y, angular.z = (rot.T @ truth.pelvis_angular_velocity).tolist()
+        self.pub_truth_pelvis.publish(pelvis)
+        com = self._m_truth_com
+        com.header.stamp = stamp
+        position, linear = com.pose.pose.position, com.twist.twist.linear
+        position.x, position.y, position.z = truth.com_position.tolist()
+        linear.x, linear.y, linear.z = truth.com_velocity.tolist()
+        self.pub_truth_com.publish(com)
+        for side in SIDES:
+            pose = self._m_truth_pose[side]
+            pose.header.stamp = stamp
+            _fill_pose(pose.pose, truth.sole_positions[side], truth.sole_rotations[side])
+            self.pub_truth_pose[side].publish(pose)
 
     def diagnostic_values(self) -> Dict[str, str]:
         """Return the diagnostic key/values (also for tests)."""
@@ -613,6 +746,11 @@ class AtlasBridge(Node):
         status.values = [KeyValue(key=k, value=v) for k, v in self.diagnostic_values().items()]
         msg.status = [status]
         self.pub_diag.publish(msg)
+
+
+def _diagonal(a: float, b: float, c: float) -> list:
+    """Return a row-major 3x3 diagonal covariance as the 9 floats of a ROS message."""
+    return [float(a), 0.0, 0.0, 0.0, float(b), 0.0, 0.0, 0.0, float(c)]
 
 
 def _fill_pose(pose, position, rotation) -> None:

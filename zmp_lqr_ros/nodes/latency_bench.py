@@ -98,6 +98,7 @@ class Driver:
         """Publish a COM state [x, y, xd, yd] and wait until the planner has it."""
         odom = Odometry()
         odom.header.frame_id = 'world'
+        odom.child_frame_id = conv.COM_FRAME
         odom.header.stamp = conv.ns_to_time(stamp_ns)
         odom.pose.pose.position.x, odom.pose.pose.position.y = float(x0[0]), float(x0[1])
         odom.pose.pose.position.z = 1.0

@@ -105,12 +105,27 @@ def normal_force_from_msg(msg: WrenchStamped, what: str = 'wrench') -> float:
     return f.z
 
 
+#: child_frame_id of a COM Odometry: a frame at the COM with the world's axes, so
+#: the twist (which nav_msgs/Odometry gives in child_frame_id) is in world axes.
+COM_FRAME = 'com'
+
+
 def com_state_from_msg(msg: Odometry, world_frame: Optional[str] = None
                        ) -> Tuple[np.ndarray, float]:
-    """Return ([x, y, xd, yd], z) from an Odometry COM estimate; ValueError on NaN."""
+    """
+    Return ([x, y, xd, yd], z) from an Odometry COM estimate; ValueError on NaN.
+
+    The pose must be in the world frame and the twist in a world-aligned
+    child frame (COM_FRAME or the world frame itself); a twist in another
+    child frame would be in axes this cannot know, so it is refused.
+    """
     p, v = msg.pose.pose.position, msg.twist.twist.linear
     _finite((p.x, p.y, p.z, v.x, v.y, v.z), 'com_state')
     _check_frame(msg.header.frame_id, world_frame, 'com_state')
+    aligned = (COM_FRAME, msg.header.frame_id)
+    if msg.child_frame_id not in aligned:
+        raise ValueError('com_state twist is in child frame %r, expected a world-aligned '
+                         'frame %r' % (msg.child_frame_id, aligned))
     return np.array([p.x, p.y, v.x, v.y]), p.z
 
 

@@ -13,7 +13,8 @@ sensors (robot.sensors) sample the simulator's true state and the state
 estimator (estimation.state_estimator) turns the readings into the
 RobotState the controller and :meth:`PyBulletBackend.sense` use; the truth
 is only available from :meth:`PyBulletBackend.ground_truth`, for analysis.
-``sensing='ideal'`` gives the controller the simulator's state itself.
+``sensing='ideal'`` gives the controller the simulator's state itself (and
+exact readings, for the bridge's joint_states and imu/data).
 """
 
 import math
@@ -66,6 +67,8 @@ class PyBulletBackend:
         self.torques = np.zeros(len(self.joint_names))
         self.control_every = max(1, int(round(control_period / self.dt)))
         period = self.control_every * self.dt
+        if sensing == 'ideal':
+            sensor_parameters = SensorParameters.ideal()     # exact readings, no delay
         self.sensors = RobotSensors(sensor_parameters, period)
         self.estimator = StateEstimator(estimator_parameters, period)
         self.readings = None
@@ -102,10 +105,10 @@ class PyBulletBackend:
     def _estimate(self, reset: bool = False):
         """Sample the sensors and run the estimator (or pass the truth through, if ideal)."""
         truth = self.sim.state()
+        self.readings = self.sensors.sample(truth, self.torques)
         if self.sensing == 'ideal':
             self._estimated = truth
             return truth
-        self.readings = self.sensors.sample(truth, self.torques)
         if reset:
             self._estimated = self.estimator.reset(self.readings, self._initial_feet)
         else:
