@@ -8,14 +8,14 @@ atlas_bridge:
     publish_rate: 250.0             # Hz, /clock and sensing topics
     joint_state_rate: 50.0          # Hz, joint_states (read-only)
     diagnostics_rate: 2.0           # Hz
-    real_time_factor: 0.0           # speed limit, multiple of real time; 0 = as fast as possible
+    real_time_factor: 1.0           # speed limit, multiple of real time; 0 = as fast as possible
     gui: false                      # PyBullet window (read-only)
     foot_tracking_gain_scale: 1.0   # swing-foot position gains scale; 0.1 = paper Fig. 4
     feedback_gain_scale: 1.0        # scale of K1 (x - x_nom); 0 = open-loop nominal replay
     push_force: 0.0                 # N along world +y (negative = -y)
     push_time: -1.0                 # s after the plan start; negative = no push
     push_duration: 0.1              # s
-    wait_for_replan: true           # lockstep: hold sim time after a contact change until
+    wait_for_replan: false          # lockstep: hold sim time after a contact change until
                                     # the planner's replan arrives
     replan_wait_timeout: 0.5        # wall s, longest lockstep wait
     wait_for_plan: false            # hold sim time at its start until the first plan arrives

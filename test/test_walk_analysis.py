@@ -237,3 +237,50 @@ def test_a_bounce_at_touchdown_is_one_contact():
     fz = np.where((t > 0.3) & ~((t > 0.33) & (t < 0.36)), 800.0, 0.0)   # 30 ms bounce
     assert wa.contact_intervals(t, fz) == [(pytest.approx(0.31), math.inf)]
     assert len(wa.contact_intervals(t, fz, min_gap=0.0)) == 2
+
+
+def _with_truth(rec, foot_offset=(0.003, -0.004), com_offset=0.002, drift=(0.006, 0.008)):
+    """Give a synthetic walk a ground truth: the estimate is off by known amounts."""
+    t = rec.com_t[::4]                                       # the truth at a lower rate
+    for side in wa.SIDES:
+        rec.truth[f'{side}_foot_t'] = t
+        pose = rec.foot_pose[side][::4].copy()
+        pose[:, :2] -= foot_offset
+        rec.truth[f'{side}_foot_pose'] = pose
+    com = rec.com[::4].copy()
+    com[:, 0] += com_offset
+    rec.truth['com_t'], rec.truth['com'] = t, com
+    pelvis = rec.pelvis[::4].copy()
+    pelvis[:, :2] -= np.outer(t / t[-1], drift)               # the estimate drifts linearly
+    rec.truth['pelvis_t'], rec.truth['pelvis'] = t, pelvis
+    return rec
+
+
+def test_estimator_errors_against_the_recorded_truth():
+    rec = _with_truth(synthetic_walk())
+    s = wa.summarize(wa.WalkRecording.from_arrays(rec.to_arrays()))     # survives the npz
+    assert s['estimated_foot_error_mean_m'] == pytest.approx(0.005, abs=1e-9)
+    assert s['estimated_foot_error_max_m'] == pytest.approx(0.005, abs=1e-9)
+    assert s['estimated_com_error_rms_m'] == pytest.approx(0.002, abs=1e-9)
+    assert s['estimator_drift_final_m'] == pytest.approx(0.01, abs=1e-9)
+    without = wa.summarize(synthetic_walk())
+    assert without['estimated_foot_error_mean_m'] is None
+    assert without['estimator_drift_final_m'] is None
+
+
+def test_replan_lag_from_each_contact_change_to_its_plan():
+    rec = synthetic_walk()
+    changes = []
+    for side in wa.SIDES:
+        fz = rec.wrench[side][:, 2]
+        changes += [t for interval in wa.contact_intervals(rec.wrench_t[side], fz)
+                    for t in interval if 1.0 < t < math.inf]
+    changes.sort()
+    assert len(changes) == 8                                  # 4 lift-offs, 4 touchdowns
+    lags = np.linspace(0.004, 0.032, len(changes))            # s
+    first = rec.plans[0]
+    rec.plans = [first] + [wa.PlanRecord(t, t + lag, first.t, first.com, first.zmp)
+                           for t, lag in zip(changes, lags)]
+    s = wa.summarize(rec)
+    assert s['replan_lag_ms_median'] == pytest.approx(1e3 * np.median(lags))
+    assert s['replan_lag_ms_max'] == pytest.approx(32.0)

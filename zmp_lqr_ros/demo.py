@@ -10,6 +10,12 @@ then SIGTERM, then SIGKILL), and writes summary.json, recording.npz and the
 plots to ``--output``. The analysis itself lives in
 :mod:`zmp_lqr_ros.walk_analysis` (pure).
 
+Free-running by default: the bridge steps the simulation at real-time pace
+(``--real-time-factor F`` changes it) and the planner's replans arrive when
+they are ready; ``--lockstep`` gives the deterministic reproduction instead
+(the bridge holds simulated time after each contact change until the replan
+arrives, and runs as fast as possible).
+
 Exit status: 0 = walk completed without a fall (experiment: all three outcomes
 as the paper reports), 1 = fell or incomplete, 2 = the run itself failed
 (a process died, no plan arrived, timeout, bad arguments).
@@ -54,7 +60,8 @@ class WalkOptions:
     timeout: float = 600.0           # wall seconds for the whole walk
     plan_timeout: float = 120.0      # wall seconds until the first plan arrives
     settle: float = 1.0              # sim seconds after the plan's end
-    real_time_factor: float = 0.0    # bridge limit, 0 = as fast as possible
+    real_time_factor: float = 1.0    # bridge limit, 0 = as fast as possible
+    lockstep: bool = False           # hold sim time after a contact change until the replan
     feedback_gain_scale: float = 1.0
     domain_id: Optional[int] = None
     bridge_params: dict = field(default_factory=dict)
@@ -183,7 +190,7 @@ def run_walk(opts: WalkOptions) -> dict:
               'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking
               else 1.0,
               'feedback_gain_scale': float(opts.feedback_gain_scale),
-              'wait_for_replan': bool(opts.replan),
+              'wait_for_replan': bool(opts.replan and opts.lockstep),
               'wait_for_plan': True, 'wait_for_subscribers': 2}   # planner + recorder
     if opts.push:
         bridge.update(push_force=float(opts.push), push_time=push_time, push_duration=0.1)
@@ -396,6 +403,8 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
         'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking else 1.0,
         'replan_on_contact': opts.replan, 'feedback_gain_scale': opts.feedback_gain_scale,
         'real_time_factor_limit': opts.real_time_factor}
+    summary['sensing'] = str(opts.bridge_params.get('sensing', 'estimated'))
+    summary['lockstep'] = bool(opts.replan and opts.lockstep)
     summary['completed'] = (summary['steps_completed'] == summary['steps_planned']
                             and not summary['fell'] and error is None)
     summary['bridge_diagnostics'] = recorder.bridge_diag
@@ -430,7 +439,10 @@ def print_summary(summary: dict) -> None:
     """Print the headline numbers of one walk."""
     keys = ('steps_planned', 'steps_completed', 'fell', 'final_position_error_m',
             'final_yaw_error_deg', 'foot_placement_error_mean_m', 'foot_placement_error_max_m',
-            'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor')
+            'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor',
+            'sensing', 'lockstep', 'replan_lag_ms_median', 'replan_lag_ms_max',
+            'estimated_foot_error_mean_m', 'estimated_foot_error_max_m',
+            'estimated_com_error_rms_m', 'estimator_drift_final_m')
     for key in keys:
         value = summary.get(key)
         if isinstance(value, float):
@@ -507,8 +519,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument('--plan-only', action='store_true',
                    help='plan with the core only (no simulation): solve time and plan.png')
     p.add_argument('--real-time-factor', type=float, default=None,
-                   help='bridge real-time limit (0 = as fast as possible; default 0, '
-                        'or 1 with --gui)')
+                   help='bridge real-time limit (0 = as fast as possible; default 1, '
+                        'or 0 with --lockstep)')
+    p.add_argument('--lockstep', action='store_true',
+                   help='deterministic reproduction: hold sim time after each contact change '
+                        'until the replan arrives (default: free-running)')
     p.add_argument('--bridge-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='extra atlas_bridge parameter (repeatable), e.g. publish_rate:=100.0')
     p.add_argument('--planner-param', action='append', default=[], metavar='NAME:=VALUE',
@@ -564,10 +579,10 @@ def main(argv=None) -> int:
         return 0 if plan_result else 2
     rtf = args.real_time_factor
     if rtf is None:
-        rtf = 1.0 if args.gui else 0.0
+        rtf = 0.0 if args.lockstep and not args.gui else 1.0
     opts = WalkOptions(output=out, plan=args.plan, gui=args.gui, push=args.push,
                        poor_foot_tracking=args.poor_foot_tracking, replan=not args.no_replan,
-                       timeout=args.timeout, real_time_factor=rtf,
+                       timeout=args.timeout, real_time_factor=rtf, lockstep=args.lockstep,
                        feedback_gain_scale=args.feedback_gain_scale,
                        domain_id=args.domain_id, quiet=args.quiet,
                        bridge_params=args.bridge_param, planner_params=args.planner_param)

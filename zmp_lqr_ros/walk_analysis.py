@@ -22,6 +22,7 @@ import numpy as np
 SOLE_LENGTH = 0.2604
 SOLE_WIDTH = 0.1286
 SIDES = ('left', 'right')
+TRUTH_PREFIX = 'ground_truth_'
 
 
 @dataclass
@@ -64,6 +65,10 @@ class WalkRecording:
     replan_times_ms: list = field(default_factory=list)     # planner-reported, per replan
     push_time: Optional[float] = None
     push_duration: float = 0.0
+    # the simulator's truth (ground_truth/* topics), see estimation_metrics: 'pelvis_t',
+    # 'pelvis' (m, 4) [x, y, z, yaw], 'com_t', 'com' (m, 6), '<side>_foot_t',
+    # '<side>_foot_pose' (m, 4)
+    truth: dict = field(default_factory=dict)
 
     def to_arrays(self) -> dict:
         """Flatten into a dict of numpy arrays (for ``np.savez``)."""
@@ -81,6 +86,7 @@ class WalkRecording:
             'push_time': np.array(np.nan if self.push_time is None else self.push_time),
             'push_duration': np.array(self.push_duration),
         }
+        out.update({TRUTH_PREFIX + key: np.asarray(v, float) for key, v in self.truth.items()})
         for side in SIDES:
             out[f'{side}_foot_t'] = np.asarray(self.foot_t.get(side, np.zeros(0)), float)
             out[f'{side}_foot_pose'] = np.asarray(
@@ -114,6 +120,8 @@ class WalkRecording:
         push = float(data['push_time'])
         rec.push_time = None if math.isnan(push) else push
         rec.push_duration = float(data['push_duration'])
+        rec.truth = {key[len(TRUTH_PREFIX):]: np.asarray(data[key], float)
+                     for key in data.keys() if key.startswith(TRUTH_PREFIX)}
         for side in SIDES:
             rec.foot_t[side] = np.asarray(data[f'{side}_foot_t'])
             rec.foot_pose[side] = np.asarray(data[f'{side}_foot_pose'])
@@ -504,6 +512,8 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
         rms = float(np.sqrt(np.mean(d ** 2))) if len(d) else None
     summary['zmp_tracking_error_rms_m'] = rms
     summary.update(_com_error_metrics(rec, t0))
+    summary.update(estimation_metrics(rec, tds))
+    summary.update(contact_change_lag_metrics(rec, t0, contact_threshold))
     for name, plans in (('after_replanning', None), ('before_replanning', rec.plans[:1])):
         _, dist = desired_zmp_outside_support(rec, contact_threshold, plans=plans)
         dist = dist[np.isfinite(dist)]
@@ -511,6 +521,81 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
             float(np.max(dist)) if len(dist) else None)
     summary['steps'] = per_step
     return summary
+
+
+def estimation_metrics(rec: WalkRecording, touchdowns: Sequence[Touchdown],
+                       settle: float = 0.05, window: float = 0.1) -> dict:
+    """
+    Return the state estimator's errors against the simulator's truth (m).
+
+    estimated_foot_error_mean_m / _max_m: at each touchdown, the published
+    (estimated) foothold (as sensed_touchdowns takes it) against the truth's
+    median sole position over the same window; estimated_com_error_rms_m: the
+    horizontal COM of com_state against ground_truth/com, at the truth's
+    samples; estimator_drift_final_m: the horizontal pelvis estimate against
+    ground_truth/pelvis at the last truth sample. None without the truth.
+    """
+    out = {'estimated_foot_error_mean_m': None, 'estimated_foot_error_max_m': None,
+           'estimated_com_error_rms_m': None, 'estimator_drift_final_m': None}
+    errors = []
+    for td in touchdowns:
+        times = rec.truth.get(f'{td.side}_foot_t')
+        if times is None or not len(times):
+            continue
+        sel = (times >= td.time + settle) & (times <= td.time + settle + window)
+        if not np.any(sel):
+            continue
+        truth = rec.truth[f'{td.side}_foot_pose'][sel]
+        errors.append(math.hypot(td.x - float(np.median(truth[:, 0])),
+                                 td.y - float(np.median(truth[:, 1]))))
+    mean, mx, _ = _finite_stats(errors)
+    out['estimated_foot_error_mean_m'], out['estimated_foot_error_max_m'] = mean, mx
+    t_truth = rec.truth.get('com_t')
+    if t_truth is not None and len(t_truth) and len(rec.com_t) >= 2:
+        inside = (t_truth >= rec.com_t[0]) & (t_truth <= rec.com_t[-1])
+        estimate = np.column_stack([np.interp(t_truth[inside], rec.com_t, rec.com[:, j])
+                                    for j in range(2)])
+        error = np.linalg.norm(estimate - rec.truth['com'][inside, :2], axis=1)
+        if len(error):
+            out['estimated_com_error_rms_m'] = float(np.sqrt(np.mean(error ** 2)))
+    t_pelvis = rec.truth.get('pelvis_t')
+    if t_pelvis is not None and len(t_pelvis) and len(rec.pelvis_t):
+        t_end = float(t_pelvis[-1])
+        estimate = [np.interp(t_end, rec.pelvis_t, rec.pelvis[:, j]) for j in range(2)]
+        truth = rec.truth['pelvis'][-1]
+        out['estimator_drift_final_m'] = float(math.hypot(estimate[0] - truth[0],
+                                                          estimate[1] - truth[1]))
+    return out
+
+
+def contact_change_lag_metrics(rec: WalkRecording, t0: float, contact_threshold: float = 50.0,
+                               tolerance: float = 0.05) -> dict:
+    """
+    Return replan_lag_ms_median / _max: sim time from each contact change to its replan.
+
+    Contact changes (lift-offs and touchdowns) from the recorded wrenches after
+    the plan start; a change's replan is the first plan stamped within
+    ``tolerance`` s after it, and its lag ends when that plan was received
+    (the bridge takes a plan over at its next physics step, so this is when
+    it is in force in the controller). Zero in lockstep, up to the debounce.
+    """
+    changes = []
+    end = rec.fall_time if rec.fall_time is not None else math.inf
+    for side in SIDES:
+        times = np.asarray(rec.wrench_t.get(side, np.zeros(0)), float)
+        if not len(times):
+            continue
+        fz = np.asarray(rec.wrench[side], float)[:, 2]
+        for t_on, t_off in contact_intervals(times, fz, contact_threshold):
+            changes += [t for t in (t_on, t_off) if t0 < t < end and math.isfinite(t)]
+    lags = []
+    for t in sorted(changes):
+        for plan in rec.plans:
+            if t - 1e-9 <= plan.stamp <= t + tolerance:
+                lags.append(1e3 * (plan.received - t))
+                break
+    _, mx, median = _finite_stats(lags)
+    return {'replan_lag_ms_median': median, 'replan_lag_ms_max': mx}
 
 
 def _com_error_metrics(rec: WalkRecording, t0: float) -> dict:

@@ -35,7 +35,7 @@ parameters as the planner. The walking controller applies
 which is eq. 20, u = K1 (x - [zmp_final; 0]) + k2(t), for the default scale 1
 and the open-loop replay of the nominal COM acceleration for scale 0.
 
-Lockstep (``wait_for_replan``, default true): on a contact change in the
+Lockstep (``wait_for_replan``, default false: free-running): on a contact change in the
 published wrenches (same threshold and hysteresis as the planner) the bridge
 publishes the sensing and then holds simulated time until the planner's
 replan (a plan stamped at or after the change) arrives, at most
@@ -113,7 +113,7 @@ PARAMETERS = {
     'joint_state_rate': (50.0, 'joint_states rate in sim time (Hz, at most publish_rate)',
                          1.0, 1000.0, True),
     'diagnostics_rate': (2.0, 'diagnostics rate in sim time (Hz)', 0.1, 100.0, False),
-    'real_time_factor': (0.0, 'speed limit as a multiple of real time (0 = as fast as '
+    'real_time_factor': (1.0, 'speed limit as a multiple of real time (0 = as fast as '
                               'possible)', 0.0, 100.0, False),
     'gui': (False, 'open the PyBullet GUI window', None, None, True),
     'foot_tracking_gain_scale': (1.0, 'scale of the swing-foot position tracking gains '
@@ -125,8 +125,8 @@ PARAMETERS = {
     'push_time': (-1.0, 'push start, s after the plan start (negative = no push)', -1.0,
                   1e6, False),
     'push_duration': (0.1, 'push duration (s)', 0.0, 10.0, False),
-    'wait_for_replan': (True, 'lockstep: hold sim time after a contact change until the '
-                              'replan arrives', None, None, False),
+    'wait_for_replan': (False, 'lockstep: hold sim time after a contact change until the '
+                               'replan arrives', None, None, False),
     'wait_for_plan': (False, 'hold sim time at the start until the first plan arrives', None,
                       None, False),
     'wait_for_subscribers': (0, 'hold sim time at the start until this many com_state '

@@ -2,7 +2,8 @@
 The walk recorder: an in-process ROS 2 node that records what a closed-loop walk publishes.
 
 It subscribes to the bridge's clock and sensing (foot poses and wrenches, COM
-state, pelvis pose, fall flag), the footstep plan, every COM reference the
+state, pelvis pose, fall flag), the simulator's truth (``ground_truth/*``, for
+the estimator's errors), the footstep plan, every COM reference the
 planner publishes and both nodes' diagnostics, counts touchdowns for the live
 progress, and returns it all as a :class:`zmp_lqr_ros.walk_analysis.WalkRecording`.
 """
@@ -63,6 +64,15 @@ class WalkRecorder:
                                   lambda m, s=side: self._on_wrench(s, m), sensing)
         n.create_subscription(Odometry, 'com_state', self._on_com, sensing)
         n.create_subscription(PoseStamped, 'pelvis/pose', self._on_pelvis, sensing)
+        self.truth = {key: [] for key in ('pelvis', 'com', 'left_foot', 'right_foot')}
+        n.create_subscription(Odometry, 'ground_truth/pelvis', lambda m: self.truth[
+            'pelvis'].append(self._pose_row(m.header, m.pose.pose)), sensing)
+        n.create_subscription(Odometry, 'ground_truth/com', lambda m: self.truth['com'].append(
+            self._com_row(m)), sensing)
+        for side in wa.SIDES:
+            n.create_subscription(PoseStamped, f'ground_truth/{side}_foot/pose',
+                                  lambda m, s=side: self.truth[f'{s}_foot'].append(
+                                      self._pose_row(m.header, m.pose)), sensing)
         n.create_subscription(Bool, 'fallen', self._on_fallen, latched)
         n.create_subscription(PathMsg, 'footsteps', self._on_footsteps, latched)
         plans = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -108,8 +118,20 @@ class WalkRecorder:
             self._contact[side] = f.z > self.threshold
 
     def _on_com(self, msg) -> None:
+        self.com.append(self._com_row(msg))
+
+    @classmethod
+    def _com_row(cls, msg) -> tuple:
+        """Return (t, x, y, z, vx, vy, vz) of a COM Odometry (twist in world axes)."""
         p, v = msg.pose.pose.position, msg.twist.twist.linear
-        self.com.append((self._stamp(msg), p.x, p.y, p.z, v.x, v.y, v.z))
+        return (cls._stamp(msg), p.x, p.y, p.z, v.x, v.y, v.z)
+
+    @staticmethod
+    def _pose_row(header, pose) -> tuple:
+        """Return (t, x, y, z, yaw) of a pose."""
+        p, q = pose.position, pose.orientation
+        return (header.stamp.sec + 1e-9 * header.stamp.nanosec, p.x, p.y, p.z,
+                wa.yaw_from_quaternion(q.x, q.y, q.z, q.w))
 
     def _on_pelvis(self, msg) -> None:
         p, q = msg.pose.position, msg.pose.orientation
@@ -191,6 +213,12 @@ class WalkRecorder:
         rec.replan_times_ms = [] if median is None else [median]
         rec.push_time = push_time
         rec.push_duration = push_duration
+        for key, rows in self.truth.items():
+            width = 7 if key == 'com' else 5
+            a = np.array(rows, float).reshape(-1, width)
+            a = a[np.argsort(a[:, 0], kind='stable')]
+            name = key if key in ('pelvis', 'com') else f'{key}_pose'
+            rec.truth[f'{key}_t'], rec.truth[name] = a[:, 0], a[:, 1:]
         return rec
 
 

@@ -10,10 +10,17 @@ joint states, pelvis pose and twist, whole-body COM position and velocity,
 sole centre poses, per-foot contact wrenches with their centres of
 pressure, and a fall detector. A lateral push is an external force on the
 pelvis applied for a given duration.
+
+Self-collision is on (a swing foot cannot pass through the stance leg), with
+every link excluded against its own ancestors (URDF_USE_SELF_COLLISION_EXCLUDE_
+ALL_PARENTS): the hip, knee and ankle links of one chain overlap by design,
+while the two legs, the feet, the arms and the torso collide with each other.
+At the nominal posture no two links touch. :meth:`Simulator.leg_clearance`
+measures the distance between the two legs.
 """
 
 import math
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
 import pybullet
@@ -22,8 +29,8 @@ from zmp_lqr_ros.resources import urdf_path
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics, quat_to_matrix, matrix_to_quat, rot_z
 from zmp_lqr_ros.robot.robot_state import cop_from_wrench, FootContact, RobotState  # noqa: F401
 from zmp_lqr_ros.robot.model import (
-    ACTUATED_JOINTS, FOOT_LINKS, load_model, nominal_joint_positions, SIDES, SOLE_LINKS,
-    WALK_PELVIS_HEIGHT)
+    ACTUATED_JOINTS, FOOT_LINKS, load_model, nominal_joint_positions, SIDE_PREFIX, SIDES,
+    SOLE_LINKS, WALK_PELVIS_HEIGHT)
 
 GRAVITY = 9.81
 
@@ -57,8 +64,9 @@ class Simulator:
         self.urdf = str(urdf or urdf_path())
         self.model = load_model(self.urdf) if urdf else load_model()
         self.kinematics = BodyKinematics(self.model)
-        self.robot = pybullet.loadURDF(self.urdf, [0, 0, 1.0], useFixedBase=False,
-                                       flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+        flags = (pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_SELF_COLLISION
+                 | pybullet.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS)
+        self.robot = pybullet.loadURDF(self.urdf, [0, 0, 1.0], useFixedBase=False, flags=flags,
                                        physicsClientId=c)
         joint_index, link_index = {}, {}
         for i in range(pybullet.getNumJoints(self.robot, physicsClientId=c)):
@@ -77,6 +85,8 @@ class Simulator:
             pybullet.getDynamicsInfo(self.robot, -1, physicsClientId=c)[3])
         self.efforts = self.model.efforts()
         self.foot_link_ids = {side: link_index[FOOT_LINKS[side]] for side in SIDES}
+        self.leg_link_ids = {side: [link_index[name] for name in self.model.subtree_links(
+            f'{SIDE_PREFIX[side]}_uglut') if name in link_index] for side in SIDES}
         self.sole_link_ids = {side: link_index[SOLE_LINKS[side]] for side in SIDES}
         self._foot_side = {v: k for k, v in self.foot_link_ids.items()}
         # torque control: switch off the default velocity motors
@@ -254,6 +264,24 @@ class Simulator:
             com_position=com, com_velocity=com_vel, sole_positions=sole_pos,
             sole_rotations=sole_rot, contacts=contacts)
         return self._state
+
+    def leg_clearance(self, max_distance: float = 0.3) -> Tuple[float, str, str]:
+        """
+        Return the smallest distance between a left-leg and a right-leg link (m).
+
+        With the two link names; (max_distance, '', '') when nothing is that
+        close. Negative = penetration (a self-collision being resolved).
+        """
+        c, body = self.client, self.robot
+        best = (float(max_distance), '', '')
+        names = {i: n for n, i in self.link_index.items()}
+        for left in self.leg_link_ids['left']:
+            for right in self.leg_link_ids['right']:
+                for point in pybullet.getClosestPoints(body, body, max_distance, left, right,
+                                                       physicsClientId=c):
+                    if point[8] < best[0]:
+                        best = (float(point[8]), names[left], names[right])
+        return best
 
     def fall_reason(self) -> Optional[str]:
         """Return why the robot counts as fallen (None while it stands or walks)."""
