@@ -35,6 +35,16 @@ parameters as the planner. The walking controller applies
 which is eq. 20, u = K1 (x - [zmp_final; 0]) + k2(t), for the default scale 1
 and the open-loop replay of the nominal COM acceleration for scale 0.
 
+Plan switches: a new plan (com_reference + lqr_gains of one stamp) replaces
+the active one at the next physics step, and is sampled at the current
+simulated time on its own absolute time axis. The command is eq. 20,
+u = K1 (x - [zmp_final; 0]) + k2(t): at the default feedback scale it depends
+on the plan only through the time-indexed value function (k2, and K1), not on
+the state the plan was computed from, so a plan computed from a slightly
+older state needs no re-anchoring; u changes at a switch only by the change
+of k2 that the moved footholds call for. The diagnostics report |delta u| at
+each switch (``plan_switch_du_median`` / ``_max``, m/s^2).
+
 Lockstep (``wait_for_replan``, default false: free-running): on a contact change in the
 published wrenches (same threshold and hysteresis as the planner) the bridge
 publishes the sensing and then holds simulated time until the planner's
@@ -240,6 +250,7 @@ class AtlasBridge(Node):
         self._wait_wall_ms = []
         self._lag_pending_ns = None     # contact change not yet answered by a plan
         self._lag_sim_ms = []
+        self._switch_du = []            # |change of u| at each plan switch (m/s^2)
         self._contact_changes = 0
         self._push_done = False
         self._push_start = None
@@ -436,6 +447,9 @@ class AtlasBridge(Node):
             self._plans_applied = self._plans_received
             steps_received_ns = self._steps_received_ns
         if new_plan:
+            previous = self._active_plan
+            if previous is not None and sensing is not None:
+                self._record_switch(previous, plan, sensing)
             self._active_plan = plan
             if self._lag_pending_ns is not None and plan.stamp_ns >= self._lag_pending_ns - 1:
                 self._lag_sim_ms.append((self.sim_ns - self._lag_pending_ns) * 1e-6)
@@ -449,6 +463,15 @@ class AtlasBridge(Node):
                         self._steps = None
                 self._build_schedule(steps, steps.t0_ns or active.stamp_ns, sensing)
         return new_plan
+
+    def _record_switch(self, previous, plan, sensing) -> None:
+        """Record |u_new - u_old| (eq. 20 at the measured COM state) at a plan switch."""
+        t = self.sim_ns * 1e-9
+        if not (plan.t_start <= t <= min(plan.t_final, previous.t_final)):
+            return
+        x = np.concatenate([sensing.com_position[:2], sensing.com_velocity[:2]])
+        self._switch_du.append(float(np.linalg.norm(plan.control(t, x)
+                                                    - previous.control(t, x))))
 
     # -- the loop (main thread)
     def run(self) -> None:
@@ -707,6 +730,7 @@ class AtlasBridge(Node):
     def diagnostic_values(self) -> Dict[str, str]:
         """Return the diagnostic key/values (also for tests)."""
         lag = np.asarray(self._lag_sim_ms, float)
+        du = np.asarray(self._switch_du, float)
         wait = np.asarray(self._wait_wall_ms, float)
 
         def stat(a, f):
@@ -723,6 +747,8 @@ class AtlasBridge(Node):
             'lockstep_wait_wall_ms_median': stat(wait, np.median),
             'lockstep_wait_wall_ms_max': stat(wait, np.max),
             'lockstep_waits': str(len(wait)),
+            'plan_switch_du_median': stat(du, np.median),
+            'plan_switch_du_max': stat(du, np.max),
             'lockstep_timeouts': str(self._wait_timeouts),
             'push_start_s': 'nan' if self._push_start is None else f'{self._push_start:.3f}',
             'schedule_t0_s': 'nan' if self._schedule_t0 is None else f'{self._schedule_t0:.3f}',
