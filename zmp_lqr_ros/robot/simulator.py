@@ -41,7 +41,8 @@ class Simulator:
     def __init__(self, gui: bool = False, time_step: float = 0.001,
                  urdf: Optional[str] = None, ground_friction: float = 1.0,
                  solver_iterations: int = 10,
-                 fall_pelvis_height: float = 0.55, fall_tilt: float = math.radians(40.0)):
+                 fall_pelvis_height: float = 0.55, fall_tilt: float = math.radians(40.0),
+                 self_collision: bool = True):
         """Start a PyBullet client, load the ground and the robot (torques off)."""
         if time_step <= 0.0 or not math.isfinite(time_step):
             raise ValueError(f'time_step must be positive, got {time_step}')
@@ -64,8 +65,10 @@ class Simulator:
         self.urdf = str(urdf or urdf_path())
         self.model = load_model(self.urdf) if urdf else load_model()
         self.kinematics = BodyKinematics(self.model)
-        flags = (pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_SELF_COLLISION
-                 | pybullet.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS)
+        flags = pybullet.URDF_USE_INERTIA_FROM_FILE
+        if self_collision:
+            flags |= (pybullet.URDF_USE_SELF_COLLISION
+                      | pybullet.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS)
         self.robot = pybullet.loadURDF(self.urdf, [0, 0, 1.0], useFixedBase=False, flags=flags,
                                        physicsClientId=c)
         joint_index, link_index = {}, {}
