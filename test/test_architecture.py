@@ -47,9 +47,27 @@ def test_pure_module_does_not_import_ros(module):
     assert result.stdout.strip() == '', f'{module} imports ROS modules: {result.stdout}'
 
 
-@pytest.mark.parametrize('node', ['zmp_planner', 'atlas_bridge', 'footstep_publisher'])
+# The doc page where each node's parameters are documented (in backquotes).
+PARAMETER_PAGES = {
+    'zmp_planner': 'doc/planner_node.md',
+    'footstep_publisher': 'doc/planner_node.md',
+    'atlas_bridge': 'doc/bridge.md',
+}
+
+
+@pytest.mark.parametrize('node', sorted(PARAMETER_PAGES))
 def test_docs_document_every_node_parameter(node):
     declared = importlib.import_module(f'zmp_lqr_ros.nodes.{node}').PARAMETERS
     root = Path(__file__).resolve().parent.parent
     docs = ''.join(p.read_text() for p in [root / 'README.md', *sorted(root.glob('doc/*.md'))])
-    assert [name for name in declared if f'`{name}`' not in docs] == []
+    assert (root / PARAMETER_PAGES[node]).is_file()
+    missing = [name for name in declared if f'`{name}`' not in docs]
+    assert missing == [], (f'{node} parameters not documented in README.md or doc/*.md; '
+                           f'add them, in backquotes, to {PARAMETER_PAGES[node]}: {missing}')
+
+
+def test_every_node_with_parameters_has_a_doc_page():
+    nodes = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros' / 'nodes'
+    with_parameters = sorted(p.stem for p in nodes.glob('*.py')
+                             if '\nPARAMETERS = ' in p.read_text())
+    assert [n for n in with_parameters if n not in PARAMETER_PAGES] == []
