@@ -42,7 +42,7 @@ from zmp_lqr_ros.estimation.kinematics import EstimatorKinematics
 from zmp_lqr_ros.replanning import ContactDetector
 from zmp_lqr_ros.robot.robot_state import cop_from_wrench, FootContact, RobotState
 from zmp_lqr_ros.robot.model import SIDES
-from zmp_lqr_ros.robot.sensors import GRAVITY_VECTOR, SensorReadings
+from zmp_lqr_ros.robot.sensors import cross, GRAVITY_VECTOR, SensorReadings
 
 P, V, B = slice(0, 3), slice(3, 6), slice(6, 9)
 FOOT = {'left': slice(9, 12), 'right': slice(12, 15)}
@@ -229,11 +229,5 @@ class StateEstimator:
             time=readings.time, q=readings.q, qd=readings.qd, pelvis_position=pelvis,
             pelvis_rotation=rot, pelvis_velocity=velocity, pelvis_angular_velocity=omega,
             com_position=pelvis + com_offset,
-            com_velocity=velocity + _cross(omega, com_offset) + rot @ local.com_rate,
+            com_velocity=velocity + cross(omega, com_offset) + rot @ local.com_rate,
             sole_positions=soles, sole_rotations=sole_rotations, contacts=contacts)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Return a x b of two 3-vectors (np.cross costs more than this whole tick's math)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])

@@ -49,6 +49,12 @@ from zmp_lqr_ros.robot.model import load_model, SIDES
 GRAVITY_VECTOR = np.array([0.0, 0.0, -9.81])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return a x b of two 3-vectors (np.cross costs more than the rest of a sample)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 @dataclass(frozen=True)
 class SensorParameters:
     """Noise, bias, resolution and delay of every sensor (SI units, std per sample)."""
@@ -151,7 +157,7 @@ class RobotSensors:
     def imu_velocity(self, state) -> np.ndarray:
         """Return the true world velocity of the IMU point (pelvis frame origin)."""
         offset = state.pelvis_rotation @ self._pelvis_com
-        return state.pelvis_velocity - np.cross(state.pelvis_angular_velocity, offset)
+        return state.pelvis_velocity - cross(state.pelvis_angular_velocity, offset)
 
     def sample(self, state, applied_torques) -> SensorReadings:
         """Take one sample of the true state; return the reading due now (delayed)."""
