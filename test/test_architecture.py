@@ -78,7 +78,6 @@ def test_every_node_with_parameters_has_a_doc_page():
     assert [n for n in with_parameters if n not in PARAMETER_PAGES] == []
 
 
-
 #: The only modules that may name the simulator's truth: the bridge publishes it, the
 #: backend provides it, the recorder and the analysis read it back after the fact.
 GROUND_TRUTH_READERS = {'nodes/atlas_bridge.py', 'nodes/walk_recorder.py', 'walk_analysis.py',

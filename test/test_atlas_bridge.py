@@ -454,11 +454,13 @@ def test_real_backend_publishes_noisy_sensing_the_estimate_and_the_ground_truth(
     assert len(set(joints.position)) > 1 and np.all(np.isfinite(joints.velocity))
 
 
-def test_invalid_parameter_stops_the_console_script_with_the_reason():
+@pytest.mark.parametrize('parameter', ['physics_rate:=-3', 'sensing:=perfect',
+                                       'gyro_noise:=-0.1'])
+def test_invalid_parameter_stops_the_console_script_with_the_reason(parameter):
     script = os.path.join(os.path.dirname(sys.executable), 'atlas_bridge')
-    out = subprocess.run([script, '--ros-args', '-p', 'physics_rate:=-3'],
+    out = subprocess.run([script, '--ros-args', '-p', parameter],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 1
     assert 'cannot start' in out.stderr + out.stdout
-    assert 'physics_rate' in out.stderr + out.stdout
+    assert parameter.split(':=')[0] in out.stderr + out.stdout
     assert 'Traceback' not in out.stderr + out.stdout
