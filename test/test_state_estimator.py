@@ -106,6 +106,20 @@ def test_leg_odometry_rejects_a_biased_accelerometer_dead_reckoning_does_not():
     assert drift[False] > 0.05       # 1/2 0.05 t^2 = 0.1 m at 2 s
 
 
+def test_a_non_finite_sample_is_refused_and_the_last_estimate_kept():
+    q = nominal_joint_positions()
+    feet = {'left': (0.0, 0.13, 0.0), 'right': (0.0, -0.13, 0.0)}
+    estimator = StateEstimator(dt=0.002)
+    estimator.reset(_readings(0.0, q, np.eye(3)), feet)
+    good = estimator.update(_readings(0.002, q, np.eye(3)))
+    broken = q.copy()
+    broken[5] = math.nan
+    assert estimator.update(_readings(0.004, broken, np.eye(3))) is good
+    assert estimator.rejected == 1 and 'non-finite q' in estimator.last_error
+    after = estimator.update(_readings(0.006, q, np.eye(3)))
+    assert after is not good and np.all(np.isfinite(after.pelvis_position))
+
+
 @pytest.mark.parametrize('field, value', [('kinematics_noise', 0.0),
                                           ('acceleration_noise', float('nan'))])
 def test_invalid_estimator_parameters_are_rejected(field, value):

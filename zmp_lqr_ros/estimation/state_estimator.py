@@ -92,6 +92,8 @@ class StateEstimator:
         self.covariance = np.eye(STATE_SIZE)
         self.in_contact = {side: True for side in SIDES}
         self.state: Optional[RobotState] = None
+        self.rejected = 0               # sensor samples refused (non-finite values)
+        self.last_error = ''
         p = self.params
         self._contacts = {side: ContactDetector(p.contact_force_threshold,
                                                 p.contact_force_hysteresis, 0.0)
@@ -169,6 +171,12 @@ class StateEstimator:
         """Run one prediction and correction on a sensor sample; return the estimate."""
         if self.state is None:
             raise RuntimeError('StateEstimator.update before reset')
+        bad = _non_finite(readings)
+        if bad:
+            # keep the last valid estimate rather than fuse garbage into the filter
+            self.rejected += 1
+            self.last_error = f'sensor sample at t = {readings.time:.3f} s has non-finite {bad}'
+            return self.state
         for side in SIDES:
             detector = self._contacts[side]
             detector.update(float(readings.forces[side][2]), readings.time)
@@ -231,3 +239,14 @@ class StateEstimator:
             com_position=pelvis + com_offset,
             com_velocity=velocity + cross(omega, com_offset) + rot @ local.com_rate,
             sole_positions=soles, sole_rotations=sole_rotations, contacts=contacts)
+
+
+def _non_finite(readings: SensorReadings) -> str:
+    """Return the names of the readings that hold NaN or inf ('' if none)."""
+    fields = {'q': readings.q, 'qd': readings.qd, 'imu_orientation': readings.imu_orientation,
+              'imu_angular_velocity': readings.imu_angular_velocity,
+              'imu_linear_acceleration': readings.imu_linear_acceleration,
+              **{f'{side} force': readings.forces[side] for side in SIDES},
+              **{f'{side} torque': readings.torques[side] for side in SIDES}}
+    return ', '.join(name for name, value in fields.items()
+                     if not math.isfinite(float(np.sum(value))))

@@ -251,6 +251,7 @@ class AtlasBridge(Node):
         self._lag_pending_ns = None     # contact change not yet answered by a plan
         self._lag_sim_ms = []
         self._switch_du = []            # |change of u| at each plan switch (m/s^2)
+        self._rejected_reported = 0
         self._contact_changes = 0
         self._push_done = False
         self._push_start = None
@@ -754,9 +755,20 @@ class AtlasBridge(Node):
             'schedule_t0_s': 'nan' if self._schedule_t0 is None else f'{self._schedule_t0:.3f}',
             'errors': str(self._errors),
             'last_error': self._last_error,
+            'estimator_rejected_samples': str(self._estimator_rejected()),
         }
 
+    def _estimator_rejected(self) -> int:
+        estimator = getattr(self.backend, 'estimator', None)
+        return int(getattr(estimator, 'rejected', 0))
+
     def _publish_diagnostics(self, force_error: bool = False) -> None:
+        rejected = self._estimator_rejected()
+        if rejected > self._rejected_reported:     # the estimator kept its last estimate
+            self._rejected_reported = rejected
+            self._reject('sensor sample (state estimator)',
+                         ValueError(self.backend.estimator.last_error))
+            return
         msg = DiagnosticArray()
         msg.header.stamp = conv.ns_to_time(self.sim_ns)
         status = DiagnosticStatus()
