@@ -334,6 +334,21 @@ def test_wait_for_plan_holds_sim_time_at_its_start(harness_factory):
     h.wait(lambda: h.bridge.sim_ns > 100_000_000)
 
 
+def test_an_older_plan_arriving_late_is_ignored(harness_factory):
+    backend = FakeBackend()
+    h = harness_factory(backend, real_time_factor=2.0, wait_for_plan=True)
+    h.publish_plan(200_000_000)
+    h.start()
+    h.wait(lambda: len(backend.plans_seen) == 1)
+    h.publish_plan(100_000_000)                  # e.g. re-delivered history
+    h.wait(lambda: h.bridge.diagnostic_values()['stale_plans_ignored'] == '1')
+    time.sleep(0.05)
+    assert [p.stamp_ns for p in backend.plans_seen] == [200_000_000]
+    h.publish_plan(300_000_000)                  # a newer one is taken
+    h.wait(lambda: len(backend.plans_seen) == 2)
+    assert backend.plans_seen[-1].stamp_ns == 300_000_000
+
+
 def test_without_lockstep_the_lag_is_measured(harness_factory):
     backend = FakeBackend(lift_at=0.2)
     h = harness_factory(backend, real_time_factor=1.0, wait_for_replan=False,

@@ -252,6 +252,7 @@ class AtlasBridge(Node):
         self._lag_sim_ms = []
         self._switch_du = []            # |change of u| at each plan switch (m/s^2)
         self._rejected_reported = 0
+        self._stale_plans = 0
         self._contact_changes = 0
         self._push_done = False
         self._push_start = None
@@ -390,8 +391,20 @@ class AtlasBridge(Node):
             self._reject('plan (com_reference + lqr_gains)', err)
             return
         with self._lock:
-            self._plan = plan
-            self._plans_received += 1
+            current = self._plan
+            if current is not None and plan.stamp_ns < current.stamp_ns:
+                # a late or re-delivered older plan (e.g. transient-local history after a
+                # DDS rematch): the newer one stays in force
+                self._stale_plans += 1
+                stale = True
+            else:
+                self._plan = plan
+                self._plans_received += 1
+                stale = False
+        if stale:
+            self.get_logger().warning(
+                f'ignored a plan stamped {plan.stamp_ns * 1e-9:.3f} s, older than the one in '
+                f'force ({current.stamp_ns * 1e-9:.3f} s)')
 
     def _on_footsteps(self, msg) -> None:
         try:
@@ -756,6 +769,7 @@ class AtlasBridge(Node):
             'errors': str(self._errors),
             'last_error': self._last_error,
             'estimator_rejected_samples': str(self._estimator_rejected()),
+            'stale_plans_ignored': str(self._stale_plans),
         }
 
     def _estimator_rejected(self) -> int:
