@@ -25,7 +25,7 @@ from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.nodes import latency_bench
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
-from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
+from zmp_lqr_ros.nodes.zmp_planner import PARAMETERS, ZmpPlannerNode
 from zmp_lqr_ros.resources import config_path
 from zmp_lqr_ros.trajectory_interpolation import QuinticHermite
 
@@ -35,6 +35,7 @@ T_START = 100 * NS
 Q = np.eye(2)
 R = 1e-3 * np.eye(2)
 X0 = np.array([0.02, -0.01, 0.05, 0.0])
+SAMPLE_PERIOD = PARAMETERS['sample_period'][0]
 
 
 @pytest.fixture(scope='module')
@@ -145,7 +146,7 @@ def test_new_plan_matches_the_core_and_drake(harness, paper):
     assert conv.time_to_ns(com_msg.header.stamp) == t0  # t0 after now: starts at t0
     plan = _core_plan(paper, t0, t0, path, X0)
     com, gains, t = _check_against_core(com_msg, gains_msg, plan, t0, 0.9)
-    assert np.all(np.diff(t) <= 0.05 + 1e-9) and t[-1] == pytest.approx(plan.t_final)
+    assert np.all(np.diff(t) <= SAMPLE_PERIOD + 1e-9) and t[-1] == pytest.approx(plan.t_final)
     breaks = harness.planner.session.last.reference.breaks  # a point at every ZMP break
     t_session = (com['stamp_ns'] - harness.planner._epoch_ns + com['offsets_ns']) * 1e-9
     assert np.abs(t_session[None, :] - breaks[:, None]).min(axis=1).max() < 1e-9
@@ -185,6 +186,7 @@ def test_zero_stamp_means_now_and_steps_taken_drop_out(harness, paper):
     _send_plan(harness, path)
     com = conv.com_reference_from_msg(harness.robot.com_refs[-1])
     assert com['stamp_ns'] == T_START
+    segments = harness.planner.session.last.reference.segment_count
     harness.set_time(T_START + 7 * NS)
     harness.planner.session.update_com_state(X0)
     harness.planner.set_parameters([Parameter('sample_period', value=0.04)])  # forces a replan
@@ -193,7 +195,9 @@ def test_zero_stamp_means_now_and_steps_taken_drop_out(harness, paper):
     assert later['stamp_ns'] == T_START + 7 * NS
     assert np.diff(later['offsets_ns']).max() <= 40_000_000
     assert harness.planner.session.last.steps_taken == 5  # touchdowns 1.8, 3.0, ..., 6.6 s
-    assert later['offsets_ns'].size < com['offsets_ns'].size
+    # the initial shift and 5 steps of 2 segments (single support, transfer) are gone: now
+    # (7.0 s) is the 6th step's lift-off, a break
+    assert harness.planner.session.last.reference.segment_count == segments - 1 - 2 * 5
 
 
 def _force_change(h, side, force, start_ns):
@@ -232,12 +236,13 @@ def test_touchdown_away_from_the_plan_moves_the_zmp_onto_the_sensed_foot(harness
     com = conv.com_reference_from_msg(harness.robot.com_refs[-1])
     t = (com['stamp_ns'] - t0 + com['offsets_ns']) * 1e-9
     l1, t1 = ref.schedule.liftoff_times[1], ref.schedule.touchdown_times[1]
-    single = (t > l1 + 1e-6) & (t < t1 - 1e-6)  # step 1's single support: on step 0's foot
-    assert single.sum() >= 10
-    np.testing.assert_allclose(com['zmp'][single, :2], np.tile(sensed[:2], (single.sum(), 1)),
-                               atol=1e-9)
+    # step 1's single support, on step 0's foot, rebuilt from the points as the bridge does
+    zmp = QuinticHermite(t, com['zmp'][:, :2], com['zmp_velocity'][:, :2],
+                         com['zmp_acceleration'][:, :2])
+    single = zmp(np.linspace(l1 + 1e-6, t1 - 1e-6, 500))
+    np.testing.assert_allclose(single, np.tile(sensed[:2], (500, 1)), atol=1e-9)
     planned = np.array([step.x, step.y])
-    assert np.abs(com['zmp'][single, :2] - planned).max() > 0.04
+    assert np.abs(single - planned).max() > 0.04
 
 
 def test_contact_chatter_does_not_storm(harness, paper):

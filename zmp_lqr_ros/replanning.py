@@ -48,6 +48,11 @@ from zmp_lqr_ros.lqr import ZmpLqr
 SIDES = ('left', 'right')
 NS_PER_S = 1_000_000_000
 LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
+# Smallest contact debounce (s) and hysteresis (N): with 0 a force chattering across the
+# threshold commits a contact change on every message (issue 10.6); 1 ms is one physics
+# step at 1 kHz, 1 N is far below any sensor's noise floor on a 1.5 kN robot.
+MIN_CONTACT_DEBOUNCE = 0.001
+MIN_CONTACT_HYSTERESIS = 1.0
 
 
 def _finite(value, what: str) -> float:
@@ -83,7 +88,7 @@ class ContactDetector:
 
     def __init__(self, threshold: float = 50.0, hysteresis: float = 20.0,
                  debounce: float = 0.01):
-        """Configure; ValueError on non-finite or negative values."""
+        """Configure; ValueError on non-finite values or values below the minimums."""
         self.configure(threshold, hysteresis, debounce)
         self.in_contact: Optional[bool] = None
         self._candidate_since: Optional[float] = None
@@ -96,11 +101,12 @@ class ContactDetector:
         debounce = _finite(debounce, 'contact debounce')
         if threshold <= 0.0:
             raise ValueError('contact force threshold must be positive, got %g' % threshold)
-        if not 0.0 <= hysteresis < threshold:
-            raise ValueError('contact force hysteresis must be in [0, threshold), got %g'
-                             % hysteresis)
-        if debounce < 0.0:
-            raise ValueError('contact debounce must be >= 0, got %g' % debounce)
+        if not MIN_CONTACT_HYSTERESIS <= hysteresis < threshold:
+            raise ValueError('contact force hysteresis must be in [%g N, threshold), got %g'
+                             % (MIN_CONTACT_HYSTERESIS, hysteresis))
+        if debounce < MIN_CONTACT_DEBOUNCE:
+            raise ValueError('contact debounce must be >= %g s, got %g'
+                             % (MIN_CONTACT_DEBOUNCE, debounce))
         self.threshold, self.hysteresis, self.debounce = threshold, hysteresis, debounce
 
     def reset(self) -> None:
@@ -179,6 +185,7 @@ class Replan:
     x0: np.ndarray
     x0_source: str
     durations: Dict[str, float] = field(default_factory=dict)
+    stale: Dict[str, float] = field(default_factory=dict)  # measurement -> age (s), not used
 
 
 def sample_grid(breaks: np.ndarray, sample_period: float,
@@ -328,10 +335,13 @@ class WalkingSession:
         self.default_feet = {'left': default_left, 'right': default_right}
         self.sensed: Dict[str, Optional[Tuple[float, float, float, float]]] = {
             'left': None, 'right': None}
+        self.sensed_time: Dict[str, Optional[float]] = {'left': None, 'right': None}
         self.contact: Dict[str, Optional[bool]] = {'left': None, 'right': None}
         self._lifted: Dict[str, Optional[float]] = {'left': None, 'right': None}
-        self.com_state: Optional[np.ndarray] = None
-        self.com_state_z: Optional[float] = None
+        # (x0, z, time): one tuple, replaced whole, so that a reader on another thread
+        # never sees a state with another state's time
+        self._com_record: Optional[Tuple[np.ndarray, Optional[float], Optional[float]]] = None
+        self.max_state_age = math.inf
         self.sensed_touchdowns: List[Tuple[str, float, float, float, float]] = []
         self._clear_plan()
         self.lqr_builds = 1
@@ -382,6 +392,13 @@ class WalkingSession:
             self._t_final = full.t_final
         self.timing = timing
 
+    def set_max_state_age(self, max_age: float) -> None:
+        """Set the largest age (s) of a COM state or foot pose that a replan uses."""
+        max_age = float(max_age)
+        if not max_age > 0.0:  # inf allowed: never stale
+            raise ValueError('max_state_age must be positive, got %r' % (max_age,))
+        self.max_state_age = max_age
+
     def set_limits(self, limits: PlanLimits) -> None:
         """Set the sanity limits applied to the next plans."""
         if not isinstance(limits, PlanLimits):
@@ -395,14 +412,17 @@ class WalkingSession:
 
     # ------------------------------------------------------------------ sensing
 
-    def update_foot_pose(self, side: str, x: float, y: float, z: float, yaw: float) -> None:
-        """Record the sensed sole-centre pose of a foot (world frame)."""
+    def update_foot_pose(self, side: str, x: float, y: float, z: float, yaw: float,
+                         stamp: Optional[float] = None) -> None:
+        """Record the sensed sole-centre pose of a foot (world frame) measured at stamp."""
         side = _side(side)
         values = tuple(_finite(v, '%s foot pose' % side) for v in (x, y, z, yaw))
+        self.sensed_time[side] = None if stamp is None else _finite(stamp, 'pose stamp')
         self.sensed[side] = values
 
-    def update_com_state(self, x0: Sequence[float], z: Optional[float] = None) -> None:
-        """Record the measured COM state [x, y, xd, yd] (and height z)."""
+    def update_com_state(self, x0: Sequence[float], z: Optional[float] = None,
+                         stamp: Optional[float] = None) -> None:
+        """Record the measured COM state [x, y, xd, yd] (and height z) measured at stamp."""
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (4,):
             raise ValueError('COM state must have 4 entries [x, y, xd, yd], got shape %s'
@@ -411,8 +431,41 @@ class WalkingSession:
             raise ValueError('COM state contains NaN or inf')
         if z is not None:
             z = _finite(z, 'COM height')
-        self.com_state = x0.copy()
-        self.com_state_z = z
+        if stamp is not None:
+            stamp = _finite(stamp, 'COM state stamp')
+        self._com_record = (x0.copy(), z, stamp)
+
+    @property
+    def com_state(self) -> Optional[np.ndarray]:
+        """Return the last measured COM state [x, y, xd, yd] (None before the first)."""
+        return None if self._com_record is None else self._com_record[0]
+
+    @property
+    def com_state_z(self) -> Optional[float]:
+        """Return the last measured COM height."""
+        return None if self._com_record is None else self._com_record[1]
+
+    def ages(self, now: float) -> Dict[str, Optional[float]]:
+        """
+        Age (s) at now of the COM state and of each foot pose.
+
+        Keys 'com_state', 'left', 'right'; None when never received, 0 for an
+        unstamped measurement (never stale) or one stamped after now.
+        """
+        out: Dict[str, Optional[float]] = {}
+        com = self._com_record
+        out['com_state'] = None if com is None else (
+            0.0 if com[2] is None else max(0.0, now - com[2]))
+        for side in SIDES:
+            stamp = self.sensed_time[side]
+            out[side] = None if self.sensed[side] is None else (
+                0.0 if stamp is None else max(0.0, now - stamp))
+        return out
+
+    def stale(self, now: float) -> Dict[str, float]:
+        """Return {name: age} of the measurements older than max_state_age at now."""
+        return {k: a for k, a in self.ages(now).items()
+                if a is not None and a > self.max_state_age}
 
     def contact_changed(self, side: str, in_contact: bool, t: float) -> bool:
         """
@@ -452,7 +505,7 @@ class WalkingSession:
         self._just_landed = set()
         self._full_cache = None
         self._grid_cache = None
-        self._zmp_cache = None
+        self._gains_cache = None
         self.last: Optional[Replan] = None
 
     @property
@@ -484,14 +537,35 @@ class WalkingSession:
         by_time = int(np.searchsorted(self._planned_touchdowns, now, side='right'))
         return max(self._completed, by_time)
 
-    def current_feet(self) -> Dict[str, Footstep]:
-        """Where each foot is now: sensed pose if known, else the default foot."""
+    def current_feet(self, now: Optional[float] = None) -> Dict[str, Footstep]:
+        """
+        Where each foot is now.
+
+        Its sensed pose if fresh at now (see max_state_age; always when now is
+        None), else its placement in the current plan if there is one, else
+        the stale sensed pose, else the default foot.
+        """
+        stale = self.stale(now) if now is not None else {}
+        planned = self._planned_feet(now) if stale and self._steps else {}
         out = {}
         for side in SIDES:
             s = self.sensed[side]
-            out[side] = (Footstep(side, s[0], s[1], s[3]) if s is not None
-                         else self.default_feet[side])
+            if s is not None and side not in stale:
+                out[side] = Footstep(side, s[0], s[1], s[3])
+            elif side in planned:
+                out[side] = planned[side]
+            elif s is not None:
+                out[side] = Footstep(side, s[0], s[1], s[3])
+            else:
+                out[side] = self.default_feet[side]
         return out
+
+    def _planned_feet(self, now: float) -> Dict[str, Footstep]:
+        """Return each foot's placement in the current plan at now (its last step taken)."""
+        feet = dict(self._initial)
+        for step in self._steps[:self.steps_taken(now)]:
+            feet[step.side] = step
+        return feet
 
     def set_plan(self, steps: Sequence[Footstep], t0: float, now: float,
                  touchdown_times: Optional[Sequence[Optional[float]]] = None) -> Replan:
@@ -521,7 +595,7 @@ class WalkingSession:
             # while one of them is in the air
             raise ValueError('a new footstep plan while the %s foot is off the ground: send it '
                              'while both feet are down' % ' and '.join(lifted))
-        initial = self.current_feet()
+        initial = self.current_feet(now)
         self.limits.check(initial, steps)
         full = build_zmp_reference(initial['left'], initial['right'], steps, self.timing,
                                    t0=t0, interpolation=self.interpolation,
@@ -578,10 +652,11 @@ class WalkingSession:
         steps = list(self._steps)
         initial = dict(self._initial)
         landed = []
+        stale = self.stale(now)
         for side in SIDES:
             pose = self.sensed[side]
-            if not self.contact[side] or pose is None:
-                continue
+            if not self.contact[side] or pose is None or side in stale:
+                continue  # a stale pose: the plan's own placement stays
             sensed = Footstep(side, pose[0], pose[1], pose[3])
             j = next((i for i in range(taken - 1, -1, -1) if steps[i].side == side), None)
             if j is None:
@@ -604,7 +679,7 @@ class WalkingSession:
         start = start_ns * 1e-9
         reference = full.truncated(start) if start > full.t_start else full
         c1 = time.perf_counter()
-        x0, source = self._initial_state(start, initial, steps, taken)
+        x0, source = self._initial_state(start, initial, steps, taken, stale)
         plan = self.lqr.solve(reference.breaks, reference.coefs, x0)
         c2 = time.perf_counter()
         samples = self._sample(plan, full, start_ns)
@@ -616,14 +691,17 @@ class WalkingSession:
         self.sensed_touchdowns.extend(landed)
         self.last = Replan(cause, start, plan, reference, samples, taken, len(steps) - taken,
                            x0, source, {'spline': c1 - c0, 'solve': c2 - c1,
-                                        'sample': c3 - c2})
+                                        'sample': c3 - c2}, stale)
         return self.last
 
-    def _initial_state(self, start: float, initial, steps, taken) -> Tuple[np.ndarray, str]:
-        if self.com_state is not None:
-            return self.com_state.copy(), 'com_state'
+    def _initial_state(self, start: float, initial, steps, taken,
+                       stale: Dict[str, float]) -> Tuple[np.ndarray, str]:
+        com = self._com_record
+        if com is not None and 'com_state' not in stale:
+            return com[0].copy(), 'com_state'
         if self.last is not None:
-            return np.asarray(self.last.plan.com_state(start), dtype=float), 'previous plan'
+            return (np.asarray(self.last.plan.com_state(start), dtype=float),
+                    'previous plan' if com is None else 'previous plan (com_state stale)')
         feet = dict(initial)
         for step in steps[:taken]:
             feet[step.side] = step
@@ -637,42 +715,43 @@ class WalkingSession:
 
     def _sample(self, plan, full: ZmpReference, start_ns: int) -> TrajectorySamples:
         """
-        Sample a plan from start_ns on.
+        Sample a plan from start_ns on, in one pass over the points.
 
-        The grid of the full reference (from t0, left-limit points at every
-        break) depends on the timing only and is cached, and so are the ZMP
-        values on it while the placements do not change; a replan takes the
-        points after now and puts one at now.
+        The grid of the full reference (from t0, a left-limit point before
+        every interior break) depends on the timing only and is cached; a
+        replan takes the points after now and puts one at now.  The ZMP and
+        its derivatives come from one Horner pass over the reference, the COM,
+        u, s2 and k2 from one closed-form pass (ZmpPlan.evaluate).
         """
         key = (full.breaks.tobytes(), self.sample_period)
         if self._grid_cache is None or self._grid_cache[0] != key:
             off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
             self._grid_cache = (key, int(round(full.breaks[0] * 1e9)) + off, seg)
-            self._zmp_cache = None
         _, grid_ns, grid_seg = self._grid_cache
-        if self._zmp_cache is None or self._zmp_cache[0] is not full:
-            tg = grid_ns * 1e-9
-            self._zmp_cache = (full,) + poly_eval(full.coefs, grid_seg, tg - full.breaks[grid_seg])
-        _, zmp_g, zmp_vg, zmp_ag = self._zmp_cache
         i = int(np.searchsorted(grid_ns, start_ns, side='right'))
-        j0 = min(max(int(np.searchsorted(full.breaks, start_ns * 1e-9, side='right')) - 1, 0),
-                 full.coefs.shape[0] - 1)
-        offsets = np.empty(grid_ns.size - i + 1, dtype=np.int64)
+        m = grid_ns.size - i + 1
+        offsets = np.empty(m, dtype=np.int64)
         offsets[0] = 0
         np.subtract(grid_ns[i:], start_ns, out=offsets[1:])
+        seg = np.empty(m, dtype=np.int64)
+        seg[1:] = grid_seg[i:]
         t = (start_ns + offsets) * 1e-9
-        first = poly_eval(full.coefs, np.array([j0]), t[:1] - full.breaks[j0])
-        zmp = np.concatenate([first[0], zmp_g[i:]])
-        zmp_v = np.concatenate([first[1], zmp_vg[i:]])
-        zmp_a = np.concatenate([first[2], zmp_ag[i:]])
+        seg[0] = min(max(int(np.searchsorted(full.breaks, t[0], side='right')) - 1, 0),
+                     full.coefs.shape[0] - 1)
+        zmp, zmp_v, zmp_a = poly_eval(full.coefs, seg, t - full.breaks[seg])
         com, com_v, com_a, _, s2, k2 = plan.evaluate(t)    # one closed-form pass
-        m = t.size
         gains = np.empty((m, 32))
         gains[:, 0:2] = k2
         gains[:, 2:6] = s2
-        gains[:, 6:14] = self.lqr.K1.reshape(-1)
-        gains[:, 14:30] = self.lqr.S1.reshape(-1)
+        gains[:, 6:30] = self._constant_gains()
         gains[:, 30:32] = plan.zmp_final
         ground = self.ground_z()
         return TrajectorySamples(start_ns, offsets, t, com, com_v, com_a, zmp, zmp_v, zmp_a,
                                  s2, k2, gains, ground + self.lqr.com_height, ground)
+
+    def _constant_gains(self) -> np.ndarray:
+        """Return K1 and S1 row-major (24,), the gain columns that only an LQR build changes."""
+        if self._gains_cache is None or self._gains_cache[0] is not self.lqr:
+            self._gains_cache = (self.lqr, np.concatenate([self.lqr.K1.reshape(-1),
+                                                           self.lqr.S1.reshape(-1)]))
+        return self._gains_cache[1]

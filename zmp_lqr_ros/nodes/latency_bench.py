@@ -1,27 +1,37 @@
 """
 ``zmp-lqr-node-bench``: replan latency and throughput of the zmp_planner node.
 
-Part 1 (latency, in-process): a zmp_planner node (use_sim_time, contact
-debounce 0) and a driver node in one process, over DDS.  The driver
-publishes /clock, the paper's 16-footstep plan (sample_period 0.05 s),
-the foot poses and, at every planned lift-off and touchdown, a wrench that
-changes that foot's contact.  For each contact change the node measures
-from the wrench callback's entry (message received) to both com_reference
-and lqr_gains published, with the breakdown: spline (ZMP reference rebuild
-and truncation), solve (ZmpLqr.solve), sample (evaluating the plan on the
-time grid), message (CDR bytes from the arrays), publish, and other (the
-rest of the total: decoding the wrench, contact detection, Python overhead).
+Part 1 (latency, in-process): a zmp_planner node (use_sim_time, its
+default parameters but the smallest contact debounce) and a driver node in
+one process, over DDS.  The driver publishes /clock, the paper's
+16-footstep plan, the foot poses and, at every planned lift-off and
+touchdown, the two wrenches (one debounce apart) that change that foot's
+contact.  For each contact change the node measures from the entry of the
+wrench callback that commits the change to both com_reference and
+lqr_gains published, with the breakdown: spline (ZMP reference rebuild and
+truncation), solve (ZmpLqr.solve), sample (evaluating the plan on its
+points), message (CDR bytes from the arrays), publish, and other (the rest
+of the total: decoding the wrench, contact detection, Python overhead);
+``paths`` (com_reference_path and zmp_reference_path, published after the
+two plan messages) is reported beside, outside the total.  After each
+replan the same process times one call of Drake's ``ZmpPlanner.Plan`` on
+the whole paper plan (35 segments, same Q, R, height; its COM checked
+against ours once), so both see the same load and caches, and the ratios
+node / Drake are printed.
 
-Part 2 (sustain): a separate process floods ``left_foot/wrench`` with a
-contact change every message (1,000 changes/s by default) while the node
-replans; reported: messages sent / received (the sensor QoS keeps only the
-last few, so nothing queues without bound), replans per second, and the lag
-from send to the callback in the first and last second (not growing = not
-falling behind).
+Part 2 (storm): a separate process publishes /clock and floods
+``left_foot/wrench`` with contact changes that each hold for one debounce
+(1,000 changes per simulated second, simulated time running at wall speed)
+and ends with a lift-off; reported: messages sent / received (the sensor QoS
+keeps only the last few, so nothing queues without bound), contact changes
+committed, replans (bounded by ``min_replan_interval``: the rest are
+coalesced), the final contact state, and the lag from send to the callback
+in the first and last second (not growing = not falling behind).
 """
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -39,12 +49,53 @@ from rosgraph_msgs.msg import Clock
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
-from zmp_lqr_ros.nodes.zmp_planner import LATCHED_QOS, ZmpPlannerNode
+from zmp_lqr_ros.nodes.zmp_planner import LATCHED_QOS, PARAMETERS, ZmpPlannerNode
+from zmp_lqr_ros.replanning import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
 
 SIM_START_NS = 1000 * conv.NS_PER_S
+DEBOUNCE_NS = int(round(MIN_CONTACT_DEBOUNCE * 1e9))
 PARTS = ('spline', 'solve', 'sample', 'message', 'publish')
 KEYS = PARTS + ('other', 'total')  # other: decode, contact detection, callback overhead
+
+
+def _default(name: str):
+    return PARAMETERS[name][0]
+
+
+class DrakePlan:
+    """Drake's ZmpPlanner.Plan on a plan's whole ZMP reference, with the node's parameters."""
+
+    def __init__(self, reference, x0: np.ndarray):
+        from pydrake.planning import ZmpPlanner
+        from pydrake.trajectories import PiecewisePolynomial
+        if reference.degree != 1:
+            raise ValueError('the Drake comparison needs the linear ZMP reference')
+        knots = np.vstack([reference.coefs[:, 0], reference.value(reference.breaks[-1])])
+        self.zmp = PiecewisePolynomial.FirstOrderHold(reference.breaks, knots.T)
+        self.x0 = np.asarray(x0, dtype=float)
+        self.height, self.gravity = _default('com_height'), _default('gravity')
+        self.Q = np.reshape(_default('zmp_weight'), (2, 2))
+        self.R = np.reshape(_default('input_weight'), (2, 2))
+        self.planner = ZmpPlanner()
+        self.reference = reference
+
+    def plan(self) -> float:
+        """Run Plan() once; return its wall time (s)."""
+        start = time.perf_counter()
+        self.planner.Plan(self.zmp, self.x0, self.height, self.gravity, self.Q, self.R)
+        return time.perf_counter() - start
+
+    def com_difference(self) -> float:
+        """Largest COM distance between Drake's plan and ZmpLqr's on 200 times (m)."""
+        from zmp_lqr_ros.lqr import ZmpLqr
+        ours = ZmpLqr(self.height, self.Q, self.R, self.gravity).solve(
+            self.reference.breaks, self.reference.coefs, self.x0)
+        self.plan()
+        t = np.linspace(self.reference.breaks[0], self.reference.breaks[-1], 200)
+        nominal = self.planner.get_nominal_com()
+        theirs = np.array([nominal.value(ti).ravel() for ti in t])
+        return float(np.abs(theirs - ours.com(t)).max())
 
 
 class _BenchPlanner(ZmpPlannerNode):
@@ -120,12 +171,21 @@ class Driver:
         self.spin_until(lambda: self.planner.now_ns() == ns)
 
 
-def latency_benchmark(repeats: int = 3, sample_period: float = 0.05) -> Dict[str, object]:
-    """Run part 1; return per-component medians (ms) and the raw totals."""
+def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
+                      ) -> Dict[str, object]:
+    """Run part 1; return per-component medians (ms), Drake's Plan() times and the ratios."""
     import rclpy
     plan = load_plan(config_path('paper_walk.yaml'))
+    sample_period = _default('sample_period') if sample_period is None else sample_period
+    drake = DrakePlan(plan.zmp_reference(t0=0.0), np.array([
+        0.5 * (plan.initial_left.x + plan.initial_right.x),
+        0.5 * (plan.initial_left.y + plan.initial_right.y), 0.0, 0.0]))
+    drake_error = drake.com_difference()
+    drake_times: List[float] = []
+    paths: List[float] = []
     planner = ZmpPlannerNode(parameter_overrides=[
-        Parameter('use_sim_time', value=True), Parameter('contact_debounce', value=0.0),
+        Parameter('use_sim_time', value=True),
+        Parameter('contact_debounce', value=MIN_CONTACT_DEBOUNCE),
         Parameter('sample_period', value=sample_period)])
     node = rclpy.create_node('zmp_lqr_bench_driver')
     ex = SingleThreadedExecutor()
@@ -165,59 +225,95 @@ def latency_benchmark(repeats: int = 3, sample_period: float = 0.05) -> Dict[str
                     d.spin_until(lambda: planner.session.sensed[step.side][0]
                                  == step.x + 0.01)
                 before = planner.replans
-                d.wrenches[step.side].publish(_wrench(800.0 if touchdown else 0.0, ns))
+                force = 800.0 if touchdown else 0.0
+                d.wrenches[step.side].publish(_wrench(force, ns - 2 * DEBOUNCE_NS))
+                d.wrenches[step.side].publish(_wrench(force, ns))  # held one debounce: commits
                 d.spin_until(lambda: planner.replans > before)
                 sample = dict(planner.last_latency)
                 sample['other'] = sample['total'] - sum(sample[k] for k in PARTS)
                 samples.append(sample)
+                paths.append(planner.path_seconds)
                 points.append(int(planner.session.last.samples.offsets_ns.size))
+                drake_times.append(drake.plan())  # interleaved: the same load and caches
     finally:
         ex.shutdown()
         planner.destroy_node()
         node.destroy_node()
     out = {'contact_changes': len(samples), 'points_median': float(np.median(points)),
-           'points_max': int(max(points))}
+           'points_max': int(max(points)), 'sample_period': sample_period}
     for key in KEYS:
         vals = np.array([s[key] for s in samples]) * 1e3
         out['%s_ms_median' % key] = float(np.median(vals))
     tot = np.array([s['total'] for s in samples]) * 1e3
     out['total_ms_p90'] = float(np.percentile(tot, 90))
+    out['total_ms_p99'] = float(np.percentile(tot, 99))
     out['total_ms_max'] = float(tot.max())
+    out['paths_ms_median'] = float(np.median(paths) * 1e3)
+    dr = np.array(drake_times) * 1e3
+    out['drake_plan_ms_median'] = float(np.median(dr))
+    out['drake_plan_ms_p99'] = float(np.percentile(dr, 99))
+    out['drake_com_difference_m'] = drake_error
+    out['ratio_median'] = out['total_ms_median'] / out['drake_plan_ms_median']
+    out['ratio_p99'] = out['total_ms_p99'] / out['drake_plan_ms_median']
     return out
 
 
-def _flood(rate: float, seconds: float) -> None:
-    """Child process of part 2: publish a contact change per message."""
+def _flood(rate: float, seconds: float, start_ns: int) -> None:
+    """
+    Child process of part 2: contact changes of the left foot, each held one debounce.
+
+    Change i: /clock at start + i / rate, then the new force stamped there and
+    again two debounces later (so that it commits); simulated time runs at
+    wall speed.  Ends with a lift-off held 0.1 s (the final state).
+    """
     import rclpy
     rclpy.init()
     node = rclpy.create_node('zmp_lqr_bench_flood')
     pub = node.create_publisher(WrenchStamped, 'left_foot/wrench', 10)
+    clock = node.create_publisher(Clock, '/clock', 10)
     end = time.monotonic() + 10.0
     while pub.get_subscription_count() == 0 and time.monotonic() < end:
         time.sleep(0.01)
     time.sleep(0.2)
     n = int(rate * seconds)
+    step_ns = int(round(1e9 / rate))
     start = time.monotonic()
+    sent = 0
+
+    def change(i: int, force: float, hold_ns: int) -> None:
+        ns = start_ns + i * step_ns
+        clock.publish(Clock(clock=Time(sec=ns // conv.NS_PER_S, nanosec=ns % conv.NS_PER_S)))
+        pub.publish(_wrench(force, ns, time.monotonic()))
+        pub.publish(_wrench(force, ns + hold_ns, time.monotonic()))
+
     for i in range(n):
-        target = start + i / rate
-        delay = target - time.monotonic()
+        delay = start + i / rate - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-        pub.publish(_wrench(800.0 if i % 2 else 0.0, 0, time.monotonic()))
-    for _ in range(5):  # settle in contact
-        pub.publish(_wrench(800.0, 0, time.monotonic()))
+        change(i, 800.0 if i % 2 else 0.0, 2 * DEBOUNCE_NS)  # i even: lift-off
+        sent += 1
+    if n % 2 == 0:  # the last change was a touchdown: end with a lift-off
+        change(n, 0.0, 2 * DEBOUNCE_NS)
+        sent += 1
+        n += 1
+    for k in range(1, 11):  # hold the lift-off for 0.1 s of clock (the deferred replan)
         time.sleep(0.01)
-    print(json.dumps({'sent': n, 'seconds': time.monotonic() - start}), flush=True)
+        ns = start_ns + n * step_ns + k * 10_000_000
+        clock.publish(Clock(clock=Time(sec=ns // conv.NS_PER_S, nanosec=ns % conv.NS_PER_S)))
+        pub.publish(_wrench(0.0, ns, time.monotonic()))
+    print(json.dumps({'sent': sent, 'seconds': time.monotonic() - start,
+                      'sim_seconds': (n * step_ns + 100_000_000) * 1e-9}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
 
 
 def sustain_benchmark(rate: float = 1000.0, seconds: float = 3.0) -> Dict[str, object]:
-    """Run part 2 with a flood process; return throughput and lag numbers."""
+    """Run part 2 with a flood process; return counts, rates, lag and the final state."""
     import rclpy
     plan = load_plan(config_path('paper_walk.yaml'))
     planner = _BenchPlanner(parameter_overrides=[
-        Parameter('use_sim_time', value=True), Parameter('contact_debounce', value=0.0)])
+        Parameter('use_sim_time', value=True),
+        Parameter('contact_debounce', value=MIN_CONTACT_DEBOUNCE)])
     node = rclpy.create_node('zmp_lqr_bench_driver')
     ex = SingleThreadedExecutor()
     ex.add_node(planner)
@@ -234,11 +330,13 @@ def sustain_benchmark(rate: float = 1000.0, seconds: float = 3.0) -> Dict[str, o
         before = planner.replans
         d.path.publish(plan_to_path(plan, t_ns))
         d.spin_until(lambda: planner.replans > before)
-        d.set_time(t_ns + 5 * conv.NS_PER_S)  # mid-walk: every change replans
-        replans0 = planner.replans
+        start_ns = t_ns + 5 * conv.NS_PER_S  # mid-walk: every change asks for a replan
+        d.set_time(start_ns)
+        replans0, changes0 = planner.replans, planner.contact_changes
+        coalesced0, deferred0 = planner.coalesced_replans, planner.deferred_replans
         child = subprocess.Popen(
             [sys.executable, '-m', 'zmp_lqr_ros.nodes.latency_bench', '--_flood',
-             '--rate', str(rate), '--seconds', str(seconds)],
+             '--rate', str(rate), '--seconds', str(seconds), '--_start-ns', str(start_ns)],
             stdout=subprocess.PIPE, text=True, env=dict(os.environ))
         start = time.monotonic()
         while child.poll() is None and time.monotonic() - start < seconds + 30.0:
@@ -258,13 +356,25 @@ def sustain_benchmark(rate: float = 1000.0, seconds: float = 3.0) -> Dict[str, o
     first = lags[lags[:, 0] < t_first + 1.0, 1] * 1e3
     last = lags[lags[:, 0] > t_last - 1.0, 1] * 1e3
     replans = planner.replans - replans0
+    sim_seconds = report['sim_seconds']
+    interval = _default('min_replan_interval')
     return {
         'rate_hz': rate, 'sent': report['sent'], 'received': int(lags.shape[0]),
-        'replans': replans, 'replans_per_s': replans / max(1e-9, t_last - t_first),
+        'contact_changes': planner.contact_changes - changes0,
+        'replans': replans, 'sim_seconds': sim_seconds,
+        'replans_per_sim_s': replans / sim_seconds,
+        'replan_bound': int(math.floor(sim_seconds / interval)) + 1,
+        'min_replan_interval': interval,
+        'coalesced_replans': planner.coalesced_replans - coalesced0,
+        'deferred_replans': planner.deferred_replans - deferred0,
         'lag_ms_median_first_second': float(np.median(first)),
         'lag_ms_median_last_second': float(np.median(last)),
         'lag_ms_max': float(lags[:, 1].max() * 1e3),
-        'final_contact_state_ok': bool(planner.detectors['left'].in_contact),
+        'final_contact_left': planner.detectors['left'].in_contact,
+        'final_contact_state_ok': (planner.detectors['left'].in_contact is False
+                                   and planner.session.contact['left'] is False
+                                   and planner.last_cause.startswith('left lift-off')),
+        'final_replan_cause': planner.last_cause,
         'wall_s': end_wall - start,
     }
 
@@ -279,9 +389,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--skip-sustain', action='store_true')
     parser.add_argument('--json', help='also write the results to this file')
     parser.add_argument('--_flood', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--_start-ns', type=int, default=0, help=argparse.SUPPRESS)
     opts = parser.parse_args(argv)
     if opts._flood:
-        _flood(opts.rate, opts.seconds)
+        _flood(opts.rate, opts.seconds, opts._start_ns)
         return 0
     import rclpy
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -291,24 +402,37 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         lat = latency_benchmark(opts.repeats)
         print('Replan latency, contact change received -> com_reference + lqr_gains published')
-        print('(16-footstep paper plan, sample_period 0.05 s, %d contact changes, %.0f points '
-              'median, %d max)' % (lat['contact_changes'], lat['points_median'],
-                                   lat['points_max']))
+        print('(16-footstep paper plan, sample_period %g s, %d contact changes, %.0f points '
+              'median, %d max)' % (lat['sample_period'], lat['contact_changes'],
+                                   lat['points_median'], lat['points_max']))
         print('  %-8s %8s' % ('part', 'median'))
         for key in KEYS:
             print('  %-8s %6.3f ms' % (key, lat['%s_ms_median' % key]))
-        print('  total p90 %.3f ms, max %.3f ms' % (lat['total_ms_p90'], lat['total_ms_max']))
+        print('  total p90 %.3f ms, p99 %.3f ms, max %.3f ms'
+              % (lat['total_ms_p90'], lat['total_ms_p99'], lat['total_ms_max']))
+        print('  (after the total: paths %.3f ms median)' % lat['paths_ms_median'])
+        print("Drake ZmpPlanner.Plan() on the whole paper plan, interleaved: median %.3f ms, "
+              "p99 %.3f ms (COM vs ZmpLqr within %.1e m)"
+              % (lat['drake_plan_ms_median'], lat['drake_plan_ms_p99'],
+                 lat['drake_com_difference_m']))
+        print('  node replan / Drake Plan(): median %.2fx (goal <= 1.0), p99 %.2fx of '
+              "Drake's median (goal <= 3)" % (lat['ratio_median'], lat['ratio_p99']))
         result = {'latency': lat}
         if not opts.skip_sustain:
             sus = sustain_benchmark(opts.rate, opts.seconds)
             result['sustain'] = sus
-            print('Sustain: %(sent)d contact changes sent at %(rate_hz).0f/s, %(received)d '
-                  'received (sensor QoS keeps the latest), %(replans)d replans '
-                  '(%(replans_per_s).0f/s)' % sus)
+            print('Storm: %(sent)d contact changes sent at %(rate_hz).0f/s (%(sim_seconds).2f s '
+                  'simulated), %(received)d wrenches received (sensor QoS keeps the latest), '
+                  '%(contact_changes)d changes committed' % sus)
+            print('  %(replans)d replans (%(replans_per_sim_s).1f per simulated s; bound '
+                  '%(replan_bound)d for min_replan_interval %(min_replan_interval)g s), '
+                  '%(coalesced_replans)d of them coalesced, %(deferred_replans)d deferred' % sus)
+            print('  final contact state: left in contact = %s (expected False), last replan: '
+                  '%r -> %s' % (sus['final_contact_left'], sus['final_replan_cause'],
+                                'correct' if sus['final_contact_state_ok'] else 'WRONG'))
             print('  send->callback lag median: first second %.2f ms, last second %.2f ms; '
-                  'max %.2f ms; final contact state correct: %s'
-                  % (sus['lag_ms_median_first_second'], sus['lag_ms_median_last_second'],
-                     sus['lag_ms_max'], sus['final_contact_state_ok']))
+                  'max %.2f ms' % (sus['lag_ms_median_first_second'],
+                                   sus['lag_ms_median_last_second'], sus['lag_ms_max']))
         if opts.json:
             with open(opts.json, 'w') as f:
                 json.dump(result, f, indent=2)

@@ -396,14 +396,20 @@ def _point_layout(start: int, ops) -> Tuple[np.dtype, int]:
     """
     Numpy dtype of one sequence element laid out from payload offset start.
 
-    ops: (kind, name, count) with kind 'u32', 'i32' (one value) or 'f64'
-    (count doubles, 8-aligned when count > 0).  Returns the dtype (offsets
-    relative to the element start) and the element size.
+    ops: (kind, name, count) with kind 'u32', 'i32' (one value), 'f64'
+    (count doubles, 8-aligned when count > 0) or 'raw' (count bytes, not
+    aligned: the characters of a string after its length).  Returns the
+    dtype (offsets relative to the element start) and the element size.
     """
     pos = start
     names, formats, offsets = [], [], []
     for kind, name, count in ops:
-        if kind in ('u32', 'i32'):
+        if kind == 'raw':
+            names.append(name)
+            formats.append(('u1', (count,)))
+            offsets.append(pos - start)
+            pos += count
+        elif kind in ('u32', 'i32'):
             pos += (-pos) % 4
             names.append(name)
             formats.append('<u4' if kind == 'u32' else '<i4')
@@ -524,13 +530,61 @@ def lqr_gains_to_cdr(arrays: TrajectoryArrays, frame_id: str) -> bytes:
     return _ENCAPSULATION + head + _points_bytes(len(head), _GAIN_POINT_OPS, fill, m)
 
 
+def path_to_msg(stamp_ns: int, frame_id: str, offsets_ns: np.ndarray, xy: np.ndarray,
+                z: float) -> Path:
+    """Build a nav_msgs/Path of points (x, y, z) stamped stamp_ns + offsets (object path)."""
+    msg = Path()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = ns_to_time(stamp_ns)
+    poses = []
+    for (x, y), off in zip(np.asarray(xy, dtype=float).tolist(),
+                           np.asarray(offsets_ns, dtype=np.int64).tolist()):
+        ps = PoseStamped()
+        ps.header.frame_id = frame_id
+        ps.header.stamp = ns_to_time(stamp_ns + off)
+        ps.pose.position = Point(x=x, y=y, z=float(z))
+        ps.pose.orientation.w = 1.0
+        poses.append(ps)
+    msg.poses = poses
+    return msg
+
+
+def path_to_cdr(stamp_ns: int, frame_id: str, offsets_ns: np.ndarray, xy: np.ndarray,
+                z: float) -> bytes:
+    """Serialize the Path of :func:`path_to_msg` to CDR bytes with numpy."""
+    w = _CdrWriter()
+    w.header(stamp_ns, frame_id)
+    xy = np.asarray(xy, dtype=float)
+    m = int(xy.shape[0])
+    w.u32(m)
+    head = bytes(w.buf)
+    frame = frame_id.encode('utf-8') + b'\x00'
+    ops = (('i32', 'sec', 0), ('u32', 'nsec', 0), ('u32', 'n_frame', 0),
+           ('raw', 'frame', len(frame)), ('f64', 'pose', 7))
+    sec, nsec = _sec_nsec(stamp_ns + np.asarray(offsets_ns, dtype=np.int64))
+    frame_bytes = np.frombuffer(frame, dtype=np.uint8)
+
+    def fill(a, sl):
+        a['sec'] = sec[sl]
+        a['nsec'] = nsec[sl]
+        a['n_frame'] = len(frame)
+        a['frame'] = frame_bytes
+        pose = a['pose']
+        pose[:, 0:2] = xy[sl]
+        pose[:, 2] = z
+        pose[:, 6] = 1.0  # identity orientation
+
+    return _ENCAPSULATION + head + _points_bytes(len(head), ops, fill, m)
+
+
 def cdr_self_test() -> Optional[str]:
     """
     Check the CDR fast path against rclpy's own (de)serialization.
 
-    Returns None when the bytes deserialize to exactly the messages that the
-    object path builds (for several frame-id lengths, i.e. all paddings),
-    else a string describing the mismatch.
+    Returns None when the bytes (com_reference, lqr_gains and the reference
+    Paths) deserialize to exactly the messages that the object path builds
+    (for several frame-id lengths, i.e. all paddings), else a string
+    describing the mismatch.
     """
     from rclpy.serialization import deserialize_message
     rng = np.random.default_rng(1)
@@ -549,6 +603,13 @@ def cdr_self_test() -> Optional[str]:
                     return '%s: %s' % (kind.__name__, e)
                 if got != build_msg(arr, frame):
                     return '%s differs (frame %r, %d points)' % (kind.__name__, frame, m)
+            path = (arr.stamp_ns, frame, arr.offsets_ns, arr.com, arr.com_z)
+            try:
+                got = deserialize_message(path_to_cdr(*path), Path)
+            except Exception as e:  # noqa: B902 - report any failure as a mismatch
+                return 'Path: %s' % e
+            if got != path_to_msg(*path):
+                return 'Path differs (frame %r, %d points)' % (frame, m)
     return None
 
 

@@ -10,19 +10,38 @@ reliable and best-effort publishers alike.
 
 Publishes (reliable, transient local, depth 1): ``com_reference``
 (trajectory_msgs/MultiDOFJointTrajectory), ``lqr_gains``
-(trajectory_msgs/JointTrajectory), ``footstep_markers``
+(trajectory_msgs/JointTrajectory), ``com_reference_path`` and
+``zmp_reference_path`` (nav_msgs/Path, for RViz), ``footstep_markers``
 (visualization_msgs/MarkerArray); and ``diagnostics``
-(diagnostic_msgs/DiagnosticArray).  See the README for every field.
+(diagnostic_msgs/DiagnosticArray).  See doc/planner_node.md for every field.
 
 A new plan is planned at once from the current COM state and feet; every
 debounced contact change (touchdown or lift-off) replans from now with the
 sensed feet (S1 is never re-solved; only changing com_height, gravity,
 zmp_weight or input_weight builds a new ZmpLqr).  All logic lives in
 :mod:`zmp_lqr_ros.replanning`; this node converts messages and publishes.
+
+Threads and callback groups.  The sensor subscriptions (foot poses and
+wrenches, com_state) are in their own mutually exclusive group; everything
+else (footsteps, parameter services, timers) is in the node's default
+group, and ``main`` spins a two-thread MultiThreadedExecutor, so a long
+callback of the planning group (a 200-step plan, a support-polygon check, an
+LQR rebuild) never keeps the sensor callbacks from storing their data.  The
+sensor callbacks only parse, store and detect contacts, with one exception:
+a contact change replans inline in the wrench callback, because a hand-off
+to another callback costs 130-180 us in rclpy (measured: about half of the
+whole replan) and that latency is what the bridge waits for.  That inline
+replan is bounded: at most one per ``min_replan_interval`` (changes in
+between are coalesced into one deferred replan by a timer of the planning
+group) and skipped (left to that timer) while the planning group holds the
+session.  A lock guards the session; the sensor callbacks' stores are single
+reference assignments, which need none.
 """
 
+import collections
 import math
 import sys
+import threading
 import time
 from typing import Dict, List, Optional
 
@@ -33,8 +52,9 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
                        ReliabilityPolicy)
@@ -44,7 +64,8 @@ from visualization_msgs.msg import MarkerArray
 
 from zmp_lqr_ros.footsteps import Footstep, StepTiming, support_polygon_violations
 from zmp_lqr_ros.nodes import ros_conversions as conv
-from zmp_lqr_ros.replanning import ContactDetector, PlanLimits, Replan, WalkingSession
+from zmp_lqr_ros.replanning import (ContactDetector, LEFT_LIMIT_NS, MIN_CONTACT_DEBOUNCE,
+                                    MIN_CONTACT_HYSTERESIS, PlanLimits, Replan, WalkingSession)
 
 NODE_NAME = 'zmp_planner'
 SIDES = ('left', 'right')
@@ -82,8 +103,10 @@ PARAMETERS = {
                               _float_range(0.01, 30.0)),
     'interpolation': ('linear', "ZMP reference through the sole centres: 'linear' or "
                                 "'cubic'", None),
-    'sample_period': (0.05, 'Largest spacing (s) of published trajectory points (a point is '
-                            'also put at every ZMP break)', _float_range(0.001, 1.0)),
+    'sample_period': (0.2, 'Largest spacing (s) of published trajectory points (a point is '
+                           'also put at every ZMP break and 1 us before it); see '
+                           'doc/planner_node.md for the reconstruction error',
+                      _float_range(0.001, 1.0)),
     'world_frame': ('world', 'Frame of the footstep plan, foot poses, COM state and outputs',
                     None),
     'left_foot_frame': ('l_foot', "Pose frame_id naming the left foot in a footstep Path",
@@ -93,10 +116,18 @@ PARAMETERS = {
     'contact_force_threshold': (50.0, 'Normal force (N) above which a foot is in contact',
                                 _float_range(0.1, 1.0e5)),
     'contact_force_hysteresis': (20.0, 'Contact ends below threshold - hysteresis (N)',
-                                 _float_range(0.0, 1.0e5)),
+                                 _float_range(MIN_CONTACT_HYSTERESIS, 1.0e5)),
     'contact_debounce': (0.01, 'A contact change must hold this long (s) before it counts',
-                         _float_range(0.0, 1.0)),
+                         _float_range(MIN_CONTACT_DEBOUNCE, 1.0)),
     'replan_on_contact': (True, 'Replan on every touchdown and lift-off', None),
+    'min_replan_interval': (0.02, 'Smallest time (s, node clock) between two replans on '
+                                  'contact changes; changes in between are coalesced into '
+                                  'one replan at most one interval later',
+                            _float_range(0.001, 10.0)),
+    'max_state_age': (0.1, 'Largest age (s, node clock minus stamp) of com_state and of a '
+                           'foot pose that a replan uses; older: the previous plan\'s '
+                           'predicted state and the planned foot placement, with a WARN',
+                      _float_range(0.001, 3600.0)),
     'max_steps': (200, 'Largest number of footsteps accepted in a plan', _int_range(1, 100000)),
     'max_step_length': (1.0, 'Largest distance (m) of a step target from the stance foot',
                         _float_range(0.01, 10.0)),
@@ -196,6 +227,7 @@ class ZmpPlannerNode(Node):
             timing=self._timing(self.cfg), interpolation=self.cfg['interpolation'],
             sample_period=self.cfg['sample_period'], limits=self._limits(self.cfg),
             **self._default_feet(self.cfg))
+        self.session.set_max_state_age(self.cfg['max_state_age'])
         self.detectors = {side: ContactDetector(self.cfg['contact_force_threshold'],
                                                 self.cfg['contact_force_hysteresis'],
                                                 self.cfg['contact_debounce'])
@@ -219,29 +251,45 @@ class ZmpPlannerNode(Node):
         self._last_markers = -math.inf
         self._diag_error_wall = -math.inf
         self._diag_error_text = ''
-        self._publishing = True
+        # contact changes: (side, in_contact, time), appended by the wrench callback and
+        # applied to the session by whoever holds the lock next
+        self._contact_events: collections.deque = collections.deque()
+        self._pending_cause: Optional[str] = None
+        self._coalesced = 0
+        self._last_contact_replan = -math.inf
+        self.contact_changes = 0
+        self.coalesced_replans = 0
+        self.deferred_replans = 0
+        self.path_seconds = 0.0
+        self._lock = threading.Lock()
 
         self.pub_com = self.create_publisher(MultiDOFJointTrajectory, 'com_reference',
                                              LATCHED_QOS)
         self.pub_gains = self.create_publisher(JointTrajectory, 'lqr_gains', LATCHED_QOS)
+        self.pub_com_path = self.create_publisher(Path, 'com_reference_path', LATCHED_QOS)
+        self.pub_zmp_path = self.create_publisher(Path, 'zmp_reference_path', LATCHED_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, 'footstep_markers', LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        # planning group: the node's default group (footsteps, parameters, timers)
         self.create_subscription(Path, 'footsteps', self._on_footsteps_raw, LATCHED_QOS,
                                  raw=True)
+        sensors = MutuallyExclusiveCallbackGroup()
         for side in SIDES:
             self.create_subscription(PoseStamped, '%s_foot/pose' % side,
                                      lambda m, s=side: self._on_pose(s, m),
-                                     qos_profile_sensor_data)
+                                     qos_profile_sensor_data, callback_group=sensors)
             self.create_subscription(WrenchStamped, '%s_foot/wrench' % side,
                                      lambda m, s=side: self._on_wrench(s, m),
-                                     qos_profile_sensor_data)
+                                     qos_profile_sensor_data, callback_group=sensors)
         self.create_subscription(Odometry, 'com_state', self._on_com_state,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data, callback_group=sensors)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diag_timer = self.create_timer(self.cfg['diagnostics_period'],
                                              self._publish_diagnostics)
         self._marker_timer = self.create_timer(self.cfg['markers_period'],
                                                self._publish_markers_if_dirty)
+        self._replan_timer = self.create_timer(self.cfg['min_replan_interval'],
+                                               self._replan_deferred)
         self.get_logger().info(
             'zmp_planner ready: com_height %.3f m, sample_period %.3f s, %s ZMP, %s'
             % (self.cfg['com_height'], self.cfg['sample_period'], self.cfg['interpolation'],
@@ -319,7 +367,16 @@ class ZmpPlannerNode(Node):
 
     def _on_footsteps(self, msg: Path, received: Optional[float] = None) -> None:
         received = time.perf_counter() if received is None else received
+        with self._lock:
+            replan = self._new_plan(msg, received)
+        if replan is not None:
+            self._check_support(replan)   # outside the lock: not on any latency path
+            self._publish_diagnostics()
+
+    def _new_plan(self, msg: Path, received: float) -> Optional[Replan]:
         now_ns = self.now_ns()
+        self._apply_contact_events(self._t(now_ns))  # the new plan replans them all
+        self._pending_cause = None
         try:
             decoded = conv.path_to_steps(msg, self.cfg['world_frame'],
                                          self.cfg['left_foot_frame'],
@@ -334,11 +391,11 @@ class ZmpPlannerNode(Node):
             replan = self.session.set_plan(steps, self._t(t0_ns), now, touchdown)
         except ValueError as e:
             self._error('rejected footstep plan', e)
-            return
+            return None
         self.get_logger().info('new footstep plan: %d steps, start %.3f s, %d points'
                                % (len(steps), t0_ns * 1e-9, replan.samples.offsets_ns.size))
         self._publish(replan, received)
-        self._publish_diagnostics()
+        return replan
 
     def _update_feet_warnings(self) -> None:
         missing = [s for s in SIDES if self.session.sensed[s] is None]
@@ -351,17 +408,23 @@ class ZmpPlannerNode(Node):
         else:
             self.warnings.pop('feet', None)
 
+    def _stamp(self, header) -> float:
+        """Session time of a header stamp (a zero stamp means now)."""
+        return self._t(conv.time_to_ns(header.stamp) or self.now_ns())
+
+    # sensor group: parse, validate, store (single assignments), detect contacts
+
     def _on_pose(self, side: str, msg: PoseStamped) -> None:
         try:
             x, y, z, yaw = conv.pose_from_msg(msg, self.cfg['world_frame'], '%s_foot/pose' % side)
-            self.session.update_foot_pose(side, x, y, z, yaw)
+            self.session.update_foot_pose(side, x, y, z, yaw, self._stamp(msg.header))
         except ValueError as e:
             self._error('ignored %s foot pose' % side, e)
 
     def _on_com_state(self, msg: Odometry) -> None:
         try:
             x0, z = conv.com_state_from_msg(msg, self.cfg['world_frame'])
-            self.session.update_com_state(x0, z)
+            self.session.update_com_state(x0, z, self._stamp(msg.header))
         except ValueError as e:
             self._error('ignored com_state', e)
 
@@ -373,26 +436,67 @@ class ZmpPlannerNode(Node):
         except ValueError as e:
             self._error('ignored %s foot wrench' % side, e)
             return
-        stamp_ns = conv.time_to_ns(msg.header.stamp) or self.now_ns()
         detector = self.detectors[side]
-        event = detector.update(force, self._t(stamp_ns))
+        event = detector.update(force, self._stamp(msg.header))
         if event is None:
             if self.session.contact[side] is None:
                 self.session.contact[side] = detector.in_contact  # first sample: no event
             return
-        in_contact, t_event = event
-        now_ns = self.now_ns()
-        now = self._t(now_ns)
-        active = self.session.contact_changed(side, in_contact, min(t_event, now))
-        if not (active and self.cfg['replan_on_contact']):
+        self.contact_changes += 1
+        self._contact_events.append((side,) + event)
+        # inline replan unless the planning group holds the session (it then replans these
+        # events itself, through the deferred-replan timer)
+        if self._lock.acquire(blocking=False):
+            try:
+                self._replan_on_contacts(received)
+            finally:
+                self._lock.release()
+
+    # contact replans: rate limited and coalesced (call with the lock held)
+
+    def _apply_contact_events(self, now: float) -> None:
+        """Apply the queued contact changes to the session; remember the replan they ask."""
+        while self._contact_events:
+            side, in_contact, t_event = self._contact_events.popleft()
+            active = self.session.contact_changed(side, in_contact, min(t_event, now))
+            if active and self.cfg['replan_on_contact']:
+                if self._pending_cause is not None:
+                    self._coalesced += 1
+                self._pending_cause = '%s %s' % (side, 'touchdown' if in_contact else 'lift-off')
+
+    def _replan_on_contacts(self, received: Optional[float]) -> None:
+        """Apply queued changes; replan once for all of them if the rate limit allows."""
+        now = self._t(self.now_ns())
+        self._apply_contact_events(now)
+        if self._pending_cause is None:
             return
-        cause = '%s %s' % (side, 'touchdown' if in_contact else 'lift-off')
+        if now - self._last_contact_replan < self.cfg['min_replan_interval']:
+            return  # coalesced: the deferred-replan timer replans at the interval's end
+        cause = self._pending_cause
+        if self._coalesced:
+            cause += ' (and %d earlier changes, coalesced)' % self._coalesced
+            self.coalesced_replans += 1
+        self._pending_cause = None
+        self._coalesced = 0
+        if not self.session.active(now):
+            return
+        self._last_contact_replan = now
         try:
             replan = self.session.replan(now, cause)
         except ValueError as e:
             self._error('replan after %s failed' % cause, e)
             return
-        self._publish(replan, received)
+        self._publish(replan, time.perf_counter() if received is None else received,
+                      record_latency=received is not None)
+
+    def _replan_deferred(self) -> None:
+        """Timer (planning group): replan the changes that the rate limit held back."""
+        if not self._contact_events and self._pending_cause is None:
+            return
+        with self._lock:
+            before = self.replans
+            self._replan_on_contacts(None)
+            self.deferred_replans += self.replans - before
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         cfg = dict(self.cfg)
@@ -402,14 +506,17 @@ class ZmpPlannerNode(Node):
         try:
             validate_config(cfg)
             changed = {k for k in cfg if cfg[k] != self.cfg[k]}
-            self._apply(cfg, changed)
+            with self._lock:
+                replan = self._apply(cfg, changed)
         except (ValueError, TypeError) as e:
             reason = 'invalid parameters: %s' % e
             self._error('rejected parameter update', e)
             return SetParametersResult(successful=False, reason=reason)
+        if replan is not None:
+            self._check_support(replan)   # after publishing, outside the lock
         return SetParametersResult(successful=True)
 
-    def _apply(self, cfg, changed) -> None:
+    def _apply(self, cfg, changed) -> Optional[Replan]:
         """Apply a validated configuration (ValueError leaves everything unchanged)."""
         s = self.session
         replan_needed = False
@@ -427,6 +534,7 @@ class ZmpPlannerNode(Node):
             s.set_sample_period(cfg['sample_period'])
             replan_needed = True
         s.set_limits(self._limits(cfg))
+        s.set_max_state_age(cfg['max_state_age'])
         feet = self._default_feet(cfg)
         s.default_feet = {'left': feet['default_left'], 'right': feet['default_right']}
         for d in self.detectors.values():
@@ -441,16 +549,24 @@ class ZmpPlannerNode(Node):
             self._marker_timer.cancel()
             self._marker_timer = self.create_timer(cfg['markers_period'],
                                                    self._publish_markers_if_dirty)
+        if 'min_replan_interval' in changed:
+            self._replan_timer.cancel()
+            self._replan_timer = self.create_timer(cfg['min_replan_interval'],
+                                                   self._replan_deferred)
         if replan_needed and s.has_plan:
             now = self._t(self.now_ns())
+            self._apply_contact_events(now)  # this replan covers them
+            self._pending_cause = None
             if s.active(now):
                 received = time.perf_counter()
                 try:
                     replan = s.replan(now, 'parameters: ' + ', '.join(sorted(changed)))
                 except ValueError as e:
                     self._error('replan after parameter change failed', e)
-                    return
+                    return None
                 self._publish(replan, received)
+                return replan
+        return None
 
     # ------------------------------------------------------------ publishing
 
@@ -461,8 +577,8 @@ class ZmpPlannerNode(Node):
             s.com_acceleration, s.zmp, s.zmp_velocity, s.zmp_acceleration, s.com_z, s.gains,
             zmp_z=s.ground_z)
 
-    def _publish(self, replan: Replan, received: float) -> None:
-        """Publish com_reference and lqr_gains of a replan; record the latency."""
+    def _publish(self, replan: Replan, received: float, record_latency: bool = True) -> None:
+        """Publish com_reference and lqr_gains of a replan (record the latency), then paths."""
         c0 = time.perf_counter()
         arrays = self._arrays(replan)
         frame = self.cfg['world_frame']
@@ -482,13 +598,32 @@ class ZmpPlannerNode(Node):
         latency['message'] = c1 - c0
         latency['publish'] = c2 - c1
         latency['total'] = c2 - received
-        self.last_latency = latency
-        self.latencies.append(latency['total'])
-        if len(self.latencies) > 10000:
-            del self.latencies[:5000]
+        if record_latency:  # a deferred replan's wait is the rate limit's, not a latency
+            self.last_latency = latency
+            self.latencies.append(latency['total'])
+            if len(self.latencies) > 10000:
+                del self.latencies[:5000]
         self._markers_dirty = True
-        if replan.cause == 'new plan' or replan.cause.startswith('parameters'):
-            self._check_support(replan)   # after publishing: not on the latency path
+        self._publish_paths(arrays, replan)
+        self.path_seconds = time.perf_counter() - c2
+
+    def _publish_paths(self, arrays: conv.TrajectoryArrays, replan: Replan) -> None:
+        """Publish com_reference_path and zmp_reference_path (RViz) at the plan's points."""
+        frame = self.cfg['world_frame']
+        keep = self._path_points(arrays.offsets_ns)
+        offsets = arrays.offsets_ns[keep]
+        build = conv.path_to_cdr if self.fast_serialization else conv.path_to_msg
+        self.pub_com_path.publish(build(arrays.stamp_ns, frame, offsets, arrays.com[keep],
+                                        arrays.com_z))
+        self.pub_zmp_path.publish(build(arrays.stamp_ns, frame, offsets, arrays.zmp[keep],
+                                        arrays.zmp_z))
+
+    @staticmethod
+    def _path_points(offsets_ns: np.ndarray) -> np.ndarray:
+        """Mask of the points without the left-limit points (1 us before a break)."""
+        keep = np.ones(offsets_ns.size, dtype=bool)
+        keep[:-1] = np.diff(offsets_ns) > LEFT_LIMIT_NS
+        return keep
 
     def _check_support(self, replan: Replan) -> None:
         """Warn while the plan's ZMP reference leaves the support polygon (cubic overshoot)."""
@@ -511,6 +646,10 @@ class ZmpPlannerNode(Node):
 
     def publish_markers(self) -> None:
         """Publish footstep_markers for the last replan."""
+        with self._lock:
+            self._publish_markers()
+
+    def _publish_markers(self) -> None:
         last = self.session.last
         if last is None:
             return
@@ -546,13 +685,30 @@ class ZmpPlannerNode(Node):
             'contact_right': self.detectors['right'].in_contact,
             'lqr_builds': s.lqr_builds,
             'serialization': 'cdr' if self.fast_serialization else 'objects',
+            'contact_changes': self.contact_changes,
+            'coalesced_replans': self.coalesced_replans,
+            'deferred_replans': self.deferred_replans,
         }
+        ages = s.ages(now)
+        for key, name in (('com_state', 'com_state_age_s'), ('left', 'left_pose_age_s'),
+                          ('right', 'right_pose_age_s')):
+            values[name] = '' if ages[key] is None else '%.3f' % ages[key]
         for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total'):
             values['%s_ms' % key] = '%.3f' % (1e3 * lat[key]) if key in lat else ''
         if self.latencies:
             values['total_ms_median'] = '%.3f' % (1e3 * float(np.median(self.latencies[-1000:])))
-        if self.warnings:
-            return 'WARN', '; '.join(self.warnings.values()), values
+        warnings = list(self.warnings.values())
+        stale = s.stale(now)
+        if stale and s.has_plan:
+            names = {'com_state': 'com_state', 'left': 'left foot pose',
+                     'right': 'right foot pose'}
+            warnings.append(
+                'stale input (max_state_age %g s): %s; replans use the previous plan\'s '
+                'predicted COM state and the planned foot placements instead'
+                % (self.cfg['max_state_age'],
+                   ', '.join('%s %.3f s old' % (names[k], a) for k, a in sorted(stale.items()))))
+        if warnings:
+            return 'WARN', '; '.join(warnings), values
         if not s.has_plan:
             return 'OK', 'waiting for a footstep plan', values
         return 'OK', ('walking' if s.active(now) else 'plan finished'), values
@@ -572,7 +728,9 @@ def main(args=None) -> None:
     code = 0
     try:
         node = ZmpPlannerNode()
-        rclpy.spin(node)
+        executor = MultiThreadedExecutor(num_threads=2)  # sensors | planning (module doc)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as e:  # invalid parameters file
