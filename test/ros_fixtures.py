@@ -86,16 +86,25 @@ class FakeRobot(Node):
         self.gains: List[JointTrajectory] = []
         self.diagnostics: List[DiagnosticArray] = []
         self.markers: List[MarkerArray] = []
+        self.com_paths: List[Path] = []
+        self.zmp_paths: List[Path] = []
         self.create_subscription(MultiDOFJointTrajectory, 'com_reference',
                                  self.com_refs.append, LATCHED_QOS)
         self.create_subscription(JointTrajectory, 'lqr_gains', self.gains.append, LATCHED_QOS)
         self.create_subscription(DiagnosticArray, 'diagnostics', self.diagnostics.append, 10)
         self.create_subscription(MarkerArray, 'footstep_markers', self.markers.append,
                                  LATCHED_QOS)
+        self.create_subscription(Path, 'com_reference_path', self.com_paths.append, LATCHED_QOS)
+        self.create_subscription(Path, 'zmp_reference_path', self.zmp_paths.append, LATCHED_QOS)
 
     def publish_clock(self, ns: int) -> None:
         """Publish simulated time."""
         self.clock_pub.publish(Clock(clock=Time(sec=ns // NS, nanosec=ns % NS)))
+
+    def warnings(self) -> List[str]:
+        """Return the messages of all WARN statuses received so far."""
+        return [st.message for d in self.diagnostics for st in d.status
+                if conv.diagnostic_level_name(st.level) == 'WARN']
 
     def errors(self) -> List[str]:
         """Return the messages of all ERROR statuses received so far."""

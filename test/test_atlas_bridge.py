@@ -110,7 +110,8 @@ def reference_msgs(stamp_ns, n=11, horizon=2.0, bad=None):
         ref.points.append(p)
         g = JointTrajectoryPoint()
         values = np.zeros(len(conv.GAIN_JOINT_NAMES))
-        values[0] = 0.3 - 0.1 * tau          # k2_x
+        # k2_x = u - K1 xbar (eq. 20) for this COM and zmp_final (0.05, 0)
+        values[0] = 0.05 + 0.3 * tau + 0.3 * tau * tau
         values[6:14] = K1.ravel()
         values[30:32] = (0.05, 0.0)
         g.positions = values.tolist()
@@ -132,7 +133,7 @@ def test_message_plan_control_is_eq20():
     plan = MessagePlan(conv.com_reference_from_msg(ref), conv.lqr_gains_from_msg(gains))
     t = 2.7
     x = np.array([0.3, -0.02, 0.1, 0.05])
-    k2 = np.array([0.3 - 0.1 * 0.7, 0.0])
+    k2 = np.array([0.05 + 0.3 * 0.7 + 0.3 * 0.49, 0.0])
     expected = K1 @ (x - np.array([0.05, 0.0, 0.0, 0.0])) + k2
     assert plan.control(t, x) == pytest.approx(expected, abs=1e-12)
     assert plan.com(t)[0] == pytest.approx(0.1 * 0.7 ** 2, abs=1e-12)   # quintic exact
@@ -384,7 +385,7 @@ def test_config_file_declares_every_parameter_with_its_type():
 @pytest.mark.sim
 def test_pybullet_backend_stands_until_a_future_stamped_plan_starts():
     from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
-    ref, gains = reference_msgs(1_000_000_000)      # starts at 1 s; k2_x = 0.3 at its start
+    ref, gains = reference_msgs(1_000_000_000)      # starts at 1 s; k2_x = 0.05 at its start
     plan = MessagePlan(conv.com_reference_from_msg(ref), conv.lqr_gains_from_msg(gains))
     # the robot stands over the plan's first ZMP (0.05, 0)
     backend = PyBulletBackend(initial_pose=(0.05, 0.0, 0.0))
@@ -396,7 +397,7 @@ def test_pybullet_backend_stands_until_a_future_stamped_plan_starts():
         assert before.zmp_final == pytest.approx(plan.zmp(plan.t_start))
         started = backend._sample(1.2, plan)
         assert started.k2 == pytest.approx(plan.k2(1.2))
-        assert started.k2[0] == pytest.approx(0.28)
+        assert started.k2[0] == pytest.approx(0.05 + 0.3 * 0.2 + 0.3 * 0.04)
         com0 = backend.sense().com_position.copy()
         t = 0.0
         while t < 0.9:                              # the plan is known but not started

@@ -26,6 +26,7 @@ from zmp_lqr_ros.nodes import latency_bench
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
 from zmp_lqr_ros.nodes.zmp_planner import PARAMETERS, ZmpPlannerNode
+from zmp_lqr_ros.replanning import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
 from zmp_lqr_ros.trajectory_interpolation import QuinticHermite
 
@@ -258,6 +259,133 @@ def test_contact_chatter_does_not_storm(harness, paper):
     assert harness.planner.detectors['left'].in_contact is True
 
 
+def test_contact_storm_is_rate_limited_and_ends_in_the_final_state(harness, paper):
+    """
+    301 contact changes of the left foot, 1 ms apart, each held 0.8 ms (they all commit).
+
+    At most one replan per min_replan_interval (0.02 s): 0.3 s of changes give at most
+    16 replans plus the deferred one of the last change, not 301; and the node ends with
+    the final change (a lift-off) replanned.  Counts only, on simulated time.
+    """
+    h, p = harness, harness.planner
+    assert p.set_parameters([Parameter('contact_debounce', value=MIN_CONTACT_DEBOUNCE)])[0] \
+        .successful
+    _send_plan(h, plan_to_path(paper, T_START))
+    base = T_START + 5 * NS                      # mid-walk: every change asks for a replan
+    h.set_time(base)
+    interval = p.cfg['min_replan_interval']
+    replans, changes, coalesced = p.replans, p.contact_changes, p.coalesced_replans
+    n = 301
+    for i in range(n):
+        stamp = base + i * 1_000_000
+        h.set_time(stamp)
+        force = 0.0 if i % 2 == 0 else 800.0    # i = 0: lift-off; the last (i = 300) too
+        count = p.wrench_count
+        h.robot.wrench['left'].publish(rf.wrench_msg(force, stamp))
+        h.robot.wrench['left'].publish(rf.wrench_msg(force, stamp + 800_000))
+        h.spin_until(lambda: p.wrench_count >= count + 2)
+    assert p.contact_changes - changes == n      # every change committed ...
+    during = p.replans - replans
+    bound = math.floor((n - 1) * 1e-3 / interval) + 1
+    assert bound // 2 <= during <= bound         # ... and replans stay at the rate limit
+    assert p.coalesced_replans > coalesced
+    for k in range(1, 4):                        # the lift-off holds: the deferred replan
+        h.set_time(base + n * 1_000_000 + k * int(interval * 1e9))
+    h.spin_until(lambda: p._pending_cause is None and not p._contact_events)
+    assert p.replans - replans <= bound + 1
+    assert p.detectors['left'].in_contact is False and p.session.contact['left'] is False
+    assert p.last_cause.startswith('left lift-off')
+    last_change = base + (n - 1) * 1_000_000
+    assert p._ns(p.session.last.start) >= last_change   # replanned after the last change
+    h.spin_until(lambda: conv.time_to_ns(h.robot.com_refs[-1].header.stamp) >= last_change)
+
+
+def test_stale_com_state_and_feet_replan_from_the_plan_and_warn(harness, paper):
+    h, p = harness, harness.planner
+    _send_plan(h, plan_to_path(paper, T_START))
+    assert p.session.last.x0_source == 'com_state'       # stamped T_START: fresh
+    assert p.status()[0] == 'OK'
+    previous = p.session.last.plan
+    ref = paper.zmp_reference()
+    liftoff, touchdown = ref.schedule.liftoff_times[0], ref.schedule.touchdown_times[0]
+    step = paper.steps[0]
+    lift_ns = T_START + int((liftoff + 0.05) * 1e9)       # 1.05 s after the last com_state
+    h.set_time(lift_ns)
+    _force_change(h, step.side, 0.0, lift_ns)
+    last = p.session.last
+    assert last.x0_source == 'previous plan (com_state stale)'
+    np.testing.assert_allclose(last.x0, previous.com_state(last.start), atol=1e-12)
+    level, message, values = p.status()
+    assert level == 'WARN' and 'stale input' in message and 'com_state 1.050 s old' in message
+    assert float(values['com_state_age_s']) == pytest.approx(1.05)
+    h.set_time(T_START + 2 * NS)                          # the diagnostics timer says so too
+    h.spin_until(lambda: any('com_state 2.000 s old' in w for w in h.robot.warnings()))
+    # a touchdown pose stamped 0.5 s before landing: the planned placement stays
+    land_ns = T_START + int((touchdown - 0.03) * 1e9)
+    h.set_time(land_ns)
+    sensed = (step.x + 0.05, step.y + 0.02, step.yaw)
+    h.spin_until(lambda: p.session.sensed[step.side][0] == sensed[0],
+                 repeat=lambda: h.robot.pose[step.side].publish(
+                     rf.pose_msg(*sensed, stamp_ns=land_ns - NS // 2)))
+    _force_change(h, step.side, 800.0, land_ns)
+    assert p.session.last.stale[step.side] == pytest.approx(0.5)
+    l1, t1 = ref.schedule.liftoff_times[1], ref.schedule.touchdown_times[1]
+    t_mid = (T_START - p._epoch_ns) * 1e-9 + 0.5 * (l1 + t1)
+    np.testing.assert_allclose(p.session.last.plan.zmp(t_mid), [step.x, step.y], atol=1e-12)
+    assert '%s foot pose 0.500 s old' % step.side in p.status()[1]
+    # fresh measurements: used again, and the warning goes
+    x_now = np.array([0.03, 0.0, 0.1, 0.0])
+    feet = {'left': paper.initial_left, 'right': paper.initial_right}
+    for side, foot in feet.items():
+        xyyaw = sensed if side == step.side else (foot.x, foot.y, foot.yaw)
+        h.robot.pose[side].publish(rf.pose_msg(*xyyaw, stamp_ns=land_ns))
+    h.spin_until(lambda: all(p.session.sensed_time[k] == pytest.approx(
+        (land_ns - p._epoch_ns) * 1e-9) for k in ('left', 'right')),
+        repeat=lambda: h.robot.com.publish(rf.odom_msg(x_now, stamp_ns=land_ns)))
+    h.spin_until(lambda: np.array_equal(p.session.com_state, x_now),
+                 repeat=lambda: h.robot.com.publish(rf.odom_msg(x_now, stamp_ns=land_ns)))
+    assert p.status()[0] == 'OK'
+    p.set_parameters([Parameter('sample_period', value=0.1)])      # forces a replan
+    assert p.session.last.x0_source == 'com_state' and not p.session.last.stale
+    np.testing.assert_array_equal(p.session.last.x0, x_now)
+
+
+def test_reference_paths_are_the_plan(harness, paper):
+    """com_reference_path and zmp_reference_path: the plan's points, latched, in world."""
+    h, p = harness, harness.planner
+    _send_plan(h, plan_to_path(paper, T_START + NS // 2))
+    stamp = conv.time_to_ns(h.robot.com_refs[-1].header.stamp)
+    h.spin_until(lambda: h.robot.com_paths and h.robot.zmp_paths
+                 and conv.time_to_ns(h.robot.zmp_paths[-1].header.stamp) == stamp)
+    last = p.session.last
+    breaks = last.reference.breaks
+    for path, name, z in ((h.robot.com_paths[-1], 'com', last.samples.com_z),
+                          (h.robot.zmp_paths[-1], 'zmp', last.samples.ground_z)):
+        assert path.header.frame_id == 'world'
+        assert conv.time_to_ns(path.header.stamp) == stamp
+        assert {ps.header.frame_id for ps in path.poses} == {'world'}
+        t = np.array([(conv.time_to_ns(ps.header.stamp) - p._epoch_ns) * 1e-9
+                      for ps in path.poses])
+        xyz = np.array([[ps.pose.position.x, ps.pose.position.y, ps.pose.position.z]
+                        for ps in path.poses])
+        exact = getattr(last.plan, name)(t)
+        assert np.abs(xyz[:, :2] - exact).max() <= 1e-9, name
+        np.testing.assert_allclose(xyz[:, 2], z)
+        assert all(ps.pose.orientation.w == 1.0 for ps in path.poses)
+        assert np.all(np.diff(t) > 1e-6) and t[0] == pytest.approx(breaks[0])
+        assert t[-1] == pytest.approx(breaks[-1])
+        # every break is a vertex: the ZMP polyline is the exact (linear) reference
+        assert np.abs(t[None, :] - breaks[:, None]).min(axis=1).max() < 1e-9
+    # the ZMP path between its vertices is the linear reference
+    zmp = np.array([[ps.pose.position.x, ps.pose.position.y]
+                    for ps in h.robot.zmp_paths[-1].poses])
+    tz = np.array([(conv.time_to_ns(ps.header.stamp) - p._epoch_ns) * 1e-9
+                   for ps in h.robot.zmp_paths[-1].poses])
+    tq = np.linspace(tz[0], tz[-1], 3000)
+    polyline = np.column_stack([np.interp(tq, tz, zmp[:, j]) for j in range(2)])
+    assert np.abs(polyline - last.plan.zmp(tq)).max() <= 1e-9
+
+
 def test_replan_on_contact_false_only_tracks_contacts(harness, paper):
     _send_plan(harness, plan_to_path(paper, T_START))
     assert harness.planner.set_parameters([Parameter('replan_on_contact', value=False)])[0] \
@@ -395,6 +523,10 @@ def test_parameter_updates(harness, paper):
         (Parameter('left_foot_frame', value='r_foot'), 'differ'),
         (Parameter('com_height', value=-1.0), ''),  # outside the descriptor's range
         (Parameter('max_steps', value=0), ''),
+        (Parameter('contact_debounce', value=0.0), ''),          # positive minimums
+        (Parameter('contact_force_hysteresis', value=0.0), ''),
+        (Parameter('min_replan_interval', value=0.0), ''),
+        (Parameter('max_state_age', value=0.0), ''),
     ]
     for param, reason in bad:
         result = p.set_parameters([param])[0]
@@ -583,3 +715,7 @@ def test_latency_bench_runs_one_walk():
     assert result['points_max'] > result['points_median'] > 0
     for key in latency_bench.KEYS:
         assert result['%s_ms_median' % key] >= 0.0
+    # Drake's Plan() timed beside it solves the same problem (same COM)
+    assert result['drake_com_difference_m'] < 1e-9
+    assert result['ratio_median'] == pytest.approx(
+        result['total_ms_median'] / result['drake_plan_ms_median'])

@@ -6,8 +6,9 @@ import pytest
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.lqr import ZmpLqr
-from zmp_lqr_ros.replanning import (ContactDetector, PlanLimits, poly_eval,
-                                    sample_grid, WalkingSession)
+from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
+                                    MIN_CONTACT_HYSTERESIS, PlanLimits, poly_eval, sample_grid,
+                                    WalkingSession)
 from zmp_lqr_ros.resources import config_path
 
 Q = np.array([[1.0, 0.1], [0.1, 1.5]])
@@ -76,6 +77,26 @@ def test_detector_validation():
         ContactDetector(50.0, 10.0, -0.1)
     with pytest.raises(ValueError, match='normal force'):
         ContactDetector().update(float('nan'), 0.0)
+
+
+@pytest.mark.parametrize('hysteresis, debounce, match', [
+    (0.0, 0.01, 'hysteresis'), (MIN_CONTACT_HYSTERESIS / 2, 0.01, 'hysteresis'),
+    (20.0, 0.0, 'debounce'), (20.0, MIN_CONTACT_DEBOUNCE / 2, 'debounce')])
+def test_detector_requires_positive_minimums(hysteresis, debounce, match):
+    with pytest.raises(ValueError, match=match):
+        ContactDetector(50.0, hysteresis, debounce)
+    d = ContactDetector(50.0, MIN_CONTACT_HYSTERESIS, MIN_CONTACT_DEBOUNCE)  # the minimums
+    d.update(100.0, 0.0)
+    assert d.update(0.0, 0.0) is None                            # not held yet
+    assert d.update(0.0, 2 * MIN_CONTACT_DEBOUNCE) == (False, 0.0)
+
+
+def test_detector_commits_at_most_one_change_per_debounce():
+    """A force flipping every sample at 10 kHz: no change ever holds, none commits."""
+    d = ContactDetector(50.0, 20.0, MIN_CONTACT_DEBOUNCE)
+    d.update(800.0, 0.0)
+    events = [d.update(0.0 if i % 2 else 800.0, i * 1e-4) for i in range(1, 10001)]
+    assert events.count(None) == 10000 and d.in_contact is True
 
 
 # ------------------------------------------------------------------ grid
@@ -186,10 +207,21 @@ def test_replans_reuse_the_cached_grid_and_match_a_fresh_session(paper):
 
 
 def test_steps_taken_drop_out(paper):
+    """
+    Steps whose planned touchdown has passed drop out, counted from the schedule.
+
+    (The former check, a non-increasing list, also passed when no step ever dropped.)
+    """
     s = _session(paper)
     s.set_plan(paper.steps, 0.0, 0.0)
-    remaining = [s.replan(now).steps_remaining for now in (0.5, 2.0, 5.0, 10.0)]
-    assert remaining == sorted(remaining, reverse=True) and remaining[0] == 16
+    touchdowns = np.array(_touchdown_phase(paper, 0)[2].schedule.touchdown_times)
+    times = (0.5, 2.0, 5.0, 10.0)
+    remaining = [s.replan(now).steps_remaining for now in times]
+    expected = [16 - int(np.sum(touchdowns <= now)) for now in times]
+    assert remaining == expected == [16, 15, 13, 9]  # touchdowns at 1.8 + 1.2 k s
+    for now in times:  # and the reference keeps only their segments: 2 per step + settle
+        assert s.replan(now).reference.segment_count in (
+            2 * s.last.steps_remaining + 1, 2 * s.last.steps_remaining + 2)
     r = s.replan(10.0)
     assert r.reference.breaks[0] == pytest.approx(10.0)
     assert r.samples.times[0] == pytest.approx(10.0)
@@ -336,3 +368,56 @@ def test_cubic_interpolation_and_timing():
     r = s.set_plan([Footstep('left', 0.2, 0.13)], 0.0, 0.0)
     assert r.reference.degree == 3
     assert r.reference.t_final == pytest.approx(1.0 + 0.6 + 0.2 + 1.0)
+
+
+# -------------------------------------------------------------- stale inputs
+
+def test_a_stale_com_state_replans_from_the_previous_plans_prediction(paper):
+    s = _session(paper)
+    s.set_max_state_age(0.1)
+    s.update_com_state([0.01, 0.0, 0.0, 0.0], stamp=0.0)
+    first = s.set_plan(paper.steps, 0.0, 0.0)
+    assert first.x0_source == 'com_state' and not first.stale
+    measured = np.array([0.02, -0.01, 0.1, 0.0])
+    s.update_com_state(measured, stamp=1.95)
+    fresh = s.replan(2.0)                          # 0.05 s old: used
+    assert fresh.x0_source == 'com_state'
+    np.testing.assert_array_equal(fresh.x0, measured)
+    stale = s.replan(2.5)                          # 0.55 s old: the plan's own prediction
+    assert stale.x0_source == 'previous plan (com_state stale)'
+    assert stale.stale == {'com_state': pytest.approx(0.55)}
+    np.testing.assert_allclose(stale.x0, fresh.plan.com_state(2.5), atol=1e-12)
+    assert not np.allclose(stale.x0[:2], measured[:2], atol=1e-3)
+    assert s.stale(2.5) == {'com_state': pytest.approx(0.55)}
+    s.update_com_state(measured, stamp=2.5)        # a new measurement is used again
+    assert s.replan(2.5).x0_source == 'com_state'
+
+
+def test_a_stale_foot_pose_keeps_the_planned_placement(paper):
+    s = _session(paper)
+    s.set_max_state_age(0.1)
+    for foot in (paper.initial_left, paper.initial_right):
+        s.update_foot_pose(foot.side, foot.x, foot.y, 0.0, foot.yaw, stamp=0.0)
+    s.set_plan(paper.steps, 0.0, 0.0)
+    liftoff, touchdown, ref = _touchdown_phase(paper, 0)
+    l1, t1 = ref.schedule.liftoff_times[1], ref.schedule.touchdown_times[1]
+    step = paper.steps[0]
+    s.contact_changed(step.side, False, liftoff + 0.01)
+    sensed = (step.x + 0.05, step.y + 0.02, 0.0, step.yaw)
+    s.update_foot_pose(step.side, *sensed, stamp=touchdown - 0.5)   # 0.5 s before landing
+    s.contact_changed(step.side, True, touchdown)
+    r = s.replan(touchdown)
+    assert step.side in r.stale and r.stale[step.side] == pytest.approx(0.5)
+    np.testing.assert_allclose(r.plan.zmp(0.5 * (l1 + t1)), [step.x, step.y], atol=1e-12)
+    s.update_foot_pose(step.side, *sensed, stamp=touchdown)        # fresh: the sensed foot
+    r = s.replan(touchdown + 0.01)
+    assert step.side not in r.stale
+    np.testing.assert_allclose(r.plan.zmp(0.5 * (l1 + t1)), sensed[:2], atol=1e-12)
+
+
+def test_max_state_age_validation(paper):
+    s = _session(paper)
+    for bad in (0.0, -1.0, float('nan')):
+        with pytest.raises(ValueError, match='max_state_age'):
+            s.set_max_state_age(bad)
+    assert s.max_state_age == float('inf')

@@ -4,7 +4,7 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -46,6 +46,20 @@ def test_cdr_bytes_equal_the_object_messages(arrays, frame):
     # and rclpy's serializer reads the object message back to the same numbers
     again = deserialize_message(serialize_message(com), MultiDOFJointTrajectory)
     assert again == com
+
+
+@pytest.mark.parametrize('frame', ['world', 'odom', 'w', 'map_frame_x'])
+def test_path_cdr_bytes_are_rclpys_and_hold_the_points(arrays, frame):
+    path = (arrays.stamp_ns, frame, arrays.offsets_ns, arrays.com, arrays.com_z)
+    msg = deserialize_message(conv.path_to_cdr(*path), Path)
+    assert msg == conv.path_to_msg(*path)  # (rclpy leaves padding bytes unset: no byte compare)
+    assert msg.header.frame_id == frame and len(msg.poses) == arrays.offsets_ns.size
+    stamps = np.array([conv.time_to_ns(ps.header.stamp) for ps in msg.poses])
+    np.testing.assert_array_equal(stamps, arrays.stamp_ns + arrays.offsets_ns)
+    xyz = np.array([[ps.pose.position.x, ps.pose.position.y, ps.pose.position.z]
+                    for ps in msg.poses])
+    np.testing.assert_array_equal(xyz[:, :2], arrays.com)
+    assert np.all(xyz[:, 2] == arrays.com_z)
 
 
 def test_com_reference_fields_round_trip(arrays):

@@ -4,11 +4,14 @@ import numpy as np
 import pytest
 
 from zmp_lqr_ros.footstep_plans import load_plan
+from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.zmp_planner import PARAMETERS
 from zmp_lqr_ros.replanning import WalkingSession
 from zmp_lqr_ros.resources import config_path
 from zmp_lqr_ros.trajectory_interpolation import (interval_index, linear_error_bound,
-                                                  linear_interpolate, quintic_error_bound,
-                                                  quintic_hermite, QuinticHermite)
+                                                  linear_interpolate, MessagePlan,
+                                                  quintic_error_bound, quintic_hermite,
+                                                  QuinticHermite)
 
 
 def _quintic(t):
@@ -82,31 +85,57 @@ def test_error_bounds_hold_and_are_not_vacuous():
         assert lin.max() >= 0.1 * lin_bound
 
 
+# The stated accuracy of a plan rebuilt from its messages at the planner's default
+# sample_period (doc/planner_node.md): COM, COM velocity, u and k2, ZMP, s2 (relative)
+ACCURACY = {'com': 2e-6, 'com_velocity': 5e-5, 'u': 1e-3, 'k2': 1e-3, 'zmp': 1e-9, 's2': 0.01}
+
+
+def _messages(replan, epoch_ns=0):
+    """Return the com_reference and lqr_gains of a replan, through real messages and back."""
+    s = replan.samples
+    arrays = conv.TrajectoryArrays(epoch_ns + s.start_ns, s.offsets_ns, s.com, s.com_velocity,
+                                   s.com_acceleration, s.zmp, s.zmp_velocity,
+                                   s.zmp_acceleration, s.com_z, s.gains, zmp_z=s.ground_z)
+    return (conv.com_reference_from_msg(conv.com_reference_to_msg(arrays, 'world')),
+            conv.lqr_gains_from_msg(conv.lqr_gains_to_msg(arrays, 'world')))
+
+
 @pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
 def test_published_reference_reconstructs_the_exact_plan_at_1khz(interpolation):
+    """The bridge's MessagePlan against ZmpPlan evaluated exactly, at the stated accuracy."""
     plan = load_plan(config_path('paper_walk.yaml'))
-    session = WalkingSession(com_height=0.9, Q=[[1.0, 0.2], [0.2, 0.8]],
-                             R=[[0.1, 0.01], [0.01, 0.12]], interpolation=interpolation,
-                             sample_period=0.05)
+    session = WalkingSession(com_height=PARAMETERS['com_height'][0], Q=np.eye(2),
+                             R=1e-3 * np.eye(2), interpolation=interpolation,
+                             sample_period=PARAMETERS['sample_period'][0])
     for foot in (plan.initial_left, plan.initial_right):
         session.update_foot_pose(foot.side, foot.x, foot.y, 0.0, foot.yaw)
-    session.update_com_state([0.05, -0.02, 0.1, 0.0])
-    replan = session.set_plan(plan.steps, t0=0.0, now=2.345)
+    session.update_com_state([0.05, -0.02, 0.1, 0.0])  # off-nominal: a transient to rebuild
+    session.set_plan(plan.steps, t0=0.0, now=0.0)
+    replan = session.replan(2.345)
     s = replan.samples
-    assert np.all(np.diff(s.times) <= 0.05 + 1e-9)
+    assert np.all(np.diff(s.times) <= PARAMETERS['sample_period'][0] + 1e-9)
+    rebuilt = MessagePlan(*_messages(replan))
     t = np.arange(s.times[0], s.times[-1], 1e-3)
-    exact_com = replan.plan.com(t)
-    exact_zmp = replan.plan.zmp(t)
-    com = QuinticHermite(s.times, s.com, s.com_velocity, s.com_acceleration)
-    zmp = QuinticHermite(s.times, s.zmp, s.zmp_velocity, s.zmp_acceleration)
-    assert np.abs(com(t) - exact_com).max() < 1e-4
-    assert np.abs(zmp(t) - exact_zmp).max() < 1e-4
-    # far tighter in fact: the documented bound for h = 0.05 s is ~1e-9 m
-    assert np.abs(com(t) - exact_com).max() < 1e-8
-    assert np.abs(com(t, 1) - replan.plan.com_velocity(t)).max() < 1e-6
-    k2 = linear_interpolate(s.times, s.k2, t)
-    k2_exact = replan.plan.k2(t)
-    assert np.abs(k2 - k2_exact).max() < 0.01 * np.abs(k2_exact).max()
+    exact = replan.plan.evaluate(t)
+    errors = {
+        'com': np.abs(rebuilt.com(t) - exact.com).max(),
+        'com_velocity': np.abs(rebuilt.com_velocity(t) - exact.com_velocity).max(),
+        'u': np.abs(rebuilt.com_acceleration(t) - exact.com_acceleration).max(),
+        'k2': np.abs(rebuilt.k2(t) - exact.k2).max(),
+        'zmp': np.abs(rebuilt.zmp(t) - exact.zmp).max(),
+        's2': np.abs(rebuilt.s2(t) - exact.s2).max() / np.abs(exact.s2).max(),
+    }
+    for name, bound in ACCURACY.items():
+        assert errors[name] <= bound, (name, errors[name])
+    # the control law of the rebuilt plan is eq. 20 of the exact one
+    x = np.array([0.31, 0.02, 0.2, -0.05])
+    for ti in t[::997]:
+        np.testing.assert_allclose(rebuilt.control(ti, x), replan.plan.control(ti, x),
+                                   atol=ACCURACY['u'] + ACCURACY['k2'])
+    # k2 interpolated linearly between its own points (the former reconstruction) misses
+    # the stated accuracy by two orders of magnitude: the bound is not vacuous
+    k2_linear = linear_interpolate(s.times, s.k2, t)
+    assert np.abs(k2_linear - exact.k2).max() > 30 * ACCURACY['k2']
 
 
 def test_hermite_without_left_limit_points_would_fail():

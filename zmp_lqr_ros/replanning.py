@@ -49,9 +49,10 @@ SIDES = ('left', 'right')
 NS_PER_S = 1_000_000_000
 LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
 # Smallest contact debounce (s) and hysteresis (N): with 0 a force chattering across the
-# threshold commits a contact change on every message (issue 10.6); 1 ms is one physics
-# step at 1 kHz, 1 N is far below any sensor's noise floor on a 1.5 kN robot.
-MIN_CONTACT_DEBOUNCE = 0.001
+# threshold commits a contact change on every message (issue 10.6); with 0.5 ms a change
+# needs a second sample in the new state even from a 1 kHz sensor, and 1 N is far below
+# any force sensor's noise on a 1.5 kN robot.
+MIN_CONTACT_DEBOUNCE = 0.0005
 MIN_CONTACT_HYSTERESIS = 1.0
 
 

@@ -2,9 +2,10 @@
 Reconstruct a published reference between its points (pure numpy, no ROS).
 
 The planner publishes the COM and ZMP reference as points (time, position,
-velocity, acceleration) at every ZMP break and at most ``sample_period``
-apart, and the gains (k2, s2, ...) as plain values on the same grid.  A
-consumer rebuilds the continuous signals with the functions here:
+velocity, acceleration) at every ZMP break (and 1 us before it) and at most
+``sample_period`` apart, and the gains (k2, s2, ...) as plain values on the
+same grid.  A consumer rebuilds the continuous signals with the functions
+here:
 
 - COM and ZMP: quintic Hermite interpolation from position, velocity and
   acceleration at both ends of each interval.  The interpolant matches p, v
@@ -21,13 +22,24 @@ consumer rebuilds the continuous signals with the functions here:
   polynomial), so |f^(6)| <= rho^6 * (mode amplitude) with rho the spectral
   radius of Az (about sqrt(g / z_com) ~ 3.1 1/s for Atlas): with h = 0.05 s
   the bound is about 3e-10 m per metre of mode amplitude.
-- Gains: linear interpolation between points.  Their time derivatives are
-  not published (JointTrajectory positions only), linear interpolation never
-  overshoots or extrapolates, and k2 enters the control law additively, so
-  its error is simply the interpolation error |e| <= h^2 / 8 * max |f''|
-  (k2'' ~ lambda^2 k2 with lambda the eigenvalues of A2: well under 1 % of
-  k2 for h = 0.05 s).  A consumer that needs more can recompute s2 exactly
-  from the published ZMP reference.
+- k2: from the COM, not from its own points.  The published COM
+  acceleration is the nominal input u = K1 xbar + k2 (eq. 20), so
+  k2 = u - K1 xbar with u and xbar from the quintic Hermite of the COM; its
+  error is that of u plus |K1| times that of xbar, far below what linear
+  interpolation of the k2 points gives (measured below).
+- s2 and the rest of the gains: linear interpolation between points.  Their
+  time derivatives are not published (JointTrajectory positions only);
+  linear interpolation never overshoots or extrapolates; error
+  |e| <= h^2 / 8 * max |f''|.
+
+Measured (test_trajectory_interpolation.py, the paper plan replanned
+mid-walk from an off-nominal state, Q = I, R = 1e-3 I, z = 1.14 m, at
+1 kHz against ZmpPlan evaluated exactly), with the planner's default
+sample_period 0.2 s (126 points for 21 s): COM 5e-7 m, COM velocity 1e-5
+m/s, u and k2 3.5e-4 m/s^2 (a ZMP offset of z / g u = 0.04 mm), ZMP exact
+(1e-15 m: every interval lies inside one ZMP segment), s2 0.5 % of its
+largest value; linear interpolation of the k2 points would be off by
+0.12 m/s^2.  With 0.05 s: COM 3e-11 m, u 3e-7 m/s^2.
 
 Outside the published time span every function evaluates at the nearest end
 point (no extrapolation).
@@ -207,7 +219,6 @@ class MessagePlan:
         self._zmp = QuinticHermite(self.times, ref['zmp'][:, :2], ref['zmp_velocity'][:, :2],
                                    ref['zmp_acceleration'][:, :2])
         self._gain_t = self.t_start + t_gain
-        self._k2 = np.asarray(gains['k2'], float)
         self._s2 = np.asarray(gains['s2'], float)
         self.K1 = np.asarray(gains['K1'], float)
         self.S1 = np.asarray(gains['S1'], float)
@@ -231,8 +242,10 @@ class MessagePlan:
         return self._zmp(t, derivative)
 
     def k2(self, t):
-        """Return k2 at t (eq. 21), linearly interpolated (end values held, zero at t_f)."""
-        return linear_interpolate(self._gain_t, self._k2, t)
+        """Return k2 = u - K1 xbar at t (eq. 20) from the COM's Hermite interpolant."""
+        com, velocity, u = self._com(t), self._com(t, 1), self._com(t, 2)
+        xbar = np.concatenate([com - self.zmp_final, velocity], axis=-1)
+        return u - xbar @ self.K1.T
 
     def s2(self, t):
         """Return s2 at t (eq. 22), linearly interpolated."""
@@ -242,10 +255,9 @@ class MessagePlan:
         """
         Return the COM acceleration command u (2,) for the measured state x = [x, y, xd, yd].
 
-        u = K1 (x_nom - [y_f; 0]) + k2 + scale K1 (x - x_nom): eq. 20 for scale 1.
+        u = u_nom + scale K1 (x - x_nom), with u_nom = K1 (x_nom - [y_f; 0]) + k2 the
+        published COM acceleration: eq. 20 for scale 1.
         """
         x = np.asarray(x, float)
         x_nom = np.concatenate([self.com(t), self.com_velocity(t)])
-        xbar_nom = x_nom - np.concatenate([self.zmp_final, [0.0, 0.0]])
-        u = self.K1 @ xbar_nom + self.k2(t)
-        return u + self.feedback_gain_scale * (self.K1 @ (x - x_nom))
+        return self.com_acceleration(t) + self.feedback_gain_scale * (self.K1 @ (x - x_nom))

@@ -5,7 +5,7 @@ Part 1 (latency, in-process): a zmp_planner node (use_sim_time, its
 default parameters but the smallest contact debounce) and a driver node in
 one process, over DDS.  The driver publishes /clock, the paper's
 16-footstep plan, the foot poses and, at every planned lift-off and
-touchdown, the two wrenches (one debounce apart) that change that foot's
+touchdown, the two wrenches (0.8 ms apart) that change that foot's
 contact.  For each contact change the node measures from the entry of the
 wrench callback that commits the change to both com_reference and
 lqr_gains published, with the breakdown: spline (ZMP reference rebuild and
@@ -20,7 +20,7 @@ against ours once), so both see the same load and caches, and the ratios
 node / Drake are printed.
 
 Part 2 (storm): a separate process publishes /clock and floods
-``left_foot/wrench`` with contact changes that each hold for one debounce
+``left_foot/wrench`` with contact changes that each hold for 0.8 ms
 (1,000 changes per simulated second, simulated time running at wall speed)
 and ends with a lift-off; reported: messages sent / received (the sensor QoS
 keeps only the last few, so nothing queues without bound), contact changes
@@ -54,7 +54,8 @@ from zmp_lqr_ros.replanning import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
 
 SIM_START_NS = 1000 * conv.NS_PER_S
-DEBOUNCE_NS = int(round(MIN_CONTACT_DEBOUNCE * 1e9))
+# a change is held this long (stamps) so that it commits with the smallest debounce
+HOLD_NS = int(round(1.6 * MIN_CONTACT_DEBOUNCE * 1e9))
 PARTS = ('spline', 'solve', 'sample', 'message', 'publish')
 KEYS = PARTS + ('other', 'total')  # other: decode, contact detection, callback overhead
 
@@ -226,7 +227,7 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
                                  == step.x + 0.01)
                 before = planner.replans
                 force = 800.0 if touchdown else 0.0
-                d.wrenches[step.side].publish(_wrench(force, ns - 2 * DEBOUNCE_NS))
+                d.wrenches[step.side].publish(_wrench(force, ns - HOLD_NS))
                 d.wrenches[step.side].publish(_wrench(force, ns))  # held one debounce: commits
                 d.spin_until(lambda: planner.replans > before)
                 sample = dict(planner.last_latency)
@@ -263,8 +264,8 @@ def _flood(rate: float, seconds: float, start_ns: int) -> None:
     Child process of part 2: contact changes of the left foot, each held one debounce.
 
     Change i: /clock at start + i / rate, then the new force stamped there and
-    again two debounces later (so that it commits); simulated time runs at
-    wall speed.  Ends with a lift-off held 0.1 s (the final state).
+    again HOLD_NS later (so that it commits; below 1 / rate); simulated time
+    runs at wall speed.  Ends with a lift-off held 0.1 s (the final state).
     """
     import rclpy
     rclpy.init()
@@ -290,10 +291,10 @@ def _flood(rate: float, seconds: float, start_ns: int) -> None:
         delay = start + i / rate - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-        change(i, 800.0 if i % 2 else 0.0, 2 * DEBOUNCE_NS)  # i even: lift-off
+        change(i, 800.0 if i % 2 else 0.0, HOLD_NS)  # i even: lift-off
         sent += 1
     if n % 2 == 0:  # the last change was a touchdown: end with a lift-off
-        change(n, 0.0, 2 * DEBOUNCE_NS)
+        change(n, 0.0, HOLD_NS)
         sent += 1
         n += 1
     for k in range(1, 11):  # hold the lift-off for 0.1 s of clock (the deferred replan)
