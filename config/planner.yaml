@@ -22,15 +22,16 @@ zmp_planner:
     final_settle_duration: 1.0
     # ZMP reference through the sole centres: 'linear' or 'cubic'
     interpolation: 'linear'
-    # Largest spacing (s) of published trajectory points (a point is also put at every ZMP break)
-    sample_period: 0.05
+    # Largest spacing (s) of published trajectory points (a point is also put at every ZMP break
+    # and 1 us before it); see doc/planner_node.md for the reconstruction error
+    sample_period: 0.2
     # Frame of the footstep plan, foot poses, COM state and outputs
     world_frame: 'world'
     # Pose frame_id naming the left foot in a footstep Path
     left_foot_frame: 'l_foot'
     # Pose frame_id naming the right foot in a footstep Path
     right_foot_frame: 'r_foot'
-    # Normal force (N) above which a foot is in contact
+    # Normal force (N) above which a foot is in contact (hysteresis >= 1 N, debounce >= 0.5 ms)
     contact_force_threshold: 50.0
     # Contact ends below threshold - hysteresis (N)
     contact_force_hysteresis: 20.0
@@ -38,6 +39,12 @@ zmp_planner:
     contact_debounce: 0.01
     # Replan on every touchdown and lift-off
     replan_on_contact: true
+    # Smallest time (s, node clock) between two replans on contact changes; changes in between
+    # are coalesced into one replan at most one interval later
+    min_replan_interval: 0.02
+    # Largest age (s, node clock minus stamp) of com_state and of a foot pose that a replan
+    # uses; older: the previous plan's predicted state and the planned foot placement, WARN
+    max_state_age: 0.1
     # Largest number of footsteps accepted in a plan
     max_steps: 200
     # Largest distance (m) of a step target from the stance foot

@@ -719,3 +719,13 @@ def test_latency_bench_runs_one_walk():
     assert result['drake_com_difference_m'] < 1e-9
     assert result['ratio_median'] == pytest.approx(
         result['total_ms_median'] / result['drake_plan_ms_median'])
+
+
+def test_shipped_config_holds_the_declared_defaults():
+    """config/planner.yaml (what the demo and launch file load) = the declared defaults."""
+    import yaml
+    with open(config_path('planner.yaml')) as f:
+        shipped = yaml.safe_load(f)['zmp_planner']['ros__parameters']
+    assert set(shipped) == set(PARAMETERS)
+    for name, (default, _, _) in PARAMETERS.items():
+        assert shipped[name] == default, name

@@ -245,7 +245,7 @@ class ZmpPlannerNode(Node):
         self.last_error_ns = 0
         self.last_cause = ''
         self.last_latency: Dict[str, float] = {}
-        self.latencies: List[float] = []  # bounded (see _record_latency)
+        self.latencies: List[Dict[str, float]] = []  # per replan, bounded (see _publish)
         self.warnings: Dict[str, str] = {}
         self._markers_dirty = False
         self._last_markers = -math.inf
@@ -600,7 +600,7 @@ class ZmpPlannerNode(Node):
         latency['total'] = c2 - received
         if record_latency:  # a deferred replan's wait is the rate limit's, not a latency
             self.last_latency = latency
-            self.latencies.append(latency['total'])
+            self.latencies.append(latency)
             if len(self.latencies) > 10000:
                 del self.latencies[:5000]
         self._markers_dirty = True
@@ -695,8 +695,7 @@ class ZmpPlannerNode(Node):
             values[name] = '' if ages[key] is None else '%.3f' % ages[key]
         for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total'):
             values['%s_ms' % key] = '%.3f' % (1e3 * lat[key]) if key in lat else ''
-        if self.latencies:
-            values['total_ms_median'] = '%.3f' % (1e3 * float(np.median(self.latencies[-1000:])))
+        values.update(self.latency_summary())
         warnings = list(self.warnings.values())
         stale = s.stale(now)
         if stale and s.has_plan:
@@ -712,6 +711,21 @@ class ZmpPlannerNode(Node):
         if not s.has_plan:
             return 'OK', 'waiting for a footstep plan', values
         return 'OK', ('walking' if s.active(now) else 'plan finished'), values
+
+    def latency_summary(self) -> Dict[str, str]:
+        """Return part medians and the total's p90, p99, max (ms) over the last 1000 replans."""
+        recent = self.latencies[-1000:]
+        if not recent:
+            return {}
+        out = {}
+        for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total'):
+            out['%s_ms_median' % key] = '%.3f' % (1e3 * float(np.median([r[key] for r in recent])))
+        total = 1e3 * np.array([r['total'] for r in recent])
+        for q in (90, 99):
+            out['total_ms_p%d' % q] = '%.3f' % float(np.percentile(total, q))
+        out['total_ms_max'] = '%.3f' % float(total.max())
+        out['latency_replans'] = str(len(recent))
+        return out
 
     def _publish_diagnostics(self, level: Optional[str] = None,
                              message: Optional[str] = None) -> None:
@@ -732,7 +746,9 @@ def main(args=None) -> None:
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        if node is not None and node.latencies:
+            node.get_logger().info('replan latency (ms): %s' % ', '.join(
+                '%s %s' % kv for kv in node.latency_summary().items()))
     except (ValueError, ParameterException) as e:  # invalid parameters file
         rclpy.logging.get_logger(NODE_NAME).error('cannot start: %s' % e)
         code = 1
