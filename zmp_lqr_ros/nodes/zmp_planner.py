@@ -375,8 +375,7 @@ class ZmpPlannerNode(Node):
 
     def _new_plan(self, msg: Path, received: float) -> Optional[Replan]:
         now_ns = self.now_ns()
-        self._apply_contact_events(self._t(now_ns))  # the new plan replans them all
-        self._pending_cause = None
+        self._apply_contact_events(self._t(now_ns))  # contact states current for the plan
         try:
             decoded = conv.path_to_steps(msg, self.cfg['world_frame'],
                                          self.cfg['left_foot_frame'],
@@ -391,7 +390,8 @@ class ZmpPlannerNode(Node):
             replan = self.session.set_plan(steps, self._t(t0_ns), now, touchdown)
         except ValueError as e:
             self._error('rejected footstep plan', e)
-            return None
+            return None  # a pending contact replan of the old plan stays pending
+        self._replan_covers_pending()
         self.get_logger().info('new footstep plan: %d steps, start %.3f s, %d points'
                                % (len(steps), t0_ns * 1e-9, replan.samples.offsets_ns.size))
         self._publish(replan, received)
@@ -463,6 +463,11 @@ class ZmpPlannerNode(Node):
                 if self._pending_cause is not None:
                     self._coalesced += 1
                 self._pending_cause = '%s %s' % (side, 'touchdown' if in_contact else 'lift-off')
+
+    def _replan_covers_pending(self) -> None:
+        """Mark the contact changes waiting for the rate limit as covered by this replan."""
+        self._pending_cause = None
+        self._coalesced = 0
 
     def _replan_on_contacts(self, received: Optional[float]) -> None:
         """Apply queued changes; replan once for all of them if the rate limit allows."""
@@ -555,8 +560,7 @@ class ZmpPlannerNode(Node):
                                                    self._replan_deferred)
         if replan_needed and s.has_plan:
             now = self._t(self.now_ns())
-            self._apply_contact_events(now)  # this replan covers them
-            self._pending_cause = None
+            self._apply_contact_events(now)
             if s.active(now):
                 received = time.perf_counter()
                 try:
@@ -564,6 +568,7 @@ class ZmpPlannerNode(Node):
                 except ValueError as e:
                     self._error('replan after parameter change failed', e)
                     return None
+                self._replan_covers_pending()
                 self._publish(replan, received)
                 return replan
         return None
