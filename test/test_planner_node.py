@@ -729,3 +729,21 @@ def test_shipped_config_holds_the_declared_defaults():
     assert set(shipped) == set(PARAMETERS)
     for name, (default, _, _) in PARAMETERS.items():
         assert shipped[name] == default, name
+
+
+def test_sensor_callbacks_have_their_own_group(ros_context):
+    """Sensors in one mutually exclusive group, everything else in the default group."""
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+    node = ZmpPlannerNode(context=ros_context)
+    try:
+        groups = {sub.topic_name.lstrip('/'): sub.callback_group for sub in node.subscriptions}
+        sensors = {groups[t] for t in ('left_foot/pose', 'right_foot/pose', 'left_foot/wrench',
+                                       'right_foot/wrench', 'com_state')}
+        assert len(sensors) == 1
+        sensor_group = sensors.pop()
+        assert isinstance(sensor_group, MutuallyExclusiveCallbackGroup)
+        assert sensor_group is not node.default_callback_group
+        assert groups['footsteps'] is node.default_callback_group
+        assert all(t.callback_group is node.default_callback_group for t in node.timers)
+    finally:
+        node.destroy_node()

@@ -65,7 +65,8 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
-from zmp_lqr_ros.replanning import ContactDetector
+from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
+                                    MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
 from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
@@ -119,10 +120,10 @@ PARAMETERS = {
                             10.0, False),
     'contact_force_threshold': (50.0, 'contact when the normal force exceeds this (N)', 0.0,
                                 5000.0, False),
-    'contact_force_hysteresis': (20.0, 'contact ends below threshold - hysteresis (N)', 0.0,
-                                 5000.0, False),
-    'contact_debounce': (0.01, 'a contact change counts once held this long (s)', 0.0, 1.0,
-                         False),
+    'contact_force_hysteresis': (20.0, 'contact ends below threshold - hysteresis (N)',
+                                 MIN_CONTACT_HYSTERESIS, 5000.0, False),
+    'contact_debounce': (0.01, 'a contact change counts once held this long (s)',
+                         MIN_CONTACT_DEBOUNCE, 1.0, False),
     'fall_height': (0.55, 'fallen when the pelvis is below this height (m)', 0.0, 2.0, True),
     'fall_tilt_deg': (40.0, 'fallen when the pelvis tilts more than this (deg)', 0.0, 180.0,
                       True),
