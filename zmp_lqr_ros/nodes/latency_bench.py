@@ -68,8 +68,12 @@ class DrakePlan:
     """Drake's ZmpPlanner.Plan on a plan's whole ZMP reference, with the node's parameters."""
 
     def __init__(self, reference, x0: np.ndarray):
-        from pydrake.planning import ZmpPlanner
-        from pydrake.trajectories import PiecewisePolynomial
+        try:
+            from pydrake.planning import ZmpPlanner
+            from pydrake.trajectories import PiecewisePolynomial
+        except ImportError as err:
+            raise RuntimeError('zmp-lqr-node-bench compares with Drake: pip install drake '
+                               '(%s)' % err) from None
         if reference.degree != 1:
             raise ValueError('the Drake comparison needs the linear ZMP reference')
         knots = np.vstack([reference.coefs[:, 0], reference.value(reference.breaks[-1])])
@@ -401,7 +405,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         os.environ['ROS_DOMAIN_ID'] = str(150 + os.getpid() % 60)  # keep off others' nodes
     rclpy.init()
     try:
-        lat = latency_benchmark(opts.repeats)
+        try:
+            lat = latency_benchmark(opts.repeats)
+        except RuntimeError as err:
+            print(err, file=sys.stderr)
+            return 1
         print('Replan latency, contact change received -> com_reference + lqr_gains published')
         print('(16-footstep paper plan, sample_period %g s, %d contact changes, %.0f points '
               'median, %d max)' % (lat['sample_period'], lat['contact_changes'],
