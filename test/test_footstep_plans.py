@@ -58,7 +58,8 @@ def test_paper_plan_geometry():
     np.testing.assert_allclose(linear.value(0.0), [0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(linear.zmp_final, [2.0, 0.0], atol=1e-9)
     assert support_polygon_violations(linear) == []
-    assert support_polygon_violations(plan.zmp_reference('cubic'))
+    assert support_polygon_violations(plan.zmp_reference('cubic')) == []
+    assert support_polygon_violations(plan.zmp_reference('cubic_clamped'))
 
 
 @pytest.mark.parametrize('name', PLAN_FILES)
@@ -164,7 +165,7 @@ BAD_PLANS = [
     ({'footsteps': [{'x': 0.2, 'y': 0.1}]}, 'footstep 0'),
     ({'footsteps': [{'side': 'left', 'x': '.nan', 'y': 0.1}]}, 'number'),
     ({'footsteps': [{'side': 'left', 'x': float('inf'), 'y': 0.1}]}, 'finite'),
-    ({'footsteps': [{'side': 'left', 'x': 5.0, 'y': 0.1}]}, 'step 0.*limit'),
+    ({'footsteps': [{'side': 'left', 'x': 5.0, 'y': 0.1}]}, 'step 0.*max_step_length'),
     ({'footsteps': [{'side': 'left', 'x': 0.2, 'y': 0.1, 'touchdown_time': float('nan')}]},
      'touchdown_time'),
     ({'footsteps': {'side': 'left'}}, 'must be a list'),
@@ -224,7 +225,7 @@ def test_plan_validation():
         FootstepPlan(right, right, [])
     with pytest.raises(ValueError, match='entries'):
         FootstepPlan(left, right, [Footstep('left', 0.2, 0.13)], touchdown_times=[1.0, 2.0])
-    with pytest.raises(ValueError, match='limit 3'):
+    with pytest.raises(ValueError, match='max_steps = 3'):
         validate_steps(left, right, [Footstep('left', 0.2, 0.13)] * 4, max_steps=3)
     with pytest.raises(ValueError, match='step 1'):
         validate_steps(left, right, [Footstep('left', 0.2, 0.13),

@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from scipy.interpolate import CubicSpline
 
 from zmp_lqr_ros.footsteps import (build_zmp_reference, distance_outside_polygon, Footstep,
-                                   SoleGeometry, StepTiming, support_polygon_violations)
+                                   INTERPOLATIONS, SoleGeometry, StepTiming,
+                                   support_polygon_violations)
 
 LEFT = Footstep('left', 0.0, 0.13)
 RIGHT = Footstep('right', 0.0, -0.13)
@@ -32,7 +32,7 @@ def polynomial(reference, t):
     return sum(reference.coefs[j, i] * tau ** i for i in range(reference.coefs.shape[1]))
 
 
-@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+@pytest.mark.parametrize('interpolation', INTERPOLATIONS)
 def test_knots_at_sole_centres_and_timeline(interpolation):
     ref = build(interpolation)
     t0, ss, ds = 2.0, TIMING.single_support, TIMING.double_support
@@ -79,7 +79,7 @@ def test_linear_holds_on_stance_foot_in_single_support():
             np.testing.assert_allclose(ref.value(t[:-1], 1), 0.0, atol=1e-12)
 
 
-@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+@pytest.mark.parametrize('interpolation', INTERPOLATIONS)
 def test_coefs_follow_eq5_and_value_is_vectorized(interpolation):
     ref = build(interpolation)
     t = np.linspace(ref.t_start, ref.t_final, 301)[:-1]
@@ -98,28 +98,80 @@ def test_coefs_follow_eq5_and_value_is_vectorized(interpolation):
     assert np.all(ref.value(t, 4) == 0.0)
 
 
-@pytest.mark.parametrize('interpolation,smooth', [('linear', 0), ('cubic', 2)])
+@pytest.mark.parametrize('interpolation,smooth', [
+    ('linear', 0), ('cubic', 1), ('cubic_clamped', 2)])
 def test_continuity_at_breaks(interpolation, smooth):
     ref = build(interpolation)
+    jumps = []
     for j in range(ref.segment_count - 1):
         dt = ref.breaks[j + 1] - ref.breaks[j]
-        for d in range(smooth + 1):
+        for d in range(smooth + 2):
             left = sum(ref.coefs[j, i] * math.perm(i, d) * dt ** (i - d)
                        for i in range(d, ref.degree + 1))
-            right = ref.coefs[j + 1, d] * math.factorial(d)
-            np.testing.assert_allclose(left, right, atol=1e-9, err_msg=f'break {j} d{d}')
-    if interpolation == 'linear':  # a kink somewhere: the linear one is only C0
-        slopes = ref.coefs[:, 1]
-        assert np.max(np.abs(np.diff(slopes, axis=0))) > 0.1
+            right = ref.coefs[j + 1, d] * math.factorial(d) if d <= ref.degree else 0.0
+            if d <= smooth:
+                np.testing.assert_allclose(left, right, atol=1e-9, err_msg=f'break {j} d{d}')
+            else:
+                jumps.append(np.max(np.abs(left - right)))
+    # and not one derivative more: linear kinks, the cubics jump in acceleration / jerk
+    assert max(jumps) > 0.1
 
 
-def test_cubic_is_scipy_clamped_spline_through_the_knots():
+def drake_pp(ref, method):
+    """Drake's PiecewisePolynomial through the knots of ref, by its own construction."""
+    trajectories = pytest.importorskip('pydrake.trajectories')
+    pp = trajectories.PiecewisePolynomial
+    points = ref.knot_points.T
+    if method == 'CubicShapePreserving':
+        return pp.CubicShapePreserving(ref.knot_times, points, zero_end_point_derivatives=True)
+    return pp.CubicWithContinuousSecondDerivatives(ref.knot_times, points, np.zeros((2, 1)),
+                                                   np.zeros((2, 1)))
+
+
+def drake_values(pp, t, derivative=0):
+    """Evaluate a Drake trajectory at times t: (m, 2)."""
+    traj = pp if derivative == 0 else pp.derivative(derivative)
+    return np.array([traj.value(ti).ravel() for ti in t])
+
+
+@pytest.mark.parametrize('interpolation, method, other', [
+    ('cubic', 'CubicShapePreserving', 'CubicWithContinuousSecondDerivatives'),
+    ('cubic_clamped', 'CubicWithContinuousSecondDerivatives', 'CubicShapePreserving')])
+def test_cubics_equal_drakes_constructions(interpolation, method, other):
+    ref = build(interpolation, touchdown_times=[None, 6.1, None, None])
+    t = np.r_[np.linspace(ref.t_start, ref.t_final, 1201)[:-1], ref.breaks[1:-1] - 1e-9]
+    for d in (0, 1, 2):
+        np.testing.assert_allclose(ref.value(t, d), drake_values(drake_pp(ref, method), t, d),
+                                   atol=1e-9, err_msg=f'derivative {d}')
+    # the comparison can fail: the other construction differs by centimetres
+    assert np.max(np.abs(ref.value(t) - drake_values(drake_pp(ref, other), t))) > 0.01
+
+
+def test_cubic_passes_the_knots_and_moves_monotonically_between_them():
     ref = build('cubic')
-    spline = CubicSpline(ref.knot_times, ref.knot_points, bc_type='clamped', axis=0)
-    t = np.linspace(ref.t_start, ref.t_final, 997)
-    np.testing.assert_allclose(ref.value(t), spline(t), atol=1e-12)
-    np.testing.assert_allclose(ref.value(ref.t_start, 1), [0.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(polynomial(ref, ref.t_final - 1e-12), ref.zmp_final, atol=1e-9)
+    np.testing.assert_allclose(ref.value(ref.knot_times), ref.knot_points, atol=1e-12)
+    np.testing.assert_allclose(ref.value(ref.knot_times[:-1], 1), 0.0, atol=1e-12)
+    for j in range(ref.segment_count):
+        a, b = ref.knot_points[j], ref.knot_points[j + 1]
+        t = np.linspace(ref.breaks[j], ref.breaks[j + 1], 101)
+        y = ref.value(t)
+        chord = b - a
+        if np.linalg.norm(chord) < 1e-12:
+            np.testing.assert_allclose(y, np.tile(a, (101, 1)), atol=1e-12)   # a hold
+            continue
+        s = (y - a) @ chord / (chord @ chord)
+        off_line = np.abs((y - a) @ np.array([-chord[1], chord[0]])) / np.linalg.norm(chord)
+        assert np.all(off_line < 1e-12)              # on the line through the two knots
+        assert np.all(np.diff(s) >= -1e-12)          # moving one way only
+        assert s[0] == pytest.approx(0.0, abs=1e-12) and s[-1] == pytest.approx(1.0)
+    # a cubic that overshoots (the clamped spline) breaks the same property
+    clamped = build('cubic_clamped')
+    s_all = []
+    for j in range(clamped.segment_count):
+        a, b = clamped.knot_points[j], clamped.knot_points[j + 1]
+        y = clamped.value(np.linspace(clamped.breaks[j], clamped.breaks[j + 1], 101))
+        s_all.append(np.max(np.linalg.norm(y - a, axis=1)) - np.linalg.norm(b - a))
+    assert max(s_all) > 0.005
 
 
 def test_schedule_phases_consistent_with_timing():
@@ -180,7 +232,7 @@ def test_per_step_touchdown_times_absorbed_by_single_support():
     assert math.isclose(shorter.schedule.touchdown_times[1] - lo[1], 0.05)
 
 
-@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+@pytest.mark.parametrize('interpolation', INTERPOLATIONS)
 @pytest.mark.parametrize('offset', [0.37, 0.0, 1e-12, -1e-12])
 def test_truncated_equals_original_after_t_start(interpolation, offset):
     ref = build(interpolation)
@@ -222,21 +274,23 @@ def test_truncated_before_start_and_after_end():
         ref.truncated(float('nan'))
 
 
-def test_cubic_overshoot_detected_and_linear_not():
+def test_clamped_overshoot_detected_and_linear_and_cubic_not():
     linear = build('linear', timing=StepTiming())
     cubic = build('cubic', timing=StepTiming())
+    clamped = build('cubic_clamped', timing=StepTiming())
     assert support_polygon_violations(linear) == []
-    violations = support_polygon_violations(cubic)
+    assert support_polygon_violations(cubic) == []
+    violations = support_polygon_violations(clamped)
     assert violations
     for v in violations:
-        assert cubic.t_start <= v.t_start <= v.t_end < cubic.t_final
+        assert clamped.t_start <= v.t_start <= v.t_end < clamped.t_final
         assert v.max_distance > 1e-6
         # the overshoot is in single support
-        assert not cubic.schedule.phase_at(0.5 * (v.t_start + v.t_end)).is_double_support
+        assert not clamped.schedule.phase_at(0.5 * (v.t_start + v.t_end)).is_double_support
     worst = max(v.max_distance for v in violations)
     assert 0.005 < worst < 0.2
     # larger soles cover part of the overshoot
-    big = support_polygon_violations(cubic, sole=SoleGeometry(0.5, 0.5))
+    big = support_polygon_violations(clamped, sole=SoleGeometry(0.5, 0.5))
     assert max((v.max_distance for v in big), default=0.0) < worst
 
 
@@ -251,9 +305,8 @@ def test_violation_distance_is_exact_for_a_known_polygon():
 
 
 def test_violation_reported_for_a_step_off_the_support():
-    # a ZMP forced outside: feet far apart and a huge sole offset is impossible,
-    # so use a tiny sole: the cubic overshoot then exceeds it everywhere
-    ref = build('cubic')
+    # a tiny sole: the clamped overshoot then exceeds it in every single support
+    ref = build('cubic_clamped')
     violations = support_polygon_violations(ref, sole=SoleGeometry(0.01, 0.01),
                                             sample_period=0.01)
     assert len(violations) >= len(STEPS)
@@ -262,7 +315,7 @@ def test_violation_reported_for_a_step_off_the_support():
 
 
 def test_empty_step_list_stands_still():
-    for interpolation in ('linear', 'cubic'):
+    for interpolation in INTERPOLATIONS:
         ref = build_zmp_reference(LEFT, RIGHT, [], TIMING, t0=1.0,
                                   interpolation=interpolation)
         assert ref.segment_count == 1
@@ -330,3 +383,107 @@ def test_validation_errors():
         ref.value(1.0, 1.5)
     with pytest.raises(ValueError, match='finite'):
         ref.value([1.0, float('nan')])
+
+
+def straightforward_reference(left, right, steps, timing, t0, interpolation, touchdowns):
+    """Build knots, schedule and coefficients step by step, as the module doc says."""
+    feet = {'left': left, 'right': right}
+    times, points, phases = [t0], [0.5 * (left.position + right.position)], []
+    if not steps:
+        times.append(t0 + timing.final_settle)
+        points.append(points[0])
+        phases.append((t0, times[-1], ('left', 'right'), (left, right), None, None, None))
+    else:
+        liftoff = t0 + timing.initial_shift
+        stance = feet['right' if steps[0].side == 'left' else 'left']
+        times.append(liftoff)
+        points.append(stance.position)
+        phases.append((t0, liftoff, ('left', 'right'), (left, right), None, None, None))
+        for i, step in enumerate(steps):
+            touchdown = liftoff + timing.single_support if touchdowns[i] is None \
+                else touchdowns[i]
+            stance_side = 'right' if step.side == 'left' else 'left'
+            phases.append((liftoff, touchdown, (stance_side,), (feet[stance_side],), i,
+                           feet[step.side], step))
+            times.append(touchdown)
+            points.append(feet[stance_side].position)
+            feet[step.side] = step
+            liftoff = touchdown + timing.double_support
+            times.append(liftoff)
+            end = liftoff
+            if i + 1 < len(steps):
+                points.append(feet['right' if steps[i + 1].side == 'left' else 'left'].position)
+            else:
+                points.append(0.5 * (feet['left'].position + feet['right'].position))
+                end = liftoff + timing.final_settle
+                times.append(end)
+                points.append(points[-1])
+            phases.append((touchdown, end, ('left', 'right'), (feet['left'], feet['right']), i,
+                           None, None))
+    times, points = np.array(times), np.array(points)
+    coefs = []
+    for j in range(len(times) - 1):
+        h, a, b = times[j + 1] - times[j], points[j], points[j + 1]
+        if interpolation == 'linear':
+            coefs.append([a, (b - a) / h])
+        elif interpolation == 'cubic':   # Hermite basis 3 s^2 - 2 s^3, zero end slopes
+            coefs.append([a, 0.0 * a, 3.0 * (b - a) / h ** 2, -2.0 * (b - a) / h ** 3])
+    if interpolation == 'cubic_clamped':
+        from scipy.interpolate import CubicSpline
+        spline = CubicSpline(times, points, bc_type='clamped', axis=0)
+        coefs = np.transpose(spline.c[::-1], (1, 0, 2))
+    return times, points, np.array(coefs, dtype=float), phases
+
+
+def random_plan(rng, count):
+    """Random feet, steps (sides may repeat), yaws and some explicit touchdown times."""
+    left = Footstep('left', *rng.uniform(-1, 1, 2), rng.uniform(-3, 3))
+    right = Footstep('right', *rng.uniform(-1, 1, 2), rng.uniform(-3, 3))
+    steps = [Footstep(str(rng.choice(['left', 'right'])), *rng.uniform(-2, 2, 2),
+                      rng.uniform(-3, 3)) for _ in range(count)]
+    timing = StepTiming(*rng.uniform(0.1, 1.5, 4))
+    t0 = float(rng.uniform(-50.0, 50.0))
+    touchdowns = [None] * count
+    elapsed = t0 + timing.initial_shift
+    for i in range(count):
+        if rng.random() < 0.3:
+            touchdowns[i] = elapsed + float(rng.uniform(0.05, 2.0))
+        elapsed = (touchdowns[i] or elapsed + timing.single_support) + timing.double_support
+    return left, right, steps, timing, t0, touchdowns
+
+
+@pytest.mark.parametrize('interpolation', INTERPOLATIONS)
+@pytest.mark.parametrize('seed', range(6))
+def test_vectorized_build_equals_the_straightforward_construction(interpolation, seed):
+    rng = np.random.default_rng(seed)
+    left, right, steps, timing, t0, touchdowns = random_plan(rng, [0, 1, 2, 7, 16, 40][seed])
+    ref = build_zmp_reference(left, right, steps, timing, t0, interpolation, touchdowns)
+    times, points, coefs, phases = straightforward_reference(left, right, steps, timing, t0,
+                                                             interpolation, touchdowns)
+    np.testing.assert_array_equal(ref.breaks, times)      # bit for bit
+    np.testing.assert_array_equal(ref.knot_points, points)
+
+    def same_coefs(a, b):
+        if interpolation == 'cubic':   # h**3: numpy's and Python's pow may round differently
+            np.testing.assert_allclose(a, b, rtol=1e-15, atol=0.0)
+        else:
+            np.testing.assert_array_equal(a, b)
+    same_coefs(ref.coefs, coefs)
+    got = [(p.start, p.end, p.support, p.support_feet, p.step_index, p.swing_start,
+            p.swing_target) for p in ref.schedule.phases]
+    assert got == phases
+    # truncated: the segment at the cut re-expanded about it, the others unchanged
+    for fraction in rng.uniform(0.0, 1.0, 5):
+        t_cut = float(ref.t_start + fraction * (ref.t_final - ref.t_start))
+        cut = ref.truncated(t_cut)
+        j = int(np.searchsorted(times, t_cut, side='right') - 1)
+        if times[j + 1] - t_cut < 1e-9:
+            continue    # merged into the next segment (test_truncated_equals_original...)
+        delta = t_cut - times[j]
+        shifted = [sum(coefs[j, i] * math.comb(i, m) * delta ** (i - m)
+                       for i in range(m, coefs.shape[1])) for m in range(coefs.shape[1])]
+        np.testing.assert_array_equal(cut.breaks, np.r_[t_cut, times[j + 1:]])
+        np.testing.assert_allclose(cut.coefs[0], shifted, rtol=1e-13, atol=1e-13)
+        same_coefs(cut.coefs[1:], coefs[j + 1:])
+        assert [(p.start, p.end, p.support, p.support_feet) for p in cut.schedule.phases] == \
+            [(max(p[0], t_cut), p[1], p[2], p[3]) for p in phases if p[1] > t_cut]

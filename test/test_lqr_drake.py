@@ -175,14 +175,17 @@ def test_10000_segments_match_drake(lqr):
         assert np.max(np.abs(got - drake_series(planner, ts, getter))) <= TOL
 
 
-@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+@pytest.mark.parametrize('interpolation', ['linear', 'cubic', 'cubic_clamped'])
 def test_paper_walk_matches_drake(lqr, interpolation):
     """The paper's walk (config/paper_walk.yaml) through footsteps.py, against Drake."""
     ref = load_plan(config_path('paper_walk.yaml')).zmp_reference(interpolation, t0=1.5)
     points = ref.knot_points.T
     if interpolation == 'linear':
         pp = PiecewisePolynomial.FirstOrderHold(ref.knot_times, points)
-    else:   # footsteps.py's clamped cubic spline is Drake's C2 cubic with zero end slopes
+    elif interpolation == 'cubic':   # shape-preserving cubic Hermite, zero end slopes
+        pp = PiecewisePolynomial.CubicShapePreserving(ref.knot_times, points,
+                                                      zero_end_point_derivatives=True)
+    else:   # the clamped cubic spline is Drake's C2 cubic with zero end slopes
         pp = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
             ref.knot_times, points, np.zeros((2, 1)), np.zeros((2, 1)))
     x0 = np.r_[ref.value(ref.t_start), 0.05, -0.02]

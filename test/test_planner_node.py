@@ -404,20 +404,22 @@ def test_parameter_updates(harness, paper):
     h.spin_until(lambda: any('positive definite' in e for e in h.robot.errors()))
     assert 'zmp_support' not in p.warnings          # the linear reference stays in the soles
     assert p.set_parameters([Parameter('interpolation', value='cubic')])[0].successful
+    assert p.session.last.reference.degree == 3 and 'zmp_support' not in p.warnings
+    assert p.set_parameters([Parameter('interpolation', value='cubic_clamped')])[0].successful
     assert p.session.last.reference.degree == 3 and p.session.lqr_builds == builds + 1
-    assert 'leaves the support polygon' in p.warnings['zmp_support']   # cubic overshoot
+    assert 'leaves the support polygon' in p.warnings['zmp_support']   # clamped overshoot
     assert p.status()[0] == 'WARN'
     # R alone: one more S1, one more replan; an unchanged value rebuilds nothing
     n = len(h.robot.gains)
     assert p.set_parameters([Parameter('input_weight', value=[2e-3, 0.0, 0.0, 1e-3])])[0] \
         .successful
-    assert p.session.lqr_builds == builds + 2 and p.replans == replans + 3
+    assert p.session.lqr_builds == builds + 2 and p.replans == replans + 4
     h.spin_until(lambda: len(h.robot.gains) > n)
     expected = ZmpLqr(0.85, [[2.0, 0.1], [0.1, 1.0]], np.diag([2e-3, 1e-3]))
     np.testing.assert_allclose(conv.lqr_gains_from_msg(h.robot.gains[-1])['S1'], expected.S1,
                                atol=1e-12)
     assert p.set_parameters([Parameter('com_height', value=0.85)])[0].successful
-    assert p.session.lqr_builds == builds + 2 and p.replans == replans + 3
+    assert p.session.lqr_builds == builds + 2 and p.replans == replans + 4
 
 
 def test_default_feet_and_rest_state_without_sensors(ros_context, paper):

@@ -42,11 +42,17 @@ from typing import List, Optional, Sequence, Tuple, Union
 import numpy as np
 import yaml
 
-from zmp_lqr_ros.footsteps import (build_zmp_reference, Footstep, other_side, SIDES,
-                                   SoleGeometry, StepTiming, ZmpReference)
+from zmp_lqr_ros.footsteps import (build_zmp_reference, Footstep, other_side,
+                                   placement_rows, SIDES, SoleGeometry, StepTiming,
+                                   ZmpReference)
+from zmp_lqr_ros.sole_geometry import sole_overlap_depth
 
-MAX_STEP_LENGTH = 1.0        # m, sole-centre distance swing target -> stance foot (sanity)
-MAX_STEPS = 10000            # steps in one plan (sanity)
+# The sanity limits of every plan (the planner node's max_steps and
+# max_step_length parameters default to these; PlanLimits checks with them)
+MAX_STEP_LENGTH = 1.0        # m, sole-centre distance swing target -> stance foot
+MAX_STEPS = 200              # steps in one plan
+# Soles may touch but not interpenetrate by more than this (m): rounding only
+SOLE_OVERLAP_TOLERANCE = 1e-9
 MAX_GENERATOR_STEP_LENGTH = 0.6   # m, generator step_length upper bound
 MAX_STEP_WIDTH = 0.8              # m
 MAX_SIDE_STEP = 0.3               # m, upper bound of max_side_step
@@ -68,25 +74,51 @@ def _number(value, what: str) -> float:
 
 def validate_steps(initial_left: Footstep, initial_right: Footstep,
                    steps: Sequence[Footstep], max_step_length: float = MAX_STEP_LENGTH,
-                   max_steps: int = MAX_STEPS) -> None:
+                   max_steps: int = MAX_STEPS, sole: SoleGeometry = SoleGeometry()) -> None:
     """
     Check a step sequence for sanity; raise ValueError naming the first problem.
 
-    Each swing target must lie within ``max_step_length`` of the stance foot's
-    sole centre, and there may be at most ``max_steps`` steps.
+    The one plan check of the package (FootstepPlan, so footstep_publisher and
+    the demo's plan files; the planner through PlanLimits.check): at most
+    ``max_steps`` steps; each swing target within ``max_step_length`` of the
+    stance foot's sole centre; and no sole overlapping the other foot's: the
+    initial feet, and each target against the other foot's placement during
+    that step (so every pair of placements on the ground together is checked,
+    including a target against the other foot's next placement). Soles are
+    rectangles with yaw; the overlap test is exact (separating axes,
+    ``sole_geometry.sole_overlap_depth``); touching is allowed.
     """
     if len(steps) > max_steps:
-        raise ValueError(f'plan has {len(steps)} steps, more than the limit {max_steps}')
-    feet = {'left': initial_left, 'right': initial_right}
+        raise ValueError(f'footstep plan has {len(steps)} steps, more than max_steps = '
+                         f'{max_steps}')
     for i, step in enumerate(steps):
         if not isinstance(step, Footstep):
             raise ValueError(f'step {i} must be a Footstep, got {type(step).__name__}')
-        stance = feet[other_side(step.side)]
-        length = float(np.hypot(step.x - stance.x, step.y - stance.y))
-        if length > max_step_length:
-            raise ValueError(f'step {i} ({step.side}) lands {length:.3f} m from the stance '
-                             f'foot, more than the limit {max_step_length} m')
-        feet[step.side] = step
+    feet = [initial_left, initial_right] + list(steps)
+    poses = np.array([(foot.x, foot.y, foot.yaw) for foot in feet])
+    depth = sole_overlap_depth(poses[0], poses[1], sole.length, sole.width)
+    if depth > SOLE_OVERLAP_TOLERANCE:
+        raise ValueError(f'the initial feet overlap: the soles interpenetrate by '
+                         f'{100.0 * depth:.1f} cm')
+    if not steps:
+        return
+    is_left = np.array([step.side == 'left' for step in steps])
+    stance = placement_rows(is_left)[2]
+    length = np.hypot(*(poses[2:, :2] - poses[stance, :2]).T)
+    depth = sole_overlap_depth(poses[2:], poses[stance], sole.length, sole.width)
+    too_long = length > max_step_length
+    overlapping = depth > SOLE_OVERLAP_TOLERANCE
+    for i in np.flatnonzero(too_long | overlapping)[:1]:
+        step, other = steps[i], feet[stance[i]]
+        where = 'its initial placement' if stance[i] < 2 else f'placed by step {stance[i] - 2}'
+        target = (f'step {i} ({step.side} foot to ({step.x:.3f}, {step.y:.3f}), yaw '
+                  f'{math.degrees(step.yaw):.1f} deg)')
+        if too_long[i]:
+            raise ValueError(f'{target} is {length[i]:.3f} m from the stance foot, more than '
+                             f'max_step_length = {max_step_length} m')
+        raise ValueError(f'{target}: its sole overlaps the {other.side} sole (at '
+                         f'({other.x:.3f}, {other.y:.3f}), {where}) by {100.0 * depth[i]:.1f} '
+                         'cm')
 
 
 @dataclass
@@ -224,7 +256,8 @@ def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float =
     while leads(translation_steps, side_lead) < side_openings:
         translation_steps += 1
     if translation_steps + side_openings > MAX_STEPS or turn_openings * 2 > MAX_STEPS:
-        raise ValueError(f'generated plan would exceed {MAX_STEPS} steps')
+        raise ValueError(f'generated plan would exceed {MAX_STEPS} steps: more than '
+                         f'max_steps = {MAX_STEPS}')
 
     initial = (x0, y0, yaw0)
     initial_left = _foot_at('left', initial, step_width)
@@ -257,7 +290,8 @@ def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float =
         if done_moving and i >= 2 and _same_midline(steps[-1], steps[-2], step_width):
             break
         if i > MAX_STEPS:
-            raise ValueError(f'generated plan would exceed {MAX_STEPS} steps')
+            raise ValueError(f'generated plan would exceed {MAX_STEPS} steps: more than '
+                             f'max_steps = {MAX_STEPS}')
     return FootstepPlan(initial_left, initial_right, steps, timing, None, name)
 
 
@@ -352,8 +386,9 @@ def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
         footsteps = []
     if not isinstance(footsteps, list):
         raise ValueError(f'footsteps must be a list, got {type(footsteps).__name__}')
-    if len(footsteps) > MAX_STEPS:
-        raise ValueError(f'plan has {len(footsteps)} steps, more than the limit {MAX_STEPS}')
+    if len(footsteps) > MAX_STEPS:   # before parsing them
+        raise ValueError(f'footstep plan has {len(footsteps)} steps, more than max_steps = '
+                         f'{MAX_STEPS}')
     if data.get('initial_feet') is not None:
         initial = _check_keys(data['initial_feet'], {'left', 'right'}, 'initial_feet')
         for side in SIDES:

@@ -1,11 +1,27 @@
 """
 Footsteps to a ZMP reference: the contact schedule and the desired ZMP spline.
 
-The reference passes through the sole centres of the stance feet in sequence,
-piecewise linear (Fig. 1 left of the paper) or as a clamped cubic spline
-through the same knots (Fig. 1 right). Its ``breaks`` and ``coefs`` feed
-``ZmpLqr.solve`` directly: y_d(t) = sum_i coefs[j, i] (t - breaks[j])**i on
-[breaks[j], breaks[j+1]) (eq. 5).
+The reference passes through the sole centres of the stance feet in sequence
+(the knots), with one of the ``INTERPOLATIONS``:
+
+- ``linear``: piecewise linear (Fig. 1 left of the paper), k = 1.
+- ``cubic``: a shape-preserving C1 cubic (Fig. 1 right), k = 3: on each
+  segment the cubic Hermite with zero slope at both knots,
+  y = p_j + (3 s**2 - 2 s**3) (p_{j+1} - p_j) with s = (t - t_j) / h_j. It
+  moves monotonically along the straight line between consecutive knots, so
+  it never leaves the support polygon the linear reference stays in. Every
+  interior knot borders a hold (single support, final settle), where the
+  Fritsch-Carlson slope is zero, so this is exactly Drake's
+  ``PiecewisePolynomial.CubicShapePreserving(t, y, zero_end_point_derivatives
+  =True)`` and scipy's ``PchipInterpolator`` away from the two end knots.
+- ``cubic_clamped``: scipy's C2 ``CubicSpline`` with zero end slopes through
+  the same knots. Knots that repeat during each hold make it loop outside the
+  soles by up to 5 cm between steps (``support_polygon_violations`` reports
+  it, the planner warns): kept only to show why the paper's cubic is not a
+  C2 spline; a robot that keeps its centre of pressure in its soles falls.
+
+``breaks`` and ``coefs`` feed ``ZmpLqr.solve`` directly:
+y_d(t) = sum_i coefs[j, i] (t - breaks[j])**i on [breaks[j], breaks[j+1]) (eq. 5).
 
 Timeline (t0 = plan start, N steps, step i swings ``steps[i].side`` to
 ``steps[i]``):
@@ -27,19 +43,39 @@ Timeline (t0 = plan start, N steps, step i swings ``steps[i].side`` to
 
 Outside [t0, t_final] the reference is held at its end values (derivatives
 zero), as the LQR formulation does past t_final.
+
+Everything is computed with numpy over all steps at once (a replan rebuilds
+and cuts the reference on every contact change).
 """
 
 from bisect import bisect_right
 from dataclasses import dataclass, field
 import math
-from typing import NamedTuple, Optional, Sequence, Tuple
+from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.spatial import ConvexHull
 
-SIDES = ('left', 'right')
-INTERPOLATIONS = ('linear', 'cubic')
+from zmp_lqr_ros.robot.model import SIDES, SOLE_LENGTH, SOLE_WIDTH
+from zmp_lqr_ros.sole_geometry import (distance_to_hull, max_distance_outside, sole_corners,
+                                       SupportPolygons)
+
+__all__ = ['SIDES', 'INTERPOLATIONS', 'INTERPOLATION_HELP', 'check_interpolation',
+           'other_side', 'SoleGeometry', 'Footstep', 'StepTiming', 'ContactPhase',
+           'ContactSchedule', 'ZmpReference', 'placement_rows', 'build_zmp_reference',
+           'SupportViolation',
+           'support_polygon_violations', 'distance_outside_polygon']
+
+INTERPOLATIONS = ('linear', 'cubic', 'cubic_clamped')
+INTERPOLATION_HELP = ("'linear' or 'cubic' (shape-preserving C1, stays in the soles), or "
+                      "'cubic_clamped' (C2 spline, leaves the soles between steps)")
+
+
+def check_interpolation(interpolation) -> str:
+    """Return interpolation if it is one of INTERPOLATIONS, else raise ValueError."""
+    if interpolation not in INTERPOLATIONS:
+        raise ValueError(f'unknown interpolation {interpolation!r}: use {INTERPOLATION_HELP}')
+    return interpolation
 
 
 def _finite_float(value, what: str) -> float:
@@ -64,8 +100,8 @@ def other_side(side: str) -> str:
 class SoleGeometry:
     """Sole rectangle (m), centred on the sole centre, aligned with the foot yaw."""
 
-    length: float = 0.2604
-    width: float = 0.1286
+    length: float = SOLE_LENGTH
+    width: float = SOLE_WIDTH
 
     def __post_init__(self):
         for name in ('length', 'width'):
@@ -107,12 +143,7 @@ class Footstep:
 
     def corners(self, sole: SoleGeometry = SoleGeometry()) -> np.ndarray:
         """Return the 4 sole corners, counter-clockwise, in the world frame: (4, 2)."""
-        half_l, half_w = 0.5 * sole.length, 0.5 * sole.width
-        local = np.array([[half_l, half_w], [-half_l, half_w],
-                          [-half_l, -half_w], [half_l, -half_w]])
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        rotation = np.array([[c, -s], [s, c]])
-        return local @ rotation.T + self.position
+        return sole_corners(self.pose, sole.length, sole.width)
 
 
 @dataclass(frozen=True)
@@ -165,83 +196,117 @@ class ContactPhase:
         return self.end - self.start
 
 
-@dataclass
+@dataclass(eq=False)
 class ContactSchedule:
     """
     Which feet are in support over time, with their poses.
 
-    ``touchdown_times[i]`` (T_i) and ``liftoff_times[i]`` (L_i) are absolute
-    times of step i over the whole plan (a truncated schedule keeps them, so
-    ``phase.step_index`` always indexes them).
+    Stored as arrays over the phases (built by build_zmp_reference): phase p
+    is [starts[p], ends[p]); ``feet`` lists the initial left and right feet
+    then the steps, and each phase names its support feet by row in that list
+    (single support: the stance foot, then -1). ``phases`` builds the
+    ContactPhase objects on first use. ``touchdown_times[i]`` (T_i) and
+    ``liftoff_times[i]`` (L_i) are absolute times of step i over the whole
+    plan (a truncated schedule keeps them, so ``phase.step_index`` always
+    indexes them).
     """
 
-    phases: list
+    feet: Sequence[Footstep]
+    poses: np.ndarray               # (F, 3) x, y, yaw of feet
+    starts: np.ndarray              # (P,)
+    ends: np.ndarray                # (P,)
+    support_rows: np.ndarray        # (P, 2) rows of the support feet, (stance, -1) in single
+    swing_rows: np.ndarray          # (P,) row the swing foot lifts off from, -1 in double
+    step_index: np.ndarray          # (P,) -1 for the initial double support
+    final_rows: Tuple[int, int]
     touchdown_times: np.ndarray
     liftoff_times: np.ndarray
-    initial_left: Footstep
-    initial_right: Footstep
-    final_left: Footstep
-    final_right: Footstep
-    _starts: list = field(init=False, repr=False, compare=False)
+    _phases: Optional[List[ContactPhase]] = field(default=None, init=False, repr=False)
+    _start_list: Optional[list] = field(default=None, init=False, repr=False)
 
-    def __post_init__(self):
-        self._starts = [phase.start for phase in self.phases]
+    initial_left = property(lambda self: self.feet[0], doc='Left foot before the first step.')
+    initial_right = property(lambda self: self.feet[1], doc='Right foot before the first step.')
+    final_left = property(lambda self: self.feet[self.final_rows[0]],
+                          doc='Left foot after the last step.')
+    final_right = property(lambda self: self.feet[self.final_rows[1]],
+                           doc='Right foot after the last step.')
+
+    @property
+    def phases(self) -> List[ContactPhase]:
+        """Return the ContactPhase of each phase (built once)."""
+        if self._phases is None:
+            self._phases = [self._phase(p) for p in range(self.starts.size)]
+        return self._phases
+
+    def _phase(self, p: int) -> ContactPhase:
+        first, second = (int(r) for r in self.support_rows[p])
+        step = int(self.step_index[p])
+        start, end = float(self.starts[p]), float(self.ends[p])
+        if second >= 0:
+            return ContactPhase(start, end, SIDES, (self.feet[first], self.feet[second]),
+                                step_index=None if step < 0 else step)
+        stance, target = self.feet[first], self.feet[step + 2]
+        return ContactPhase(start, end, (stance.side,), (stance,), target.side,
+                            self.feet[int(self.swing_rows[p])], target, step)
+
+    def support_poses(self) -> np.ndarray:
+        """Poses (P, 2, 3) (x, y, yaw) of the support feet of each phase (single: twice)."""
+        rows = np.where(self.support_rows < 0, self.support_rows[:, :1], self.support_rows)
+        return self.poses[rows]
 
     @property
     def t_start(self) -> float:
         """Start of the first phase (s)."""
-        return self.phases[0].start
+        return float(self.starts[0])
 
     @property
     def t_final(self) -> float:
         """End of the last phase (s)."""
-        return self.phases[-1].end
+        return float(self.ends[-1])
 
     def phase_at(self, t: float) -> ContactPhase:
         """Return the phase containing t (first before the start, last after the end)."""
         t = _finite_float(t, 'time')
-        index = bisect_right(self._starts, t) - 1
-        return self.phases[min(max(index, 0), len(self.phases) - 1)]
+        if self._start_list is None:
+            self._start_list = self.starts.tolist()
+        index = bisect_right(self._start_list, t) - 1
+        return self.phases[min(max(index, 0), self.starts.size - 1)]
 
     def phase_indices(self, t) -> np.ndarray:
         """Vectorized phase_at: indices into ``phases`` for an array of times."""
-        t = np.asarray(t, dtype=float)
-        index = np.searchsorted(np.asarray(self._starts), t, side='right') - 1
-        return np.clip(index, 0, len(self.phases) - 1)
+        index = np.searchsorted(self.starts, np.asarray(t, dtype=float), side='right') - 1
+        return np.clip(index, 0, self.starts.size - 1)
 
     def truncated(self, t_start: float) -> 'ContactSchedule':
         """Return the schedule from t_start on (the phase containing it clipped)."""
-        phases = []
-        for phase in self.phases:
-            if phase.end <= t_start:
-                continue
-            if phase.start < t_start:
-                phase = _replace_start(phase, t_start)
-            phases.append(phase)
-        if not phases:
-            phases = [_replace_start(self.phases[-1], t_start)]
-        if phases[0].start > t_start:  # t_start before the plan: hold the first contact
-            phases[0] = _replace_start(phases[0], t_start)
-        return ContactSchedule(phases, self.touchdown_times, self.liftoff_times,
-                               self.initial_left, self.initial_right,
-                               self.final_left, self.final_right)
+        first = min(int(np.searchsorted(self.ends, t_start, side='right')),
+                    self.starts.size - 1)
+        starts = self.starts[first:].copy()
+        ends = self.ends[first:].copy()
+        starts[0] = t_start
+        ends[0] = max(ends[0], t_start)
+        return ContactSchedule(self.feet, self.poses, starts, ends, self.support_rows[first:],
+                               self.swing_rows[first:], self.step_index[first:],
+                               self.final_rows, self.touchdown_times, self.liftoff_times)
 
 
-def _replace_start(phase: ContactPhase, start: float) -> ContactPhase:
-    """Return a copy of phase starting at start."""
-    return ContactPhase(start, max(phase.end, start), phase.support, phase.support_feet,
-                        phase.swing_side, phase.swing_start, phase.swing_target,
-                        phase.step_index)
+def _binomials(order: int) -> np.ndarray:
+    """C(i, m) (order, order), zero for m > i."""
+    return np.array([[math.comb(i, m) for i in range(order)] for m in range(order)], float)
 
 
-def _taylor_shift(coefs: np.ndarray, delta: float) -> np.ndarray:
-    """Re-expand polynomial coefficients (k+1, 2) about tau = delta."""
-    k = coefs.shape[0] - 1
-    shifted = np.zeros_like(coefs)
-    for m in range(k + 1):
-        for i in range(m, k + 1):
-            shifted[m] += coefs[i] * math.comb(i, m) * delta ** (i - m)
-    return shifted
+def _taylor_shift(coefs: np.ndarray, delta) -> np.ndarray:
+    """
+    Re-expand polynomial coefficients (..., k+1, 2) about tau = delta (...).
+
+    shifted[m] = sum_{i >= m} C(i, m) delta**(i - m) coefs[i].
+    """
+    coefs = np.asarray(coefs, dtype=float)
+    order = coefs.shape[-2]
+    delta = np.asarray(delta, dtype=float)[..., None, None]
+    power = np.arange(order)[None, :] - np.arange(order)[:, None]     # i - m
+    shift = _binomials(order) * delta ** np.maximum(power, 0)         # (..., m, i)
+    return np.einsum('...mi,...id->...md', shift, coefs)
 
 
 @dataclass(eq=False)
@@ -334,36 +399,31 @@ class ZmpReference:
             raise ValueError(f't_start {t_start} is at or after the end of the reference '
                              f'({self.t_final}): nothing left to plan')
         breaks, coefs = self.breaks, self.coefs
+        new_breaks = np.empty(0)
         if t_start < breaks[0]:
-            hold = np.zeros((1,) + coefs.shape[1:])
-            hold[0, 0] = self.value(breaks[0])
-            new_breaks = np.concatenate([[t_start], breaks])
-            new_coefs = np.concatenate([hold, coefs])
+            first = np.zeros(coefs.shape[1:])
+            first[0] = coefs[0, 0]   # held start value
+            j = -1
         else:
             j = int(np.searchsorted(breaks, t_start, side='right') - 1)
             if breaks[j + 1] - t_start < 1e-9 and j + 1 < coefs.shape[0]:
                 j += 1  # extend the next segment backward by less than 1e-9 s
             first = _taylor_shift(coefs[j], t_start - breaks[j])
-            new_breaks = np.concatenate([[t_start], breaks[j + 1:]])
-            new_coefs = np.concatenate([first[None], coefs[j + 1:]])
-        keep = self.knot_times > t_start
-        knot_times = np.concatenate([[t_start], self.knot_times[keep]])
-        knot_points = np.concatenate([self.value(t_start)[None], self.knot_points[keep]])
+        new_breaks = np.empty(breaks.size - j)
+        new_breaks[0] = t_start
+        new_breaks[1:] = breaks[j + 1:]
+        new_coefs = np.empty((coefs.shape[0] - j,) + coefs.shape[1:])
+        new_coefs[0] = first
+        new_coefs[1:] = coefs[j + 1:]
+        keep = int(np.searchsorted(self.knot_times, t_start, side='right'))
+        knot_times = np.empty(self.knot_times.size - keep + 1)
+        knot_times[0] = t_start
+        knot_times[1:] = self.knot_times[keep:]
+        knot_points = np.empty((knot_times.size, 2))
+        knot_points[0] = first[0]
+        knot_points[1:] = self.knot_points[keep:]
         return ZmpReference(new_breaks, new_coefs, knot_times, knot_points,
                             self.interpolation, self.schedule.truncated(t_start))
-
-
-class SupportViolation(NamedTuple):
-    """An interval where the ZMP reference leaves the support polygon."""
-
-    t_start: float
-    t_end: float
-    max_distance: float
-
-
-def _midpoint(left: Footstep, right: Footstep) -> Tuple[float, float]:
-    """Midpoint of the two sole centres."""
-    return 0.5 * (left.x + right.x), 0.5 * (left.y + right.y)
 
 
 def _check_feet(initial_left, initial_right, steps) -> list:
@@ -386,6 +446,80 @@ def _check_feet(initial_left, initial_right, steps) -> list:
     return steps
 
 
+def _requested_touchdowns(touchdown_times, count: int) -> dict:
+    """{step index: absolute touchdown time} of the explicit entries of touchdown_times."""
+    if touchdown_times is None:
+        return {}
+    try:
+        touchdown_times = list(touchdown_times)
+    except TypeError:
+        raise ValueError('touchdown_times must be a sequence (one entry per step), got '
+                         f'{type(touchdown_times).__name__}') from None
+    if len(touchdown_times) != count:
+        raise ValueError(f'touchdown_times has {len(touchdown_times)} entries '
+                         f'for {count} steps')
+    return {i: _finite_float(t, f'touchdown time of step {i}')
+            for i, t in enumerate(touchdown_times) if t is not None}
+
+
+def _knot_times(t0: float, timing: StepTiming, count: int, requested: dict) -> np.ndarray:
+    """
+    Knot times (2N+3,): t0, L_0, T_0, L_1, T_1, ..., T_{N-1}, L_N, t_final.
+
+    Each time is the previous one plus its duration, added in sequence
+    (np.add.accumulate), restarting at each requested touchdown time.
+    """
+    increments = np.empty(2 * count + 3)
+    increments[0] = t0
+    increments[1] = timing.initial_shift
+    increments[2:-1:2] = timing.single_support
+    increments[3:-1:2] = timing.double_support
+    increments[-1] = timing.final_settle
+    restarts = [0]
+    for i, touchdown in sorted(requested.items()):
+        increments[2 * i + 2] = touchdown
+        restarts.append(2 * i + 2)
+    restarts.append(increments.size)
+    times = np.empty_like(increments)
+    for a, b in zip(restarts[:-1], restarts[1:]):
+        np.add.accumulate(increments[a:b], out=times[a:b])
+    for i in sorted(requested):
+        if times[2 * i + 2] <= times[2 * i + 1]:
+            raise ValueError(f'touchdown time {times[2 * i + 2]} of step {i} leaves no single '
+                             f'support (lift-off at {times[2 * i + 1]})')
+    return times
+
+
+def _interpolate(times: np.ndarray, points: np.ndarray, interpolation: str) -> np.ndarray:
+    """Coefficients (n, k+1, 2) of eq. 5 through the knots (see the module docstring)."""
+    dt = np.diff(times)[:, None]
+    change = np.diff(points, axis=0)
+    if interpolation == 'linear':
+        return np.stack([points[:-1], change / dt], axis=1)
+    if interpolation == 'cubic':   # Hermite with zero slopes: p + (3 s^2 - 2 s^3) change
+        return np.stack([points[:-1], np.zeros_like(change), 3.0 * change / dt ** 2,
+                         -2.0 * change / dt ** 3], axis=1)
+    spline = CubicSpline(times, points, bc_type='clamped', axis=0)
+    return np.transpose(spline.c[::-1], (1, 0, 2)).copy()
+
+
+def placement_rows(is_left: np.ndarray) -> Tuple[np.ndarray, ...]:
+    """
+    Which placement each foot is on, by row in [initial left, initial right, *steps].
+
+    ``is_left`` (N,): the side of each step. Returns four (N,) int arrays: the
+    row of the left and of the right foot after step i, the row of the stance
+    foot during step i and the row the swing foot lifts off from.
+    """
+    rows = np.arange(2, is_left.size + 2)
+    left_after = np.maximum.accumulate(np.where(is_left, rows, 0))
+    right_after = np.maximum.accumulate(np.where(is_left, 1, rows))
+    left_before = np.r_[0, left_after[:-1]]
+    right_before = np.r_[1, right_after[:-1]]
+    return (left_after, right_after, np.where(is_left, right_before, left_before),
+            np.where(is_left, left_before, right_before))
+
+
 def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
                         steps: Sequence[Footstep], timing: StepTiming = StepTiming(),
                         t0: float = 0.0, interpolation: str = 'linear',
@@ -394,151 +528,138 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     """
     Build the ZMP reference and contact schedule from the feet and a step sequence.
 
-    ``interpolation``: 'linear' (k = 1, Fig. 1 left) or 'cubic' (clamped
-    scipy CubicSpline through the same knots, k = 3, Fig. 1 right).
+    ``interpolation``: one of INTERPOLATIONS (see the module docstring).
     ``touchdown_times``: None, or one absolute time (or None = default) per step.
     Raises ValueError on any invalid input.
     """
-    if interpolation not in INTERPOLATIONS:
-        raise ValueError(f"unknown interpolation {interpolation!r}: use 'linear' or 'cubic'")
+    check_interpolation(interpolation)
     if not isinstance(timing, StepTiming):
         raise ValueError(f'timing must be a StepTiming, got {type(timing).__name__}')
     steps = _check_feet(initial_left, initial_right, steps)
     t0 = _finite_float(t0, 't0')
-    if touchdown_times is None:
-        touchdown_times = [None] * len(steps)
+    count = len(steps)
+    requested = _requested_touchdowns(touchdown_times, count)
+    feet = [initial_left, initial_right] + steps
+    poses = np.array([(foot.x, foot.y, foot.yaw) for foot in feet])
+    xy = poses[:, :2]
+    if count == 0:
+        times = np.array([t0, t0 + timing.final_settle])
+        points = np.repeat(0.5 * (xy[:1] + xy[1:2]), 2, axis=0)
+        schedule = ContactSchedule(feet, poses, times[:1].copy(), times[1:].copy(),
+                                   np.array([[0, 1]]), np.array([-1]), np.array([-1]),
+                                   (0, 1), np.empty(0), np.empty(0))
     else:
-        try:
-            touchdown_times = list(touchdown_times)
-        except TypeError:
-            raise ValueError('touchdown_times must be a sequence (one entry per step), got '
-                             f'{type(touchdown_times).__name__}') from None
-        if len(touchdown_times) != len(steps):
-            raise ValueError(f'touchdown_times has {len(touchdown_times)} entries '
-                             f'for {len(steps)} steps')
-    feet = {'left': initial_left, 'right': initial_right}
-    both = ('left', 'right')
-    times = [t0]
-    points = [_midpoint(initial_left, initial_right)]
-    phases = []
-    touchdowns, liftoffs = [], []
-    if not steps:
-        t_final = t0 + timing.final_settle
-        times.append(t_final)
-        points.append(points[0])
-        phases.append(ContactPhase(t0, t_final, both, (initial_left, initial_right)))
-    else:
-        liftoff = t0 + timing.initial_shift
-        times.append(liftoff)
-        first = feet[other_side(steps[0].side)]
-        points.append((first.x, first.y))
-        phases.append(ContactPhase(t0, liftoff, both, (initial_left, initial_right)))
-        for i, step in enumerate(steps):
-            requested = touchdown_times[i]
-            if requested is None:
-                touchdown = liftoff + timing.single_support
-            else:
-                touchdown = _finite_float(requested, f'touchdown time of step {i}')
-                if touchdown <= liftoff:
-                    raise ValueError(f'touchdown time {touchdown} of step {i} leaves no single '
-                                     f'support (lift-off at {liftoff})')
-            stance_side = other_side(step.side)
-            stance = feet[stance_side]
-            phases.append(ContactPhase(liftoff, touchdown, (stance_side,), (stance,),
-                                       step.side, feet[step.side], step, i))
-            liftoffs.append(liftoff)
-            touchdowns.append(touchdown)
-            times.append(touchdown)
-            points.append((stance.x, stance.y))
-            feet[step.side] = step
-            liftoff = touchdown + timing.double_support
-            times.append(liftoff)
-            if i + 1 < len(steps):
-                following = feet[other_side(steps[i + 1].side)]
-                points.append((following.x, following.y))
-                end = liftoff
-            else:
-                points.append(_midpoint(feet['left'], feet['right']))
-                end = liftoff + timing.final_settle
-                times.append(end)
-                points.append(points[-1])
-            phases.append(ContactPhase(touchdown, end, both, (feet['left'], feet['right']),
-                                       step_index=i))
-    knot_times = np.asarray(times, dtype=float)
-    knot_points = np.asarray(points, dtype=float)
-    if np.any(np.diff(knot_times) <= 0.0):
+        is_left = np.array([step.side == 'left' for step in steps])
+        left_after, right_after, stance, swing_start = placement_rows(is_left)
+        times = _knot_times(t0, timing, count, requested)
+        final = (int(left_after[-1]), int(right_after[-1]))
+        points = np.empty((2 * count + 3, 2))
+        points[0] = 0.5 * (xy[0] + xy[1])
+        points[1:-2] = np.repeat(xy[stance], 2, axis=0)
+        points[-2:] = 0.5 * (xy[final[0]] + xy[final[1]])
+        phases = 2 * count + 1      # initial double support, then single + double per step
+        support = np.empty((phases, 2), dtype=int)
+        support[0] = (0, 1)
+        support[1::2, 0], support[1::2, 1] = stance, -1
+        support[2::2, 0], support[2::2, 1] = left_after, right_after
+        swing = np.full(phases, -1)
+        swing[1::2] = swing_start
+        ends = times[1:phases + 1].copy()
+        ends[-1] = times[-1]
+        schedule = ContactSchedule(feet, poses, times[:phases].copy(), ends, support, swing,
+                                   np.r_[-1, np.repeat(np.arange(count), 2)], final,
+                                   times[2:phases:2].copy(), times[1:phases:2].copy())
+    if np.any(np.diff(times) <= 0.0):
         raise ValueError('knot times are not strictly increasing (durations too small for '
                          'floating point at this t0)')
-    if interpolation == 'linear':
-        dt = np.diff(knot_times)
-        coefs = np.stack([knot_points[:-1],
-                          np.diff(knot_points, axis=0) / dt[:, None]], axis=1)
-    else:
-        spline = CubicSpline(knot_times, knot_points, bc_type='clamped', axis=0)
-        coefs = np.transpose(spline.c[::-1], (1, 0, 2)).copy()
-    schedule = ContactSchedule(phases, np.asarray(touchdowns, dtype=float),
-                               np.asarray(liftoffs, dtype=float), initial_left,
-                               initial_right, feet['left'], feet['right'])
-    return ZmpReference(knot_times.copy(), coefs, knot_times, knot_points, interpolation,
-                        schedule)
+    coefs = _interpolate(times, points, interpolation)
+    return ZmpReference(times.copy(), coefs, times, points, interpolation, schedule)
 
 
-def _polygon(feet: Sequence[Footstep], sole: SoleGeometry) -> np.ndarray:
-    """Counter-clockwise convex hull vertices (K, 2) of the soles of feet."""
-    corners = np.concatenate([foot.corners(sole) for foot in feet])
-    hull = ConvexHull(corners)
-    return corners[hull.vertices]  # 2-D hull vertices are counter-clockwise
+class SupportViolation(NamedTuple):
+    """An interval where the ZMP reference leaves the support polygon."""
+
+    t_start: float
+    t_end: float
+    max_distance: float
 
 
 def distance_outside_polygon(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     """Distance (m,) of points (m, 2) outside a CCW convex polygon (K, 2); 0 inside."""
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    start = vertices
-    edge = np.roll(vertices, -1, axis=0) - vertices
-    rel = points[:, None, :] - start[None, :, :]  # (m, K, 2)
-    # outward normal of a CCW edge (ex, ey) is (ey, -ex)
-    outward = rel[..., 0] * edge[None, :, 1] - rel[..., 1] * edge[None, :, 0]
-    inside = np.all(outward <= 0.0, axis=1)
-    along = np.clip(np.einsum('mkd,kd->mk', rel, edge) / np.sum(edge ** 2, axis=1), 0.0, 1.0)
-    nearest = rel - along[..., None] * edge[None, :, :]
-    distance = np.min(np.linalg.norm(nearest, axis=2), axis=1)
-    return np.where(inside, 0.0, distance)
+    points = np.asarray(points, dtype=float).reshape(1, -1, 2)
+    vertices = np.asarray(vertices, dtype=float)
+    return distance_to_hull(points, vertices[None], np.roll(vertices, -1, axis=0)[None],
+                            np.ones((1, len(vertices)), dtype=bool))[0]
 
 
 def support_polygon_violations(reference: ZmpReference, sole: SoleGeometry = SoleGeometry(),
                                sample_period: float = 0.005, tolerance: float = 1e-6
-                               ) -> list:
+                               ) -> List[SupportViolation]:
     """
     Report where the ZMP reference leaves the support polygon.
 
     The support polygon at time t is the convex hull of the soles in support
-    (``reference.schedule.phase_at(t)``). The reference is sampled every
-    ``sample_period`` seconds (and at every break); returns a list of
-    ``SupportViolation(t_start, t_end, max_distance)`` for each run of samples
-    more than ``tolerance`` metres outside, with the largest distance in the run.
+    (``reference.schedule.phase_at(t)``). Over each piece of [t_start, t_final]
+    with one polynomial segment and one phase, the largest distance of the
+    reference outside it is computed exactly (to 1e-9 m, see
+    ``sole_geometry.max_distance_outside``). Returns a
+    ``SupportViolation(t_start, t_end, max_distance)`` for each run of pieces
+    more than ``tolerance`` metres outside that joins across piece ends, with
+    its exact largest distance; t_start and t_end (the first and last time more
+    than ``tolerance`` outside) are found by sampling only the pieces outside,
+    every ``sample_period`` seconds at most, with their ends and the time of
+    the maximum.
     """
     sample_period = _finite_float(sample_period, 'sample_period')
     if sample_period <= 0.0:
         raise ValueError(f'sample_period must be positive, got {sample_period}')
     tolerance = _finite_float(tolerance, 'tolerance')
-    t0, tf = reference.t_start, reference.t_final
-    count = int(math.ceil((tf - t0) / sample_period)) + 1
-    times = np.union1d(np.linspace(t0, tf, count), reference.breaks)
-    times = times[times < tf]  # [t0, t_final): t_final itself is the held final stance
-    zmp = reference.value(times)
     schedule = reference.schedule
-    phase_index = schedule.phase_indices(times)
-    distance = np.zeros(times.size)
-    for index in np.unique(phase_index):
-        mask = phase_index == index
-        vertices = _polygon(schedule.phases[index].support_feet, sole)
-        distance[mask] = distance_outside_polygon(zmp[mask], vertices)
-    outside = distance > tolerance
-    violations = []
-    if not np.any(outside):
-        return violations
-    edges = np.diff(np.concatenate([[0], outside.astype(np.int8), [0]]))
-    for first, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
-        violations.append(SupportViolation(float(times[first]), float(times[stop - 1]),
-                                           float(np.max(distance[first:stop]))))
-    return violations
+    breaks, coefs = reference.breaks, reference.coefs
+    t0, tf = reference.t_start, reference.t_final
+    inner_starts = schedule.starts[(schedule.starts > t0) & (schedule.starts < tf)]
+    at_break = np.minimum(np.searchsorted(breaks, inner_starts), breaks.size - 1)
+    if np.array_equal(breaks[at_break], inner_starts):   # phases change at breaks (as built)
+        low, high, piece_coefs = breaks[:-1], breaks[1:], coefs
+    else:
+        cuts = np.union1d(breaks, inner_starts)
+        low, high = cuts[:-1], cuts[1:]
+        segment = np.clip(np.searchsorted(breaks, low, side='right') - 1, 0,
+                          coefs.shape[0] - 1)
+        piece_coefs = _taylor_shift(coefs[segment], low - breaks[segment])
+    phase = schedule.phase_indices(low)
+    polygons = SupportPolygons(schedule.support_poses()[phase],
+                               schedule.support_rows[phase, 1] >= 0, sole.length, sole.width)
+    worst, worst_tau, at_ends = max_distance_outside(piece_coefs, high - low, polygons.distance)
+    outside = np.flatnonzero(worst > tolerance)
+    if outside.size == 0:
+        return []
+    # first and last time outside in each piece outside: sampled, with its ends and maximum
+    span = high[outside] - low[outside]
+    counts = np.ceil(span / sample_period).astype(int) + 1
+    piece = np.repeat(np.arange(outside.size), counts)
+    fraction = (np.arange(piece.size) - np.repeat(np.cumsum(counts) - counts, counts)) \
+        / np.repeat(counts - 1, counts)
+    tau = np.concatenate([fraction * span[piece], worst_tau[outside]])
+    piece = np.concatenate([piece, np.arange(outside.size)])
+    order = piece_coefs.shape[1]
+    values = np.zeros((tau.size, 2))
+    for i in range(order - 1, -1, -1):    # Horner
+        values = values * tau[:, None] + piece_coefs[outside[piece], i]
+    distance = polygons.distance(values[:, None, :], outside[piece])[:, 0]
+    times = low[outside[piece]] + tau
+    flagged = distance > tolerance
+    first = np.full(outside.size, np.inf)
+    last = np.full(outside.size, -np.inf)
+    np.minimum.at(first, piece[flagged], times[flagged])
+    np.maximum.at(last, piece[flagged], times[flagged])
+    first = np.where(at_ends[outside, 0] > tolerance, low[outside], first)
+    last = np.where(at_ends[outside, 1] > tolerance, high[outside], last)
+    # a run continues into the next piece when both are outside at the shared end
+    joins = ((outside[1:] == outside[:-1] + 1) & (at_ends[outside[:-1], 1] > tolerance)
+             & (at_ends[outside[1:], 0] > tolerance))
+    run_starts = np.flatnonzero(np.r_[True, ~joins])
+    run_ends = np.r_[run_starts[1:], outside.size]
+    return [SupportViolation(float(first[a]), float(last[b - 1]),
+                             float(np.max(worst[outside[a:b]])))
+            for a, b in zip(run_starts, run_ends)]

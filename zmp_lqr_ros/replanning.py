@@ -42,7 +42,9 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming, ZmpReference
+from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_steps
+from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep,
+                                   StepTiming, ZmpReference)
 from zmp_lqr_ros.lqr import ZmpLqr
 
 SIDES = ('left', 'right')
@@ -275,8 +277,8 @@ def poly_eval(coefs: np.ndarray, seg: np.ndarray, tau: np.ndarray
 class PlanLimits:
     """Sanity limits for footstep plans."""
 
-    max_steps: int = 200
-    max_step_length: float = 1.0  # distance target <-> stance foot (m)
+    max_steps: int = MAX_STEPS
+    max_step_length: float = MAX_STEP_LENGTH  # distance target <-> stance foot (m)
 
     def __post_init__(self):
         if int(self.max_steps) != self.max_steps or self.max_steps < 1:
@@ -289,18 +291,8 @@ class PlanLimits:
         """Raise ValueError if the steps from the ``initial`` feet break a limit."""
         if not steps:
             raise ValueError('footstep plan is empty')
-        if len(steps) > self.max_steps:
-            raise ValueError('footstep plan has %d steps, more than max_steps = %d'
-                             % (len(steps), self.max_steps))
-        feet = dict(initial)
-        for i, step in enumerate(steps):
-            stance = feet['right' if step.side == 'left' else 'left']
-            d = float(np.hypot(step.x - stance.x, step.y - stance.y))
-            if d > self.max_step_length:
-                raise ValueError('step %d (%s foot to (%.3f, %.3f)) is %.3f m from the stance '
-                                 'foot, more than max_step_length = %.3f m'
-                                 % (i, step.side, step.x, step.y, d, self.max_step_length))
-            feet[step.side] = step
+        validate_steps(initial['left'], initial['right'], steps, self.max_step_length,
+                       self.max_steps)
 
 
 class WalkingSession:
@@ -351,11 +343,8 @@ class WalkingSession:
         return True
 
     def set_interpolation(self, interpolation: str) -> None:
-        """Set 'linear' or 'cubic' ZMP interpolation."""
-        if interpolation not in ('linear', 'cubic'):
-            raise ValueError("interpolation must be 'linear' or 'cubic', got %r"
-                             % (interpolation,))
-        self.interpolation = interpolation
+        """Set the ZMP interpolation (one of footsteps.INTERPOLATIONS)."""
+        self.interpolation = check_interpolation(interpolation)
 
     def set_sample_period(self, sample_period: float) -> None:
         """Set the largest spacing of sampled points (s)."""

@@ -42,7 +42,8 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from zmp_lqr_ros.footsteps import Footstep, StepTiming, support_polygon_violations
+from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP,
+                                   StepTiming, support_polygon_violations)
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.replanning import ContactDetector, PlanLimits, Replan, WalkingSession
 
@@ -114,7 +115,7 @@ PARAMETERS = {
 CONSTRAINTS = {
     'zmp_weight': '4 finite numbers: a symmetric positive definite 2x2 matrix, row-major',
     'input_weight': '4 finite numbers: a symmetric positive definite 2x2 matrix, row-major',
-    'interpolation': "'linear' or 'cubic'",
+    'interpolation': INTERPOLATION_HELP,
     'world_frame': 'not empty',
     'left_foot_frame': 'not empty, differs from right_foot_frame',
     'right_foot_frame': 'not empty, differs from left_foot_frame',
@@ -153,9 +154,7 @@ def validate_config(cfg: Dict[str, object]) -> None:
                                  % (name, value, rng[0].from_value, rng[0].to_value))
     _matrix(cfg['zmp_weight'], 'zmp_weight')
     _matrix(cfg['input_weight'], 'input_weight')
-    if cfg['interpolation'] not in ('linear', 'cubic'):
-        raise ValueError("interpolation must be 'linear' or 'cubic', got %r"
-                         % (cfg['interpolation'],))
+    check_interpolation(cfg['interpolation'])
     for name in ('world_frame', 'left_foot_frame', 'right_foot_frame'):
         if not cfg[name]:
             raise ValueError('%s must not be empty' % name)
