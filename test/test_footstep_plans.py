@@ -10,9 +10,13 @@ import yaml
 from zmp_lqr_ros.footstep_plans import (FootstepPlan, generate_plan, load_plan,
                                         plan_from_dict, plan_to_dict, save_plan,
                                         validate_steps)
-from zmp_lqr_ros.footsteps import Footstep, StepTiming, support_polygon_violations
+from zmp_lqr_ros.footsteps import (Footstep, SoleGeometry, StepTiming,
+                                   support_polygon_violations)
+from zmp_lqr_ros.replanning import PlanLimits
+from zmp_lqr_ros.sole_geometry import sole_overlap_depth
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
+SOLE = SoleGeometry()
 PLAN_FILES = ['paper_walk.yaml', 'straight_3m.yaml', 'turn_right.yaml', 'side_step.yaml',
               'backward.yaml']
 
@@ -232,6 +236,53 @@ def test_plan_validation():
                                      Footstep('right', 0.6, -0.13)], max_step_length=0.4)
     with pytest.raises(ValueError, match='timing'):
         FootstepPlan(left, right, [], timing=None)
+
+
+def stance_gaps(plan: FootstepPlan) -> np.ndarray:
+    """Gap (m, < 0: overlap depth negated) between each target and the stance sole."""
+    feet = {'left': plan.initial_left, 'right': plan.initial_right}
+    gaps = [-sole_overlap_depth(plan.initial_left.pose, plan.initial_right.pose,
+                                SOLE.length, SOLE.width)]
+    for step in plan.steps:
+        stance = feet['right' if step.side == 'left' else 'left']
+        gaps.append(-sole_overlap_depth(step.pose, stance.pose, SOLE.length, SOLE.width))
+        feet[step.side] = step
+    return np.array(gaps)
+
+
+@pytest.mark.parametrize('name', PLAN_FILES)
+def test_shipped_plans_keep_the_soles_apart(name):
+    plan = load_plan(CONFIG / name)      # validate_steps accepted it
+    assert np.min(stance_gaps(plan)) > 0.05   # the turns too: at least 5 cm between soles
+
+
+LEFT0, RIGHT0 = Footstep('left', 0.0, 0.13), Footstep('right', 0.0, -0.13)
+
+
+@pytest.mark.parametrize('steps, message', [
+    # the right foot lands on the left sole that step 0 placed
+    ([Footstep('left', 0.25, 0.13), Footstep('right', 0.30, 0.05)],
+     r'step 1 \(right foot.*overlaps the left sole.*placed by step 0\) by 4\.9 cm'),
+    # the left foot crosses onto the initial right sole
+    ([Footstep('left', 0.1, -0.05)], r'step 0 \(left foot.*its initial placement'),
+    # in place but turned 70 degrees: its corners reach the right sole
+    ([Footstep('left', 0.0, 0.0, math.radians(70.0))], 'step 0.*overlaps the right sole'),
+    # the same foot twice: checked against the other foot's placement, not its own
+    ([Footstep('left', 0.1, 0.13), Footstep('left', 0.2, 0.13),
+      Footstep('right', 0.2, 0.05)], 'step 2.*overlaps the left sole.*placed by step 1'),
+])
+def test_overlapping_soles_are_rejected_everywhere(steps, message):
+    with pytest.raises(ValueError, match=message):
+        validate_steps(LEFT0, RIGHT0, steps)
+    with pytest.raises(ValueError, match=message):        # plan files, footstep_publisher
+        FootstepPlan(LEFT0, RIGHT0, steps)
+    with pytest.raises(ValueError, match=message):        # the planner node and the demo
+        PlanLimits().check({'left': LEFT0, 'right': RIGHT0}, steps)
+    with pytest.raises(ValueError, match='initial feet overlap'):
+        FootstepPlan(LEFT0, Footstep('right', 0.05, 0.05), [])
+    # touching is allowed: side by side at exactly one sole width
+    validate_steps(LEFT0, RIGHT0, [Footstep('left', 0.25, 0.13),
+                                   Footstep('right', 0.25, 0.13 - SOLE.width)])
 
 
 def test_zmp_reference_figure(tmp_path):

@@ -42,7 +42,7 @@ from typing import List, Optional, Sequence, Tuple, Union
 import numpy as np
 import yaml
 
-from zmp_lqr_ros.footsteps import (build_zmp_reference, Footstep, other_side,
+from zmp_lqr_ros.footsteps import (build_zmp_reference, finite_float, Footstep, other_side,
                                    placement_rows, SIDES, SoleGeometry, StepTiming,
                                    ZmpReference)
 from zmp_lqr_ros.sole_geometry import sole_overlap_depth
@@ -57,19 +57,6 @@ MAX_GENERATOR_STEP_LENGTH = 0.6   # m, generator step_length upper bound
 MAX_STEP_WIDTH = 0.8              # m
 MAX_SIDE_STEP = 0.3               # m, upper bound of max_side_step
 MAX_STEP_TURN = math.pi / 4       # rad, upper bound of max_step_turn
-
-
-def _number(value, what: str) -> float:
-    """Return a finite float or raise ValueError naming what."""
-    if isinstance(value, bool):
-        raise ValueError(f'{what} must be a number, got {value!r}')
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{what} must be a number, got {value!r}') from None
-    if not math.isfinite(number):
-        raise ValueError(f'{what} must be finite, got {number}')
-    return number
 
 
 def validate_steps(initial_left: Footstep, initial_right: Footstep,
@@ -150,7 +137,7 @@ class FootstepPlan:
             if len(times) != len(self.steps):
                 raise ValueError(f'touchdown_times has {len(times)} entries for '
                                  f'{len(self.steps)} steps')
-            self.touchdown_times = [None if t is None else _number(t, f'touchdown time {i}')
+            self.touchdown_times = [None if t is None else finite_float(t, f'touchdown time {i}')
                                     for i, t in enumerate(times)]
             if all(t is None for t in self.touchdown_times):
                 self.touchdown_times = None
@@ -209,13 +196,13 @@ def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float =
     (4 openings of 22.5 degrees), 16 footsteps. Raises ValueError on
     non-finite or out-of-range parameters.
     """
-    distance = _number(distance, 'distance')
-    turn_angle = _number(turn_angle, 'turn_angle')
-    lateral_distance = _number(lateral_distance, 'lateral_distance')
-    step_length = _number(step_length, 'step_length')
-    step_width = _number(step_width, 'step_width')
-    max_side_step = _number(max_side_step, 'max_side_step')
-    max_step_turn = _number(max_step_turn, 'max_step_turn')
+    distance = finite_float(distance, 'distance')
+    turn_angle = finite_float(turn_angle, 'turn_angle')
+    lateral_distance = finite_float(lateral_distance, 'lateral_distance')
+    step_length = finite_float(step_length, 'step_length')
+    step_width = finite_float(step_width, 'step_width')
+    max_side_step = finite_float(max_side_step, 'max_side_step')
+    max_step_turn = finite_float(max_step_turn, 'max_step_turn')
     if not 0.0 < step_length <= MAX_GENERATOR_STEP_LENGTH:
         raise ValueError(f'step_length must be in (0, {MAX_GENERATOR_STEP_LENGTH}] m, '
                          f'got {step_length}')
@@ -233,7 +220,7 @@ def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float =
     start = tuple(start)
     if len(start) != 3:
         raise ValueError(f'start must be (x, y, yaw), got {start!r}')
-    x0, y0, yaw0 = (_number(v, f'start[{i}]') for i, v in enumerate(start))
+    x0, y0, yaw0 = (finite_float(v, f'start[{i}]') for i, v in enumerate(start))
     if not isinstance(timing, StepTiming):
         raise ValueError(f'timing must be a StepTiming, got {type(timing).__name__}')
 
@@ -328,9 +315,9 @@ def _angle(mapping: dict, key: str, where: str, default: float = 0.0) -> float:
     if key in mapping and key + '_deg' in mapping:
         raise ValueError(f'{where}: give {key} or {key}_deg, not both')
     if key + '_deg' in mapping:
-        return math.radians(_number(mapping[key + '_deg'], f'{where} {key}_deg'))
+        return math.radians(finite_float(mapping[key + '_deg'], f'{where} {key}_deg'))
     if key in mapping:
-        return _number(mapping[key], f'{where} {key}')
+        return finite_float(mapping[key], f'{where} {key}')
     return default
 
 
@@ -347,8 +334,8 @@ def _foot_from_dict(data, side: Optional[str], where: str,
         raise ValueError(f'{where} must have side {side!r}, got {foot_side!r}')
     if foot_side not in SIDES:
         raise ValueError(f"{where}: side must be 'left' or 'right', got {foot_side!r}")
-    return Footstep(foot_side, _number(data['x'], f'{where} x'),
-                    _number(data['y'], f'{where} y'), _angle(data, 'yaw', where))
+    return Footstep(foot_side, finite_float(data['x'], f'{where} x'),
+                    finite_float(data['y'], f'{where} y'), _angle(data, 'yaw', where))
 
 
 def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
@@ -360,7 +347,7 @@ def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
     timing = StepTiming()
     if data.get('timing') is not None:
         timing_data = _check_keys(data['timing'], _TIMING_KEYS, 'timing')
-        timing = StepTiming(**{k: _number(v, f'timing {k}') for k, v in timing_data.items()})
+        timing = StepTiming(**{k: finite_float(v, f'timing {k}') for k, v in timing_data.items()})
     if 'generator' in data:
         if 'initial_feet' in data:
             raise ValueError("'initial_feet' cannot be combined with 'generator' "
@@ -377,8 +364,8 @@ def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
                 kwargs[key] = gen[key]
         if 'start' in gen:
             start = _check_keys(gen['start'], {'x', 'y', 'yaw', 'yaw_deg'}, 'generator start')
-            kwargs['start'] = (_number(start.get('x', 0.0), 'generator start x'),
-                               _number(start.get('y', 0.0), 'generator start y'),
+            kwargs['start'] = (finite_float(start.get('x', 0.0), 'generator start x'),
+                               finite_float(start.get('y', 0.0), 'generator start y'),
                                _angle(start, 'yaw', 'generator start'))
         return generate_plan(timing=timing, name=name or 'generated', **kwargs)
     footsteps = data['footsteps']
@@ -406,7 +393,8 @@ def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
             raise ValueError(f'{where} must be a mapping with side, x, y')
         steps.append(_foot_from_dict(entry, None, where, extra=('touchdown_time',)))
         value = entry.get('touchdown_time')
-        touchdowns.append(None if value is None else _number(value, f'{where} touchdown_time'))
+        touchdowns.append(None if value is None
+                          else finite_float(value, f'{where} touchdown_time'))
     return FootstepPlan(left, right, steps, timing,
                         touchdowns if any(t is not None for t in touchdowns) else None, name)
 

@@ -60,7 +60,7 @@ from zmp_lqr_ros.robot.model import SIDES, SOLE_LENGTH, SOLE_WIDTH
 from zmp_lqr_ros.sole_geometry import (distance_to_hull, max_distance_outside, sole_corners,
                                        SupportPolygons)
 
-__all__ = ['SIDES', 'INTERPOLATIONS', 'INTERPOLATION_HELP', 'check_interpolation',
+__all__ = ['SIDES', 'INTERPOLATIONS', 'INTERPOLATION_HELP', 'check_interpolation', 'finite_float',
            'other_side', 'SoleGeometry', 'Footstep', 'StepTiming', 'ContactPhase',
            'ContactSchedule', 'ZmpReference', 'placement_rows', 'build_zmp_reference',
            'SupportViolation',
@@ -78,8 +78,10 @@ def check_interpolation(interpolation) -> str:
     return interpolation
 
 
-def _finite_float(value, what: str) -> float:
-    """Return value as a float, or raise ValueError naming what is wrong."""
+def finite_float(value, what: str) -> float:
+    """Return value as a float, or raise ValueError naming what is wrong (bools too)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f'{what} must be a number, got {value!r}')
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -105,7 +107,7 @@ class SoleGeometry:
 
     def __post_init__(self):
         for name in ('length', 'width'):
-            value = _finite_float(getattr(self, name), f'sole {name}')
+            value = finite_float(getattr(self, name), f'sole {name}')
             if value <= 0.0:
                 raise ValueError(f'sole {name} must be positive, got {value}')
             object.__setattr__(self, name, value)
@@ -128,8 +130,8 @@ class Footstep:
         if self.side not in SIDES:
             raise ValueError(f"footstep side must be 'left' or 'right', got {self.side!r}")
         for name in ('x', 'y', 'yaw'):
-            object.__setattr__(self, name, _finite_float(getattr(self, name),
-                                                         f'footstep {name}'))
+            object.__setattr__(self, name, finite_float(getattr(self, name),
+                                                        f'footstep {name}'))
 
     @property
     def position(self) -> np.ndarray:
@@ -157,7 +159,7 @@ class StepTiming:
 
     def __post_init__(self):
         for name in ('single_support', 'double_support', 'initial_shift', 'final_settle'):
-            value = _finite_float(getattr(self, name), f'timing {name}')
+            value = finite_float(getattr(self, name), f'timing {name}')
             if value <= 0.0:
                 raise ValueError(f'timing {name} must be positive, got {value}')
             object.__setattr__(self, name, value)
@@ -266,7 +268,7 @@ class ContactSchedule:
 
     def phase_at(self, t: float) -> ContactPhase:
         """Return the phase containing t (first before the start, last after the end)."""
-        t = _finite_float(t, 'time')
+        t = finite_float(t, 'time')
         if self._start_list is None:
             self._start_list = self.starts.tolist()
         index = bisect_right(self._start_list, t) - 1
@@ -394,7 +396,7 @@ class ZmpReference:
         is merged into the next segment. t_start before the plan prepends a
         constant hold; t_start at or after t_final raises ValueError.
         """
-        t_start = _finite_float(t_start, 't_start')
+        t_start = finite_float(t_start, 't_start')
         if t_start >= self.t_final:
             raise ValueError(f't_start {t_start} is at or after the end of the reference '
                              f'({self.t_final}): nothing left to plan')
@@ -458,7 +460,7 @@ def _requested_touchdowns(touchdown_times, count: int) -> dict:
     if len(touchdown_times) != count:
         raise ValueError(f'touchdown_times has {len(touchdown_times)} entries '
                          f'for {count} steps')
-    return {i: _finite_float(t, f'touchdown time of step {i}')
+    return {i: finite_float(t, f'touchdown time of step {i}')
             for i, t in enumerate(touchdown_times) if t is not None}
 
 
@@ -536,7 +538,7 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     if not isinstance(timing, StepTiming):
         raise ValueError(f'timing must be a StepTiming, got {type(timing).__name__}')
     steps = _check_feet(initial_left, initial_right, steps)
-    t0 = _finite_float(t0, 't0')
+    t0 = finite_float(t0, 't0')
     count = len(steps)
     requested = _requested_touchdowns(touchdown_times, count)
     feet = [initial_left, initial_right] + steps
@@ -610,10 +612,10 @@ def support_polygon_violations(reference: ZmpReference, sole: SoleGeometry = Sol
     every ``sample_period`` seconds at most, with their ends and the time of
     the maximum.
     """
-    sample_period = _finite_float(sample_period, 'sample_period')
+    sample_period = finite_float(sample_period, 'sample_period')
     if sample_period <= 0.0:
         raise ValueError(f'sample_period must be positive, got {sample_period}')
-    tolerance = _finite_float(tolerance, 'tolerance')
+    tolerance = finite_float(tolerance, 'tolerance')
     schedule = reference.schedule
     breaks, coefs = reference.breaks, reference.coefs
     t0, tf = reference.t_start, reference.t_final
