@@ -91,7 +91,7 @@ def brute_force_distance(reference: ZmpReference, times: np.ndarray) -> np.ndarr
 
 
 def random_reference(rng, count: int, interpolation: str, noise: float) -> ZmpReference:
-    """A random walk's reference, its coefficients disturbed so that it leaves the soles."""
+    """Build a random walk's reference, its coefficients disturbed to leave the soles."""
     left, right = Footstep('left', 0.0, 0.15), Footstep('right', 0.0, -0.15)
     feet, steps = {'left': left, 'right': right}, []
     for i in range(count):

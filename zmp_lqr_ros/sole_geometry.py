@@ -209,7 +209,7 @@ def max_distance_outside(coefs: np.ndarray, durations: np.ndarray,
     durations = np.asarray(durations, dtype=float)
     count, order = coefs.shape[0], coefs.shape[1]
     scaled = coefs * (durations[:, None] ** np.arange(order))[:, :, None]
-    control = np.einsum('im,smd->sid', bernstein_matrix(order - 1), scaled)
+    control = bernstein_matrix(order - 1) @ scaled              # (I, k+1, 2)
     segment = np.arange(count)
     d = distance(control, segment)                            # (I, k+1)
     ends = d[:, [0, -1]]
