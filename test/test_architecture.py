@@ -13,6 +13,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.footsteps',
     'zmp_lqr_ros.footstep_plans',
     'zmp_lqr_ros.sole_geometry',
+    'zmp_lqr_ros.contact_schedule',
     'zmp_lqr_ros.replanning',
     'zmp_lqr_ros.trajectory_interpolation',
     'zmp_lqr_ros.walk_analysis',
