@@ -39,7 +39,7 @@ from typing import Dict, Optional
 import numpy as np
 
 from zmp_lqr_ros.estimation.kinematics import EstimatorKinematics
-from zmp_lqr_ros.replanning import ContactDetector
+from zmp_lqr_ros.replanning import ContactDetector, MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.robot.robot_state import cop_from_wrench, FootContact, RobotState
 from zmp_lqr_ros.robot.model import SIDES
 from zmp_lqr_ros.robot.sensors import cross, GRAVITY_VECTOR, SensorReadings
@@ -95,8 +95,10 @@ class StateEstimator:
         self.rejected = 0               # sensor samples refused (non-finite values)
         self.last_error = ''
         p = self.params
+        # the shortest debounce: a change is taken at the sample after it is first seen
         self._contacts = {side: ContactDetector(p.contact_force_threshold,
-                                                p.contact_force_hysteresis, 0.0)
+                                                p.contact_force_hysteresis,
+                                                MIN_CONTACT_DEBOUNCE)
                           for side in SIDES}
         self._tables()
 
