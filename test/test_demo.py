@@ -235,6 +235,13 @@ def test_four_step_walk_with_a_push_completes(walks):
     assert s['replans'] >= 4                     # at least one per touchdown
     # the push is felt and the COM error decays back toward the reference
     assert s['push_com_error_after_m'] < s['push_com_error_peak_m']
+    # by default free-running, on the estimated state, its errors measured against the truth
+    assert s['sensing'] == 'estimated' and s['lockstep'] is False
+    assert s['bridge_diagnostics']['lockstep_waits'] == '0'
+    assert 0.0 < s['estimated_foot_error_max_m'] < 0.02
+    assert 0.0 < s['estimated_com_error_rms_m'] < 0.01
+    assert s['estimator_drift_final_m'] < 0.03
+    assert s['replan_lag_ms_median'] is not None and s['replan_lag_ms_max'] >= 0.0
     for name in ('summary.json', 'steps.json', 'recording.npz', 'walk.png',
                  'foot_tracking.png', 'plan.png'):
         assert (out / name).is_file(), name
