@@ -15,6 +15,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.replanning',
     'zmp_lqr_ros.trajectory_interpolation',
     'zmp_lqr_ros.walk_analysis',
+    'zmp_lqr_ros.rosbag_mcap',
+    'zmp_lqr_ros.video',
     'zmp_lqr_ros.plotting',
     'zmp_lqr_ros.robot.model',
     'zmp_lqr_ros.robot.leg_ik',

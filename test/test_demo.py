@@ -235,7 +235,7 @@ def test_four_step_walk_with_a_push_completes(walks):
     assert s['replans'] >= 4                     # at least one per touchdown
     # the push is felt and the COM error decays back toward the reference
     assert s['push_com_error_after_m'] < s['push_com_error_peak_m']
-    for name in ('summary.json', 'steps.json', 'recording.npz', 'walk.png',
+    for name in ('summary.json', 'steps.json', 'walk.mcap', 'walk.png',
                  'foot_tracking.png', 'plan.png'):
         assert (out / name).is_file(), name
     _assert_no_process_left(out)                 # clean shutdown, no orphans

@@ -154,12 +154,112 @@ def test_active_reference_switches_at_arrival():
     assert ref[2][1] == pytest.approx(0.01)
 
 
-def test_recording_round_trip(tmp_path):
+def _time(t):
+    ns = int(round(t * 1e9))
+    return {'sec': ns // 1_000_000_000, 'nanosec': ns % 1_000_000_000}
+
+
+def _header(t):
+    return {'stamp': _time(t), 'frame_id': 'world'}
+
+
+def _pose(x, y, z, yaw):
+    return {'position': {'x': x, 'y': y, 'z': z},
+            'orientation': {'x': 0.0, 'y': 0.0, 'z': math.sin(yaw / 2), 'w': math.cos(yaw / 2)}}
+
+
+def write_walk_mcap(rec, path, wall_offset_s=1.7e9):
+    """
+    Encode a synthetic recording as the demo's topics with mcap_ros2's own CDR encoder.
+
+    Independent of the recorder (which writes rclpy's bytes): log time = sim time
+    + ``wall_offset_s``, i.e. real time factor 1.
+    """
+    from mcap_ros2.writer import Writer
+    from zmp_lqr_ros.rosbag_mcap import message_definition
+    types = {'/clock': 'rosgraph_msgs/msg/Clock',
+             '/left_foot/pose': 'geometry_msgs/msg/PoseStamped',
+             '/right_foot/pose': 'geometry_msgs/msg/PoseStamped',
+             '/left_foot/wrench': 'geometry_msgs/msg/WrenchStamped',
+             '/right_foot/wrench': 'geometry_msgs/msg/WrenchStamped',
+             '/com_state': 'nav_msgs/msg/Odometry',
+             '/pelvis/pose': 'geometry_msgs/msg/PoseStamped',
+             '/fallen': 'std_msgs/msg/Bool', '/footsteps': 'nav_msgs/msg/Path',
+             '/com_reference': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+             '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+    with open(path, 'wb') as stream:
+        writer = Writer(stream)
+        schemas = {t: writer.register_msgdef(n, message_definition(n)) for t, n in types.items()}
+
+        def put(topic, msg, t):
+            ns = int(round((t + wall_offset_s) * 1e9))
+            writer.write_message(topic, schemas[topic], msg, log_time=ns, publish_time=ns)
+        t0 = rec.com_t[0]
+        frames = {'left': 'l_foot', 'right': 'r_foot'}
+        put('/footsteps', {'header': _header(t0), 'poses': [
+            {'header': {'stamp': _time(t0), 'frame_id': frames[side]},
+             'pose': _pose(rec.planned_xy[i, 0], rec.planned_xy[i, 1], 0.0, rec.planned_yaw[i])}
+            for i, side in enumerate(rec.planned_sides)]}, t0)
+        for plan in rec.plans:
+            put('/com_reference', {'header': _header(plan.stamp), 'joint_names': ['com', 'zmp'],
+                                   'points': [{'transforms': [
+                                       {'translation': {'x': c[0], 'y': c[1], 'z': 1.0},
+                                        'rotation': {'w': 1.0}},
+                                       {'translation': {'x': z[0], 'y': z[1], 'z': 0.0},
+                                        'rotation': {'w': 1.0}}],
+                                       'time_from_start': _time(t - plan.stamp)}
+                                       for t, c, z in zip(plan.t, plan.com, plan.zmp)]},
+                plan.received)
+        for k, t in enumerate(rec.com_t):
+            put('/clock', {'clock': _time(t)}, t)
+            for side in wa.SIDES:
+                x, y, z, yaw = rec.foot_pose[side][k]
+                put(f'/{side}_foot/pose', {'header': _header(t), 'pose': _pose(x, y, z, yaw)}, t)
+                w = rec.wrench[side][k]
+                put(f'/{side}_foot/wrench', {'header': _header(t), 'wrench': {
+                    'force': dict(zip('xyz', w[:3])), 'torque': dict(zip('xyz', w[3:]))}}, t)
+            c = rec.com[k]
+            put('/com_state', {'header': _header(t), 'child_frame_id': 'com',
+                               'pose': {'pose': _pose(c[0], c[1], c[2], 0.0)},
+                               'twist': {'twist': {'linear': dict(zip('xyz', c[3:]))}}}, t)
+            x, y, z, yaw = rec.pelvis[k]
+            put('/pelvis/pose', {'header': _header(t), 'pose': _pose(x, y, z, yaw)}, t)
+        if rec.fall_time is not None:
+            put('/fallen', {'data': True}, rec.fall_time)
+        put('/diagnostics', {'header': _header(rec.com_t[-1]), 'status': [
+            {'name': 'zmp_planner', 'message': 'ok',
+             'values': [{'key': 'total_ms_median', 'value': '2.0'}]}]}, rec.com_t[-1])
+        writer.add_metadata('zmp_lqr_demo', {'wall_time_elapsed': repr(rec.wall_time_elapsed),
+                                             'push_time': 'none', 'push_duration': '0.0'})
+        writer.finish()
+
+
+def test_summary_from_the_mcap_file_equals_the_summary_of_the_arrays(tmp_path):
+    """The recording read back from MCAP gives the same metrics (a fall included)."""
     rec = synthetic_walk(fall_after=2)
-    rec.sim_wall_elapsed = 3.0
-    np.savez(tmp_path / 'rec.npz', **rec.to_arrays())
-    back = wa.WalkRecording.from_arrays(np.load(tmp_path / 'rec.npz'))
-    assert wa.summarize(back) == wa.summarize(rec)
+    rec.sim_time_elapsed = rec.com_t[-1] - rec.com_t[0]
+    # real time factor 1 in the file; the wall time counts from the clock's first advance
+    rec.sim_wall_elapsed = rec.sim_time_elapsed - DT
+    rec.replan_times_ms = [2.0]
+    write_walk_mcap(rec, tmp_path / 'walk.mcap')
+    back = wa.read_mcap(tmp_path / 'walk.mcap')
+    # the fall is timed by the last /clock received before the fallen flag
+    assert back.fall_time == pytest.approx(rec.fall_time, abs=DT)
+    rec.fall_time = back.fall_time
+    expected, got = wa.summarize(rec), wa.summarize(back)
+    _assert_same_summary(got, expected)
+    assert got['steps_completed'] == 3 and got['fell'] is True
+
+
+def _assert_same_summary(got, expected):
+    """Two summaries agree (to 1e-6: the file holds ns times since the epoch)."""
+    assert set(got) == set(expected)
+    for key, value in expected.items():
+        if isinstance(value, float):
+            assert got[key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
+        elif key != 'steps':
+            assert got[key] == value, key
+    assert len(got['steps']) == len(expected['steps'])
 
 
 def test_plots_are_written(tmp_path):

@@ -6,8 +6,9 @@ Starts ``atlas_bridge`` (PyBullet Atlas, publishes /clock), ``zmp_planner`` and
 own process group) on a private ROS domain with localhost-only discovery, runs
 an in-process recorder node, prints progress, stops when the plan is done (plus
 a settle time), on a fall or on a timeout, shuts every process down (SIGINT,
-then SIGTERM, then SIGKILL), and writes summary.json, recording.npz and the
-plots to ``--output``. The analysis itself lives in
+then SIGTERM, then SIGKILL), and writes summary.json, the recording
+(``walk.mcap``, rosbag2 MCAP), the plots and, with ``--video``, ``walk.mp4`` to
+``--output``. The analysis itself lives in
 :mod:`zmp_lqr_ros.walk_analysis` (pure).
 
 Exit status: 0 = walk completed without a fall (experiment: all three outcomes
@@ -39,6 +40,8 @@ EXPERIMENT_RUNS = (
     ('poor tracking, no replanning', dict(poor_foot_tracking=True, replan=False)),
 )
 POOR_TRACKING_SCALE = 0.1
+RECORDING_FILE = 'walk.mcap'
+VIDEO_FILE = 'walk.mp4'
 
 
 @dataclass
@@ -60,6 +63,7 @@ class WalkOptions:
     bridge_params: dict = field(default_factory=dict)
     planner_params: dict = field(default_factory=dict)
     quiet: bool = False
+    video: bool = False
 
 
 # ----------------------------------------------------------------------------- plan helpers
@@ -171,7 +175,7 @@ def run_walk(opts: WalkOptions) -> dict:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from zmp_lqr_ros.nodes.walk_recorder import make_executor, WalkRecorder
+    from zmp_lqr_ros.nodes.walk_recorder import make_executor
 
     out = opts.output
     out.mkdir(parents=True, exist_ok=True)
@@ -214,8 +218,7 @@ def run_walk(opts: WalkOptions) -> dict:
     interrupted = False
     stop = _StopRequest()
     try:
-        recorder = WalkRecorder(context, contact_threshold=float(
-            _yaml_params('zmp_planner').get('contact_force_threshold', 50.0)))
+        recorder = _make_recorder(context, out)
         executor = make_executor(context)
         executor.add_node(recorder.node)
         _say(opts, f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}; logs in {out / 'logs'}")
@@ -245,10 +248,7 @@ def run_walk(opts: WalkOptions) -> dict:
         codes = procs.stop_all()
         if recorder is not None:
             try:
-                rec = recorder.recording(wall, push_time=None if push_time is None else
-                                         (recorder.plans[0].stamp + push_time
-                                          if recorder.plans else None),
-                                         push_duration=0.1 if opts.push else 0.0)
+                rec = _finish_recording(recorder, wall, push_time, opts)
                 summary = _write_outputs(out, rec, recorder, opts, plan, codes, error)
             except Exception as err:    # noqa: B902 - outputs are best effort on failure
                 if error is None:
@@ -270,6 +270,16 @@ def run_walk(opts: WalkOptions) -> dict:
     if error is not None:
         raise RunError(error)
     return summary
+
+
+def _make_recorder(context, out: Path):
+    """Start the recorder node on walk.mcap; RunError if it cannot record."""
+    from zmp_lqr_ros.nodes.walk_recorder import WalkRecorder
+    try:
+        return WalkRecorder(context, out / RECORDING_FILE, contact_threshold=float(
+            _yaml_params('zmp_planner').get('contact_force_threshold', 50.0)))
+    except (OSError, ValueError) as err:
+        raise RunError(f'cannot record {out / RECORDING_FILE}: {err}') from err
 
 
 class _StopRequest:
@@ -351,8 +361,8 @@ class _Loop:
                     fall_seen = now
                 if now >= fall_seen + 0.5:
                     break
-            t_end = rec.plans[-1].t_final + self.opts.settle
-            steps = len(rec.footsteps[0]) if rec.footsteps else len(self.plan.steps)
+            t_end = rec.plan_end() + self.opts.settle
+            steps = len(rec.footsteps) if rec.footsteps else len(self.plan.steps)
             if now >= t_end and rec.touchdowns >= steps:
                 break
             if now >= t_end + 5.0:       # plan over but steps missing: give up waiting
@@ -373,7 +383,7 @@ class _Loop:
         rtf = 0.0
         if rec.advance_wall is not None and wall > rec.advance_wall:
             rtf = (sim - rec.first_clock_sim) / (wall - rec.advance_wall)
-        steps = len(rec.footsteps[0]) if rec.footsteps else len(self.plan.steps)
+        steps = len(rec.footsteps) if rec.footsteps else len(self.plan.steps)
         if rec.plans:
             text = (f'  steps {min(rec.touchdowns, steps)}/{steps}  sim {sim:6.2f} s  '
                     f'RTF {rtf:4.2f}  replans {max(0, len(rec.plans) - 1)}'
@@ -385,9 +395,30 @@ class _Loop:
         print(text, end=end, flush=True)
 
 
+def _finish_recording(recorder, wall: float, push_time: Optional[float],
+                      opts: WalkOptions) -> wa.WalkRecording:
+    """Close walk.mcap (with the run's metadata) and read the walk back from it."""
+    start = recorder.plans[0][0] if recorder.plans else None
+    recorder.close(wall, push_time=None if push_time is None or start is None
+                   else start + push_time, push_duration=0.1 if opts.push else 0.0)
+    return wa.read_mcap(recorder.path)
+
+
+def _write_video(out: Path, rec: wa.WalkRecording, opts: WalkOptions) -> dict:
+    """Render walk.mp4 from the recording (after the walk: the physics never sees it)."""
+    from zmp_lqr_ros import video
+    try:
+        stats = video.render_walk(rec, out / VIDEO_FILE)
+    except (ImportError, RuntimeError, ValueError, OSError) as err:
+        _say(opts, f'video not written: {err}')
+        return {'error': str(err)}
+    _say(opts, f"video: {stats['frames']} frames, {stats['render_ms_per_frame']:.0f} ms "
+               f"per frame -> {out / VIDEO_FILE}")
+    return stats
+
+
 def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions,
                    plan, codes: dict, error: Optional[str]) -> dict:
-    np.savez_compressed(out / 'recording.npz', **rec.to_arrays())
     summary = wa.summarize(rec, recorder.threshold)
     summary['plan'] = plan.name
     summary['options'] = {
@@ -396,8 +427,7 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
         'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking else 1.0,
         'replan_on_contact': opts.replan, 'feedback_gain_scale': opts.feedback_gain_scale,
         'real_time_factor_limit': opts.real_time_factor}
-    summary['completed'] = (summary['steps_completed'] == summary['steps_planned']
-                            and not summary['fell'] and error is None)
+    summary['completed'] = bool(summary['completed'] and error is None)
     summary['bridge_diagnostics'] = recorder.bridge_diag
     summary['planner_diagnostics'] = recorder.planner_diag
     summary['exit_codes'] = codes
@@ -409,6 +439,8 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
     if rec.plans:
         wa.plot_walk(rec, summary, out / 'walk.png')
         wa.plot_foot_tracking(rec, summary, out / 'foot_tracking.png')
+    if opts.video:
+        summary['video'] = _write_video(out, rec, opts)
     return summary
 
 
@@ -429,7 +461,8 @@ def _jsonable(value):
 def print_summary(summary: dict) -> None:
     """Print the headline numbers of one walk."""
     keys = ('steps_planned', 'steps_completed', 'fell', 'final_position_error_m',
-            'final_yaw_error_deg', 'foot_placement_error_mean_m', 'foot_placement_error_max_m',
+            'final_com_error_m', 'final_yaw_error_deg', 'foot_placement_error_mean_m',
+            'foot_placement_error_max_m', 'foot_placement_within_limit',
             'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor')
     for key in keys:
         value = summary.get(key)
@@ -456,9 +489,8 @@ def run_experiment(base: WalkOptions) -> dict:
         except RunError as err:
             summary = {'error': str(err)}
         results[name] = {k: v for k, v in summary.items() if k != 'steps'}
-        if (sub / 'recording.npz').is_file() and 'steps_planned' in summary:
-            rec = wa.WalkRecording.from_arrays(np.load(sub / 'recording.npz'))
-            runs.append((name, rec, summary))
+        if (sub / RECORDING_FILE).is_file() and 'steps_planned' in summary:
+            runs.append((name, wa.read_mcap(sub / RECORDING_FILE), summary))
         if not base.quiet and 'steps_planned' in summary:
             print_summary(summary)
     nominal = results.get('nominal', {})
@@ -517,6 +549,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument('--domain-id', type=int, default=None,
                    help='ROS_DOMAIN_ID of the run (default: a random private one)')
     p.add_argument('--quiet', action='store_true', help='no progress output')
+    p.add_argument('--video', action='store_true',
+                   help='after the walk, render walk.mp4 offscreen from walk.mcap')
     args = p.parse_args(argv)
     if args.push < 0 or not math.isfinite(args.push):
         p.error('--push must be a finite force >= 0')
@@ -569,7 +603,7 @@ def main(argv=None) -> int:
                        poor_foot_tracking=args.poor_foot_tracking, replan=not args.no_replan,
                        timeout=args.timeout, real_time_factor=rtf,
                        feedback_gain_scale=args.feedback_gain_scale,
-                       domain_id=args.domain_id, quiet=args.quiet,
+                       domain_id=args.domain_id, quiet=args.quiet, video=args.video,
                        bridge_params=args.bridge_param, planner_params=args.planner_param)
     try:
         if args.experiment:

@@ -1,10 +1,11 @@
 """
 Analysis of a recorded closed-loop walk: summary metrics and Fig. 3/4-like plots.
 
-Pure numpy + matplotlib (object-oriented API, Agg canvas): no rclpy, no ROS
-messages. The demo's recorder node fills a :class:`WalkRecording` from the
-topics and calls :func:`summarize` and the ``plot_*`` functions; tests feed
-synthetic arrays.
+Pure numpy + matplotlib (object-oriented API, Agg canvas): no rclpy. The demo's
+recorder node writes the walk's topics to ``walk.mcap`` (rosbag2 MCAP);
+:func:`read_mcap` decodes it (``mcap_ros2``, no ROS install needed) into a
+:class:`WalkRecording`, which :func:`summarize` and the ``plot_*`` functions
+take; tests feed synthetic arrays or synthetic MCAP files.
 
 Conventions (the bridge's topics):
 - foot wrenches are expressed in world axes about the sole centre (the point
@@ -14,14 +15,37 @@ Conventions (the bridge's topics):
 """
 
 from dataclasses import dataclass, field
+import logging
 import math
 from typing import Optional, Sequence
 
 import numpy as np
 
+_LOG = logging.getLogger(__name__)
 SOLE_LENGTH = 0.2604
 SOLE_WIDTH = 0.1286
 SIDES = ('left', 'right')
+# A touchdown is a step only once the foot carried weight (normal force above the
+# contact threshold) this long: taps and bounces do not use up planned steps. Every
+# real stance lasts at least one double support (0.4 s by default).
+MIN_STANCE_DURATION_S = 0.2
+# `completed` needs the pelvis and the COM this close to the final stance midpoint.
+FINAL_ERROR_LIMIT_M = 0.10
+# Placement limit: half the sole width. A foot landing farther than this from its plan
+# leaves the planned sole centre (the un-replanned ZMP) off its sensed sole.
+FOOT_PLACEMENT_LIMIT_M = SOLE_WIDTH / 2
+DEFINITIONS = {
+    'final_position_error_m': 'pelvis frame origin (x, y) at the end of the recording '
+                              'against the final stance midpoint',
+    'final_com_error_m': 'whole-body centre of mass (x, y) at the end of the recording '
+                         'against the final stance midpoint',
+    'completed': 'every planned step taken, no fall, final_position_error_m and '
+                 'final_com_error_m <= final_error_limit_m (the demo also needs a clean run)',
+    'foot_placement_within_limit': 'foot_placement_error_max_m <= '
+                                   'foot_placement_error_limit_m (half the sole width)',
+    'steps_completed': 'touchdowns matched to planned steps; a touchdown counts once the '
+                       'foot carried weight for min_stance_duration_s',
+}
 
 
 @dataclass
@@ -64,70 +88,151 @@ class WalkRecording:
     replan_times_ms: list = field(default_factory=list)     # planner-reported, per replan
     push_time: Optional[float] = None
     push_duration: float = 0.0
+    pelvis_orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # xyzw
+    joint_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    joint_names: list = field(default_factory=list)
+    joint_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))   # (m, n)
 
-    def to_arrays(self) -> dict:
-        """Flatten into a dict of numpy arrays (for ``np.savez``)."""
-        out = {
-            'planned_sides': np.array(self.planned_sides, dtype='U5'),
-            'planned_xy': np.asarray(self.planned_xy, float).reshape(-1, 2),
-            'planned_yaw': np.asarray(self.planned_yaw, float),
-            'com_t': self.com_t, 'com': self.com,
-            'pelvis_t': self.pelvis_t, 'pelvis': self.pelvis,
-            'fall_time': np.array(np.nan if self.fall_time is None else self.fall_time),
-            'sim_time_elapsed': np.array(self.sim_time_elapsed),
-            'wall_time_elapsed': np.array(self.wall_time_elapsed),
-            'sim_wall_elapsed': np.array(self.sim_wall_elapsed),
-            'replan_times_ms': np.asarray(self.replan_times_ms, float),
-            'push_time': np.array(np.nan if self.push_time is None else self.push_time),
-            'push_duration': np.array(self.push_duration),
-        }
-        for side in SIDES:
-            out[f'{side}_foot_t'] = np.asarray(self.foot_t.get(side, np.zeros(0)), float)
-            out[f'{side}_foot_pose'] = np.asarray(
-                self.foot_pose.get(side, np.zeros((0, 4))), float).reshape(-1, 4)
-            out[f'{side}_wrench_t'] = np.asarray(self.wrench_t.get(side, np.zeros(0)), float)
-            out[f'{side}_wrench'] = np.asarray(
-                self.wrench.get(side, np.zeros((0, 6))), float).reshape(-1, 6)
-        for i, plan in enumerate(self.plans):
-            out[f'plan{i}_meta'] = np.array([plan.stamp, plan.received])
-            out[f'plan{i}_t'] = plan.t
-            out[f'plan{i}_com'] = plan.com
-            out[f'plan{i}_zmp'] = plan.zmp
-        return out
 
-    @classmethod
-    def from_arrays(cls, data) -> 'WalkRecording':
-        """Rebuild a recording from :meth:`to_arrays` output (or a loaded npz)."""
-        rec = cls()
-        rec.planned_sides = [str(s) for s in data['planned_sides']]
-        rec.planned_xy = np.asarray(data['planned_xy'], float).reshape(-1, 2)
-        rec.planned_yaw = np.asarray(data['planned_yaw'], float)
-        rec.com_t, rec.com = np.asarray(data['com_t']), np.asarray(data['com'])
-        rec.pelvis_t, rec.pelvis = np.asarray(data['pelvis_t']), np.asarray(data['pelvis'])
-        fall = float(data['fall_time'])
-        rec.fall_time = None if math.isnan(fall) else fall
-        rec.sim_time_elapsed = float(data['sim_time_elapsed'])
-        rec.wall_time_elapsed = float(data['wall_time_elapsed'])
-        if 'sim_wall_elapsed' in data:
-            rec.sim_wall_elapsed = float(data['sim_wall_elapsed'])
-        rec.replan_times_ms = list(np.asarray(data['replan_times_ms'], float))
-        push = float(data['push_time'])
-        rec.push_time = None if math.isnan(push) else push
-        rec.push_duration = float(data['push_duration'])
-        for side in SIDES:
-            rec.foot_t[side] = np.asarray(data[f'{side}_foot_t'])
-            rec.foot_pose[side] = np.asarray(data[f'{side}_foot_pose'])
-            rec.wrench_t[side] = np.asarray(data[f'{side}_wrench_t'])
-            rec.wrench[side] = np.asarray(data[f'{side}_wrench'])
-        i = 0
-        while f'plan{i}_meta' in data:
-            meta = np.asarray(data[f'plan{i}_meta'])
-            rec.plans.append(PlanRecord(float(meta[0]), float(meta[1]),
-                                        np.asarray(data[f'plan{i}_t']),
-                                        np.asarray(data[f'plan{i}_com']),
-                                        np.asarray(data[f'plan{i}_zmp'])))
-            i += 1
-        return rec
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def _duration(d) -> float:
+    return d.sec + 1e-9 * d.nanosec
+
+
+def _rows(rows: list, width: int) -> np.ndarray:
+    """Return the rows as an (m, width) array sorted by their first column (the stamp)."""
+    a = np.array(rows, float).reshape(-1, width)
+    return a[np.argsort(a[:, 0], kind='stable')]
+
+
+def read_mcap(path) -> WalkRecording:
+    """
+    Read a walk recorded by the demo (``walk.mcap``, rosbag2 MCAP) into a WalkRecording.
+
+    Decodes with ``mcap_ros2`` (no ROS install needed). Sensing arrays are in
+    header-stamp order; a plan's ``received`` time and the fall time are the
+    sim time (last ``/clock``) when the recorder got them; the sim-clock wall
+    time is measured on the receive (log) times of ``/clock``. Metadata not on
+    any topic (whole-run wall time, push) comes from the ``zmp_lqr_demo``
+    metadata record. Malformed plans are skipped with a logged warning.
+    """
+    from zmp_lqr_ros import rosbag_mcap
+    meta = rosbag_mcap.read_metadata(path).get('zmp_lqr_demo', {})
+    frames = {meta.get('left_foot_frame', 'l_foot'): 'left',
+              meta.get('right_foot_frame', 'r_foot'): 'right'}
+    rec = WalkRecording()
+    feet = {s: [] for s in SIDES}
+    wrenches = {s: [] for s in SIDES}
+    com, pelvis, joints = [], [], []
+    sim_time = None
+    first_clock = last_clock = None
+    advance_ns = last_clock_ns = None
+    planner_diag = {}
+    for topic, _, log_ns, msg in rosbag_mcap.iter_decoded(path):
+        topic = topic.lstrip('/')
+        if topic == 'clock':
+            t = _duration(msg.clock)
+            if first_clock is None:
+                first_clock = t
+            elif advance_ns is None and t > first_clock:
+                advance_ns = log_ns
+            sim_time, last_clock, last_clock_ns = t, t, log_ns
+        elif topic.endswith('_foot/pose'):
+            p, q = msg.pose.position, msg.pose.orientation
+            feet[topic.split('_')[0]].append(
+                (_stamp(msg), p.x, p.y, p.z, yaw_from_quaternion(q.x, q.y, q.z, q.w)))
+        elif topic.endswith('_foot/wrench'):
+            f, tau = msg.wrench.force, msg.wrench.torque
+            wrenches[topic.split('_')[0]].append(
+                (_stamp(msg), f.x, f.y, f.z, tau.x, tau.y, tau.z))
+        elif topic == 'com_state':
+            p, v = msg.pose.pose.position, msg.twist.twist.linear
+            com.append((_stamp(msg), p.x, p.y, p.z, v.x, v.y, v.z))
+        elif topic == 'pelvis/pose':
+            p, q = msg.pose.position, msg.pose.orientation
+            pelvis.append((_stamp(msg), p.x, p.y, p.z, yaw_from_quaternion(q.x, q.y, q.z, q.w),
+                           q.x, q.y, q.z, q.w))
+        elif topic == 'joint_states':
+            if not rec.joint_names:
+                rec.joint_names = list(msg.name)
+            if list(msg.name) == rec.joint_names and len(msg.position) == len(msg.name):
+                joints.append([_stamp(msg)] + list(msg.position))
+            else:
+                _LOG.warning('joint_states with other joints than the first: skipped')
+        elif topic == 'fallen':
+            if msg.data and rec.fall_time is None:
+                rec.fall_time = sim_time if sim_time is not None else 0.0
+        elif topic == 'footsteps':
+            _read_footsteps(rec, msg, frames)
+        elif topic == 'com_reference':
+            plan = _plan_record(msg, sim_time)
+            if plan is not None:
+                rec.plans.append(plan)
+        elif topic == 'diagnostics':
+            for status in msg.status:
+                if 'planner' in status.name.lower():
+                    planner_diag = {kv.key: kv.value for kv in status.values}
+    for side in SIDES:
+        f, w = _rows(feet[side], 5), _rows(wrenches[side], 7)
+        rec.foot_t[side], rec.foot_pose[side] = f[:, 0], f[:, 1:]
+        rec.wrench_t[side], rec.wrench[side] = w[:, 0], w[:, 1:]
+    c = _rows(com, 7)
+    rec.com_t, rec.com = c[:, 0], c[:, 1:]
+    p = _rows(pelvis, 9)
+    rec.pelvis_t, rec.pelvis, rec.pelvis_orientation = p[:, 0], p[:, 1:5], p[:, 5:]
+    j = _rows(joints, 1 + len(rec.joint_names))
+    rec.joint_t, rec.joint_position = j[:, 0], j[:, 1:]
+    if first_clock is not None:
+        rec.sim_time_elapsed = last_clock - first_clock
+    if advance_ns is not None:
+        rec.sim_wall_elapsed = 1e-9 * (last_clock_ns - advance_ns)
+    rec.wall_time_elapsed = float(meta.get('wall_time_elapsed', 0.0))
+    push = meta.get('push_time', 'none')
+    rec.push_time = None if push == 'none' else float(push)
+    rec.push_duration = float(meta.get('push_duration', 0.0))
+    try:
+        median = float(planner_diag.get('total_ms_median', 'nan'))
+    except ValueError:
+        median = math.nan
+    rec.replan_times_ms = [median] if math.isfinite(median) else []
+    return rec
+
+
+def _read_footsteps(rec: WalkRecording, msg, frames: dict) -> None:
+    sides, xy, yaw = [], [], []
+    for pose in msg.poses:
+        side = frames.get(pose.header.frame_id)
+        if side is None:
+            _LOG.warning('footstep in frame %r (not a foot): skipped', pose.header.frame_id)
+            continue
+        p, q = pose.pose.position, pose.pose.orientation
+        sides.append(side)
+        xy.append((p.x, p.y))
+        yaw.append(yaw_from_quaternion(q.x, q.y, q.z, q.w))
+    rec.planned_sides = sides
+    rec.planned_xy = np.array(xy, float).reshape(-1, 2)
+    rec.planned_yaw = np.array(yaw, float)
+
+
+def _plan_record(msg, sim_time: Optional[float]) -> Optional[PlanRecord]:
+    stamp = _stamp(msg)
+    n = len(msg.points)
+    if n == 0 or any(len(point.transforms) < 2 for point in msg.points):
+        _LOG.warning('com_reference at %.3f s without COM and ZMP transforms: skipped', stamp)
+        return None
+    t = np.empty(n)
+    com = np.empty((n, 2))
+    zmp = np.empty((n, 2))
+    for i, point in enumerate(msg.points):
+        t[i] = _duration(point.time_from_start)
+        c, z = point.transforms[0].translation, point.transforms[1].translation
+        com[i] = (c.x, c.y)
+        zmp[i] = (z.x, z.y)
+    received = sim_time if sim_time is not None else stamp
+    return PlanRecord(stamp, max(received, stamp), stamp + t, com, zmp)
 
 
 @dataclass
@@ -160,14 +265,17 @@ def sole_corners(x: float, y: float, yaw: float, length: float = SOLE_LENGTH,
 
 
 def contact_intervals(t: np.ndarray, fz: np.ndarray, on_threshold: float = 50.0,
-                      off_threshold: Optional[float] = None, min_gap: float = 0.1) -> list:
+                      off_threshold: Optional[float] = None, min_gap: float = 0.1,
+                      min_duration: float = 0.0) -> list:
     """
     Return the contact intervals [(t_on, t_off), ...] of one foot.
 
     Contact starts when the normal force rises above ``on_threshold`` and ends
     when it falls below ``off_threshold`` (default half of it: hysteresis).
     Intervals separated by less than ``min_gap`` s (a bounce at touchdown) are
-    merged. An interval still open at the end has ``t_off = inf``.
+    merged; then intervals shorter than ``min_duration`` s (a tap; an open one
+    is measured to the last sample) are dropped. An interval still open at the
+    end has ``t_off = inf``.
     """
     t = np.asarray(t, float)
     fz = np.asarray(fz, float)
@@ -205,13 +313,18 @@ def contact_intervals(t: np.ndarray, fz: np.ndarray, on_threshold: float = 50.0,
             merged[-1] = (merged[-1][0], interval[1])
         else:
             merged.append(interval)
-    return merged
+    t_last = float(t[-1]) if n else -math.inf
+    return [(on, off) for on, off in merged if min(off, t_last) - on >= min_duration]
 
 
 def sensed_touchdowns(rec: WalkRecording, t_start: float, contact_threshold: float = 50.0,
-                      settle: float = 0.05, window: float = 0.1) -> list:
+                      settle: float = 0.05, window: float = 0.1,
+                      min_stance: float = MIN_STANCE_DURATION_S) -> list:
     """
     Return the sensed touchdowns after ``t_start`` (a lift-off must precede each).
+
+    Only contacts that carry weight for ``min_stance`` s count (taps and
+    bounces are not steps; see :func:`contact_intervals`).
 
     The sensed foothold is the median sole pose over [t_on + settle,
     t_on + settle + window] (clipped to the contact interval): the pose the
@@ -225,7 +338,7 @@ def sensed_touchdowns(rec: WalkRecording, t_start: float, contact_threshold: flo
         fz = np.asarray(rec.wrench[side], float)[:, 2]
         pt = np.asarray(rec.foot_t.get(side, np.zeros(0)), float)
         pose = np.asarray(rec.foot_pose.get(side, np.zeros((0, 4))), float)
-        intervals = contact_intervals(wt, fz, contact_threshold)
+        intervals = contact_intervals(wt, fz, contact_threshold, min_duration=min_stance)
         for k, (t_on, t_off) in enumerate(intervals):
             # a touchdown counts only after a lift-off during the walk (not the initial stance)
             prev_off = intervals[k - 1][1] if k > 0 else -math.inf
@@ -432,13 +545,15 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
     """
     Return the summary metrics of one walk (JSON-ready: floats, ints, bools, None).
 
-    Keys: steps_planned, steps_completed, fell, fall_time_s, final_position_error_m,
-    final_yaw_error_deg, foot_placement_error_mean_m / _max_m, foot_yaw_error_mean_deg,
+    Keys: steps_planned, steps_completed, completed, fell, fall_time_s,
+    final_position_error_m (pelvis), final_com_error_m (COM), final_error_limit_m,
+    final_yaw_error_deg, foot_placement_error_mean_m / _max_m / _limit_m,
+    foot_placement_within_limit, min_stance_duration_s, foot_yaw_error_mean_deg,
     replans, replan_time_ms_median, real_time_factor (sim seconds per wall second
     while the sim clock advanced), zmp_tracking_error_rms_m,
     com_error_vs_first_plan_max_m, sim_time_s, wall_time_s (whole run),
-    sim_wall_time_s, per-step errors, and,
-    with a push, the COM error peak and its value 1.5-2 s later.
+    sim_wall_time_s, per-step errors, ``definitions`` (what the ambiguous
+    fields measure), and, with a push, the COM error peak and its value 1.5-2 s later.
     """
     t0 = plan_start(rec)
     summary = {'steps_planned': len(rec.planned_sides)}
@@ -463,22 +578,19 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
     summary['steps_completed'] = len(matched)
     summary['fell'] = rec.fall_time is not None
     summary['fall_time_s'] = rec.fall_time
-    # final pose: pelvis against the final stance midpoint / heading
-    final_pos = final_yaw = None
-    if len(rec.pelvis_t) and rec.planned_sides and math.isfinite(t0):
-        try:
-            mid, heading = final_stance(rec, t0)
-        except ValueError:
-            mid = None
-        if mid is not None:
-            p = rec.pelvis[-1]
-            final_pos = float(math.hypot(p[0] - mid[0], p[1] - mid[1]))
-            final_yaw = float(math.degrees(abs(float(wrap_angle(p[3] - heading)))))
-    summary['final_position_error_m'] = final_pos
-    summary['final_yaw_error_deg'] = final_yaw
+    summary.update(_final_errors(rec, t0))
     mean, mx, _ = _finite_stats(errors)
     summary['foot_placement_error_mean_m'] = mean
     summary['foot_placement_error_max_m'] = mx
+    summary['foot_placement_error_limit_m'] = FOOT_PLACEMENT_LIMIT_M
+    summary['foot_placement_within_limit'] = mx is not None and mx <= FOOT_PLACEMENT_LIMIT_M
+    summary['min_stance_duration_s'] = MIN_STANCE_DURATION_S
+    summary['final_error_limit_m'] = FINAL_ERROR_LIMIT_M
+    finals = (summary['final_position_error_m'], summary['final_com_error_m'])
+    summary['completed'] = (summary['steps_planned'] > 0
+                            and summary['steps_completed'] == summary['steps_planned']
+                            and not summary['fell']
+                            and all(e is not None and e <= FINAL_ERROR_LIMIT_M for e in finals))
     summary['foot_yaw_error_mean_deg'] = _finite_stats(yaw_errors)[0]
     summary['replans'] = max(0, len(rec.plans) - 1)
     summary['replan_time_ms_median'] = _finite_stats(rec.replan_times_ms)[2]
@@ -509,8 +621,29 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
         dist = dist[np.isfinite(dist)]
         summary[f'desired_zmp_outside_support_max_m_{name}'] = (
             float(np.max(dist)) if len(dist) else None)
+    summary['definitions'] = dict(DEFINITIONS)
     summary['steps'] = per_step
     return summary
+
+
+def _final_errors(rec: WalkRecording, t0: float) -> dict:
+    """Pelvis origin and COM at the end against the final stance midpoint; pelvis yaw."""
+    out = {'final_position_error_m': None, 'final_com_error_m': None,
+           'final_yaw_error_deg': None}
+    if not rec.planned_sides or not math.isfinite(t0):
+        return out
+    try:
+        mid, heading = final_stance(rec, t0)
+    except ValueError:
+        return out
+    if len(rec.pelvis_t):
+        p = rec.pelvis[-1]
+        out['final_position_error_m'] = float(math.hypot(p[0] - mid[0], p[1] - mid[1]))
+        out['final_yaw_error_deg'] = float(math.degrees(abs(float(wrap_angle(p[3] - heading)))))
+    if len(rec.com_t):
+        c = rec.com[-1]
+        out['final_com_error_m'] = float(math.hypot(c[0] - mid[0], c[1] - mid[1]))
+    return out
 
 
 def _com_error_metrics(rec: WalkRecording, t0: float) -> dict:

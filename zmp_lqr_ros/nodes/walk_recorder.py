@@ -1,36 +1,78 @@
 """
-The walk recorder: an in-process ROS 2 node that records what a closed-loop walk publishes.
+The walk recorder: an in-process ROS 2 node that records a closed-loop walk as rosbag2 MCAP.
 
-It subscribes to the bridge's clock and sensing (foot poses and wrenches, COM
-state, pelvis pose, fall flag), the footstep plan, every COM reference the
-planner publishes and both nodes' diagnostics, counts touchdowns for the live
-progress, and returns it all as a :class:`zmp_lqr_ros.walk_analysis.WalkRecording`.
+It subscribes with ``raw=True`` to every topic of the walk (:data:`TOPICS`:
+the bridge's clock, joint states and sensing, the fall flag, the footstep
+plan, the planner's ``com_reference`` and ``lqr_gains``, both nodes'
+diagnostics) and writes each message's CDR bytes, unchanged, with its ROS 2
+type and receive time to ``walk.mcap`` (:mod:`zmp_lqr_ros.rosbag_mcap`), as
+``ros2 bag record`` would. Log time = publish time = the wall-clock receive
+time in ns since the epoch (rclpy's events executor does not hand out the
+publisher's source timestamp). The few messages the demo's live loop needs
+(clock, wrenches, fall flag, footsteps, plans, diagnostics) are also
+deserialized for the progress line and the end-of-walk decision; the analysis
+reads everything back from the file (:func:`zmp_lqr_ros.walk_analysis.read_mcap`).
 """
 
+import importlib
 import math
 import time
-from typing import List, Optional
+from typing import Dict, Optional
 
-import numpy as np
-
+from zmp_lqr_ros import rosbag_mcap
 from zmp_lqr_ros import walk_analysis as wa
+
+# QoS per kind: depth, transient local. Deep sensing queues: the recorder must not drop.
+QOS_KINDS = {
+    'clock': rosbag_mcap.TopicQos(depth=50),
+    'sensing': rosbag_mcap.TopicQos(depth=1000),
+    'latched': rosbag_mcap.TopicQos(depth=1, transient_local=True),
+    'plans': rosbag_mcap.TopicQos(depth=100, transient_local=True),
+    'diagnostics': rosbag_mcap.TopicQos(depth=50),
+}
+TOPICS = (      # topic, ROS 2 type, QoS kind
+    ('/clock', 'rosgraph_msgs/msg/Clock', 'clock'),
+    ('joint_states', 'sensor_msgs/msg/JointState', 'sensing'),
+    ('left_foot/pose', 'geometry_msgs/msg/PoseStamped', 'sensing'),
+    ('right_foot/pose', 'geometry_msgs/msg/PoseStamped', 'sensing'),
+    ('left_foot/wrench', 'geometry_msgs/msg/WrenchStamped', 'sensing'),
+    ('right_foot/wrench', 'geometry_msgs/msg/WrenchStamped', 'sensing'),
+    ('com_state', 'nav_msgs/msg/Odometry', 'sensing'),
+    ('pelvis/pose', 'geometry_msgs/msg/PoseStamped', 'sensing'),
+    ('fallen', 'std_msgs/msg/Bool', 'latched'),
+    ('footsteps', 'nav_msgs/msg/Path', 'latched'),
+    ('com_reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', 'plans'),
+    ('lqr_gains', 'trajectory_msgs/msg/JointTrajectory', 'plans'),
+    ('diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'diagnostics'),
+)
+METADATA_NAME = 'zmp_lqr_demo'
+
+
+def message_class(type_name: str):
+    """Return the Python class of 'pkg/msg/Type'."""
+    package, name = rosbag_mcap.split_type_name(type_name)
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def _qos_profile(kind: str):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    spec = QOS_KINDS[kind]
+    return QoSProfile(depth=spec.depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local
+                      else DurabilityPolicy.VOLATILE)
 
 
 class WalkRecorder:
-    """In-process node recording everything the outputs need (rclpy imported lazily)."""
+    """In-process node recording the walk to an MCAP file (rclpy imported lazily)."""
 
-    def __init__(self, context, left_frame: str = 'l_foot', right_frame: str = 'r_foot',
+    def __init__(self, context, path, left_frame: str = 'l_foot', right_frame: str = 'r_foot',
                  contact_threshold: float = 50.0):
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseStamped, WrenchStamped
-        from nav_msgs.msg import Odometry, Path as PathMsg
+        """Create the node, open ``path`` and subscribe to :data:`TOPICS`."""
         from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
-        from std_msgs.msg import Bool
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
+        from rclpy.serialization import deserialize_message
 
         self.node = Node('walk_recorder', context=context)
+        self.path = path
         self.frames = {left_frame: 'left', right_frame: 'right'}
         self.threshold = contact_threshold
         self.sim_time = None
@@ -38,44 +80,54 @@ class WalkRecorder:
         self.first_clock_sim = None
         self.advance_wall = None        # wall time the sim clock first moved on
         self.last_clock_wall = None
-        self.footsteps = None           # (sides, xy, yaw)
-        self.plans: List[wa.PlanRecord] = []
-        self.fall_time = None
+        self.footsteps = None           # planned sides, in walking order
+        self.plans = []                 # (stamp, t_final) of each received plan
         self.fallen = False
         self.bridge_diag = {}
         self.planner_diag = {}
-        self.feet = {s: [] for s in wa.SIDES}
-        self.wrenches = {s: [] for s in wa.SIDES}
-        self.com = []
-        self.pelvis = []
         self._contact = {s: True for s in wa.SIDES}
         self._lifted = {s: None for s in wa.SIDES}
+        self._landed = {s: None for s in wa.SIDES}
         self.touchdowns = 0
-        sensing = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        n = self.node
-        n.create_subscription(Clock, '/clock', self._on_clock, 50)
-        for side in wa.SIDES:
-            n.create_subscription(PoseStamped, f'{side}_foot/pose',
-                                  lambda m, s=side: self._on_pose(s, m), sensing)
-            n.create_subscription(WrenchStamped, f'{side}_foot/wrench',
-                                  lambda m, s=side: self._on_wrench(s, m), sensing)
-        n.create_subscription(Odometry, 'com_state', self._on_com, sensing)
-        n.create_subscription(PoseStamped, 'pelvis/pose', self._on_pelvis, sensing)
-        n.create_subscription(Bool, 'fallen', self._on_fallen, latched)
-        n.create_subscription(PathMsg, 'footsteps', self._on_footsteps, latched)
-        plans = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        n.create_subscription(MultiDOFJointTrajectory, 'com_reference', self._on_reference,
-                              plans)
-        n.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 50)
+        self.write_error: Optional[str] = None
+        self._deserialize = deserialize_message
+        self.bag = rosbag_mcap.BagWriter(path)
+        self.topic_names: Dict[str, str] = {}
+        live = {'/clock': self._on_clock, 'left_foot/wrench': self._on_wrench,
+                'right_foot/wrench': self._on_wrench, 'fallen': self._on_fallen,
+                'footsteps': self._on_footsteps, 'com_reference': self._on_reference,
+                'diagnostics': self._on_diagnostics}
+        for topic, type_name, kind in TOPICS:
+            cls = message_class(type_name)
+            sub = self.node.create_subscription(
+                cls, topic, self._writer(topic, cls, live.get(topic)), _qos_profile(kind),
+                raw=True)
+            self.topic_names[topic] = sub.topic_name        # fully qualified, as ros2 bag
+            self.bag.add_topic(sub.topic_name, type_name, QOS_KINDS[kind])
+
+    def _writer(self, topic: str, cls, handler):
+        name = None
+
+        def callback(data: bytes) -> None:
+            nonlocal name
+            if name is None:
+                name = self.topic_names[topic]
+            now = time.time_ns()
+            try:
+                self.bag.write(name, data, now)
+            except (OSError, ValueError) as err:
+                if self.write_error is None:
+                    self.write_error = f'writing {self.path} failed: {err}'
+                    self.node.get_logger().error(self.write_error)
+            if handler is not None:
+                handler(topic, self._deserialize(data, cls))
+        return callback
 
     @staticmethod
     def _stamp(msg) -> float:
         return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
-    def _on_clock(self, msg) -> None:
+    def _on_clock(self, topic, msg) -> None:
         t = msg.clock.sec + 1e-9 * msg.clock.nanosec
         wall = time.monotonic()
         if self.first_clock_wall is None:
@@ -85,69 +137,43 @@ class WalkRecorder:
         self.last_clock_wall = wall
         self.sim_time = t
 
-    def _on_pose(self, side, msg) -> None:
-        p, q = msg.pose.position, msg.pose.orientation
-        self.feet[side].append((self._stamp(msg), p.x, p.y, p.z,
-                                wa.yaw_from_quaternion(q.x, q.y, q.z, q.w)))
-
-    def _on_wrench(self, side, msg) -> None:
-        f, tau = msg.wrench.force, msg.wrench.torque
+    def _on_wrench(self, topic, msg) -> None:
+        """Count touchdowns live, as the analysis does: weight carried for a minimum time."""
+        side = 'left' if topic.startswith('left') else 'right'
+        fz = msg.wrench.force.z
         t = self._stamp(msg)
-        self.wrenches[side].append((t, f.x, f.y, f.z, tau.x, tau.y, tau.z))
-        # live step count (the summary recomputes it from the arrays)
-        if self.plans and t >= self.plans[0].stamp:
-            if self._contact[side] and f.z < 0.5 * self.threshold:
-                self._contact[side] = False
-                self._lifted[side] = t
-            elif not self._contact[side] and f.z > self.threshold:
-                self._contact[side] = True
-                lifted = self._lifted[side]
-                if lifted is not None and t - lifted >= 0.1:    # not a bounce
-                    self.touchdowns += 1
-        else:
-            self._contact[side] = f.z > self.threshold
+        if not self.plans or t < self.plans[0][0]:
+            self._contact[side] = fz > self.threshold
+            return
+        if self._contact[side] and fz < 0.5 * self.threshold:
+            self._contact[side] = False
+            self._lifted[side] = t
+            self._landed[side] = None
+        elif not self._contact[side] and fz > self.threshold:
+            self._contact[side] = True
+            self._landed[side] = t
+        landed = self._landed[side]
+        if (self._contact[side] and landed is not None and self._lifted[side] is not None
+                and t - landed >= wa.MIN_STANCE_DURATION_S):
+            self.touchdowns += 1
+            self._landed[side] = None       # counted once
 
-    def _on_com(self, msg) -> None:
-        p, v = msg.pose.pose.position, msg.twist.twist.linear
-        self.com.append((self._stamp(msg), p.x, p.y, p.z, v.x, v.y, v.z))
+    def _on_fallen(self, topic, msg) -> None:
+        self.fallen = self.fallen or bool(msg.data)
 
-    def _on_pelvis(self, msg) -> None:
-        p, q = msg.pose.position, msg.pose.orientation
-        self.pelvis.append((self._stamp(msg), p.x, p.y, p.z,
-                            wa.yaw_from_quaternion(q.x, q.y, q.z, q.w)))
+    def _on_footsteps(self, topic, msg) -> None:
+        self.footsteps = [self.frames[p.header.frame_id] for p in msg.poses
+                          if p.header.frame_id in self.frames]
 
-    def _on_fallen(self, msg) -> None:
-        if msg.data and not self.fallen:
-            self.fallen = True
-            self.fall_time = self.sim_time if self.sim_time is not None else 0.0
-
-    def _on_footsteps(self, msg) -> None:
-        sides, xy, yaw = [], [], []
-        for pose in msg.poses:
-            side = self.frames.get(pose.header.frame_id)
-            if side is None:
-                continue
-            p, q = pose.pose.position, pose.pose.orientation
-            sides.append(side)
-            xy.append((p.x, p.y))
-            yaw.append(wa.yaw_from_quaternion(q.x, q.y, q.z, q.w))
-        self.footsteps = (sides, np.array(xy, float).reshape(-1, 2), np.array(yaw, float))
-
-    def _on_reference(self, msg) -> None:
+    def _on_reference(self, topic, msg) -> None:
         stamp = self._stamp(msg)
-        n = len(msg.points)
-        t = np.empty(n)
-        com = np.empty((n, 2))
-        zmp = np.empty((n, 2))
-        for i, point in enumerate(msg.points):
-            t[i] = point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec
-            c, z = point.transforms[0].translation, point.transforms[1].translation
-            com[i] = (c.x, c.y)
-            zmp[i] = (z.x, z.y)
-        received = self.sim_time if self.sim_time is not None else stamp
-        self.plans.append(wa.PlanRecord(stamp, max(received, stamp), stamp + t, com, zmp))
+        if not msg.points:
+            self.node.get_logger().error('com_reference without points: not counted as a plan')
+            return
+        last = msg.points[-1].time_from_start
+        self.plans.append((stamp, stamp + last.sec + 1e-9 * last.nanosec))
 
-    def _on_diagnostics(self, msg) -> None:
+    def _on_diagnostics(self, topic, msg) -> None:
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             name = status.name.lower()
@@ -156,42 +182,21 @@ class WalkRecorder:
             elif 'planner' in name:
                 self.planner_diag = {'message': status.message, **values}
 
-    def planner_replan_ms_median(self) -> Optional[float]:
-        """Return the planner's median replan time (contact change to published), ms."""
-        try:
-            value = float(self.planner_diag.get('total_ms_median', 'nan'))
-        except ValueError:
-            return None
-        return value if math.isfinite(value) else None
+    def plan_end(self) -> float:
+        """Return the end time of the latest plan (sim s; -inf before the first)."""
+        return self.plans[-1][1] if self.plans else -math.inf
 
-    def recording(self, wall_elapsed: float, push_time=None, push_duration=0.0):
-        """Return the recorded data as a WalkRecording."""
-        rec = wa.WalkRecording()
-        if self.footsteps is not None:
-            rec.planned_sides, rec.planned_xy, rec.planned_yaw = self.footsteps
-        for side in wa.SIDES:
-            f = np.array(self.feet[side], float).reshape(-1, 5)
-            w = np.array(self.wrenches[side], float).reshape(-1, 7)
-            f = f[np.argsort(f[:, 0], kind='stable')]
-            w = w[np.argsort(w[:, 0], kind='stable')]
-            rec.foot_t[side], rec.foot_pose[side] = f[:, 0], f[:, 1:]
-            rec.wrench_t[side], rec.wrench[side] = w[:, 0], w[:, 1:]
-        c = np.array(self.com, float).reshape(-1, 7)
-        rec.com_t, rec.com = c[:, 0], c[:, 1:]
-        p = np.array(self.pelvis, float).reshape(-1, 5)
-        rec.pelvis_t, rec.pelvis = p[:, 0], p[:, 1:]
-        rec.plans = list(self.plans)
-        rec.fall_time = self.fall_time
-        if self.first_clock_sim is not None and self.sim_time is not None:
-            rec.sim_time_elapsed = self.sim_time - self.first_clock_sim
-        rec.wall_time_elapsed = wall_elapsed
-        if self.advance_wall is not None:
-            rec.sim_wall_elapsed = self.last_clock_wall - self.advance_wall
-        median = self.planner_replan_ms_median()
-        rec.replan_times_ms = [] if median is None else [median]
-        rec.push_time = push_time
-        rec.push_duration = push_duration
-        return rec
+    def close(self, wall_elapsed: float, push_time: Optional[float] = None,
+              push_duration: float = 0.0) -> None:
+        """Write the run's metadata (not on any topic) and finish the file."""
+        self.bag.add_metadata(METADATA_NAME, {
+            'wall_time_elapsed': repr(float(wall_elapsed)),
+            'push_time': 'none' if push_time is None else repr(float(push_time)),
+            'push_duration': repr(float(push_duration)),
+            'contact_threshold': repr(float(self.threshold)),
+            'left_foot_frame': next(k for k, v in self.frames.items() if v == 'left'),
+            'right_foot_frame': next(k for k, v in self.frames.items() if v == 'right')})
+        self.bag.close()
 
 
 def make_executor(context):
