@@ -10,6 +10,7 @@ feet at every touchdown, as the planner node does.
 import math
 
 import numpy as np
+import pybullet
 import pytest
 
 from zmp_lqr_ros.footstep_plans import generate_plan
@@ -18,7 +19,7 @@ from zmp_lqr_ros.footsteps import (
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import WALK_COM_HEIGHT
-from zmp_lqr_ros.robot.simulator import Simulator
+from zmp_lqr_ros.robot.simulator import GRAVITY, Simulator
 from zmp_lqr_ros.robot.walking_controller import PlanSampler, WalkingController
 
 pytestmark = pytest.mark.sim
@@ -73,11 +74,36 @@ def walk(plan, feedback_gain_scale=1.0, foot_tracking_gain_scale=1.0, replan=Fal
             if fell:
                 break
         final = sim.state()
+        # links touching the ground now, from PyBullet directly (not through fall_reason)
+        touching = {point[3] for point in pybullet.getContactPoints(
+            bodyA=sim.robot, bodyB=sim.ground, physicsClientId=sim.client) if point[9] > 1e-6}
         return dict(fell=fell, touchdowns=controller.touchdowns, times=np.array(times),
                     com_errors=np.array(errors), final_pelvis=final.pelvis_position,
-                    final_yaw=yaw_of(final.pelvis_rotation))
+                    final_yaw=yaw_of(final.pelvis_rotation),
+                    final_tilt=math.acos(min(1.0, final.pelvis_rotation[2, 2])),
+                    fall_limits=(sim.fall_pelvis_height, sim.fall_tilt),
+                    non_foot_contact=bool(touching - set(sim.foot_link_ids.values())))
     finally:
         sim.close()
+
+
+def _assert_fallen(result):
+    """
+    Check that the fall reason names a limit the final pelvis state really crosses.
+
+    A detector that fired on anything else (or never) fails: the reason and
+    the state are checked against the limits independently.
+    """
+    height_limit, tilt_limit = result['fall_limits']
+    reason = result['fell']
+    assert isinstance(reason, str), reason
+    if reason.startswith('pelvis height'):
+        assert result['final_pelvis'][2] < height_limit
+    elif reason.startswith('trunk tilt'):
+        assert result['final_tilt'] > tilt_limit
+    else:
+        assert reason == 'a link other than the feet touched the ground', reason
+        assert result['non_foot_contact']
 
 
 @pytest.fixture(scope='module')
@@ -128,14 +154,23 @@ def test_poor_foot_tracking_needs_replanning(four_steps):
     assert len(replanned['touchdowns']) == 4
     assert np.mean([td.position_error for td in replanned['touchdowns']]) >= 0.05
     not_replanned = walk(four_steps, foot_tracking_gain_scale=0.1, replan=False)
-    assert not_replanned['fell'] is not None
-    # why: the planned ZMP (the planned sole centre) is off the sole that actually landed
+    _assert_fallen(not_replanned)
+    assert len(not_replanned['touchdowns']) < 4
+    # why: the planned ZMP (the planned sole centre) is off the sole that actually landed.
+    # Reference: the distance outside a rectangle in the sole's own frame, by hand.
+    sole = SoleGeometry()
     outside = []
     for touchdown in not_replanned['touchdowns']:
         sensed = Footstep(touchdown.side, *touchdown.sensed)
-        planned = touchdown.planned[:2][None]
-        outside.append(distance_outside_polygon(planned, sensed.corners(SoleGeometry()))[0])
-    assert max(outside) > 0.0
+        planned = touchdown.planned[:2]
+        distance = distance_outside_polygon(planned[None], sensed.corners(sole))[0]
+        c, s = math.cos(sensed.yaw), math.sin(sensed.yaw)
+        dx, dy = planned - sensed.position[:2]
+        along = max(abs(c * dx + s * dy) - sole.length / 2, 0.0)
+        across = max(abs(-s * dx + c * dy) - sole.width / 2, 0.0)
+        assert distance == pytest.approx(math.hypot(along, across), abs=1e-9)
+        outside.append(distance)
+    assert max(outside) > 0.01
 
 
 def test_fall_detection_zero_torques():
@@ -143,17 +178,29 @@ def test_fall_detection_zero_torques():
         sim.reset_standing()
         assert sim.fall_reason() is None
         sim.set_torques(np.zeros(16))
+        heights = []
         for _ in range(3000):
             sim.step()
+            heights.append(sim.state().pelvis_position[2])
             if sim.fallen():
                 break
-        assert sim.fallen()
         assert sim.time < 3.0
-        assert sim.fall_reason()
+        # limp, the robot sinks: detected at the first step below the height limit
+        # (a detector one step late or early, or on another cause, fails here)
+        assert sim.fall_reason().startswith('pelvis height')
+        assert heights[-1] < sim.fall_pelvis_height <= min(heights[:-1])
 
 
 def test_standing_sensing_and_push_impulse():
-    """Contact wrenches carry the weight, the COP is under the COM, a push moves the COM."""
+    """
+    Contact wrenches carry the weight, the COP is under the COM, a push moves the COM.
+
+    The push against an independent reference, Newton's second law for the whole
+    body: the change of momentum m * v_com (from the links' velocities) equals
+    the push impulse plus the ground forces summed over every physics step (from
+    the contact points) plus gravity, to 5e-3 N s of a 10 N s push. A push
+    applied twice as long, at another force, or not at all breaks it by >= 5 N s.
+    """
     plan = generate_plan(0.0)
     with Simulator() as sim:
         state = sim.reset_standing()
@@ -162,12 +209,16 @@ def test_standing_sensing_and_push_impulse():
         sampler = PlanSampler(lqr.solve(reference.breaks, reference.coefs, _com_state(state)))
         controller = WalkingController(control_period=PHYSICS_STEPS_PER_TICK * sim.time_step)
 
-        def run(duration):
+        def run(duration, ground_forces=None):
             end = sim.time + duration
             while sim.time < end - 1e-9:
                 sim.set_torques(controller.update(sim.state(), sampler(sim.time),
                                                   reference.schedule))
-                sim.step(PHYSICS_STEPS_PER_TICK)
+                for _ in range(PHYSICS_STEPS_PER_TICK):
+                    sim.step()
+                    if ground_forces is not None:     # the force of each physics step
+                        contacts = sim.state().contacts
+                        ground_forces.append(contacts['left'].force + contacts['right'].force)
             return sim.state()
 
         state = run(1.0)
@@ -181,11 +232,18 @@ def test_standing_sensing_and_push_impulse():
             assert state.contacts[side].points >= 3
             assert state.contacts[side].normal_force == pytest.approx(weight / 2, rel=0.1)
         assert sim.total_mass == pytest.approx(174.05, abs=0.01)
-        before = state.com_velocity[1]
-        sim.push([0.0, 200.0, 0.0], 0.05)
-        state = run(0.05)
-        # impulse 10 N s on 174 kg (the feet's friction also acts, so allow a margin)
-        assert state.com_velocity[1] - before == pytest.approx(10.0 / sim.total_mass, rel=0.5)
+        momentum_before = sim.total_mass * state.com_velocity
+        ground = []
+        push = np.array([0.0, 200.0, 0.0])
+        sim.push(push, 0.05)
+        state = run(0.05, ground)
+        momentum_change = sim.total_mass * state.com_velocity - momentum_before
+        duration = len(ground) * sim.time_step
+        assert duration == pytest.approx(0.05)
+        impulses = (push * 0.05 + np.sum(ground, axis=0) * sim.time_step
+                    + np.array([0.0, 0.0, -GRAVITY * sim.total_mass * duration]))
+        np.testing.assert_allclose(momentum_change, impulses, atol=5e-3)
+        assert momentum_change[1] > 5.0          # the push dominates the ground's friction
         state = run(2.0)
         assert sim.fall_reason() is None
         assert abs(state.com_position[1]) < 0.01

@@ -16,7 +16,7 @@ WIDTH, HEIGHT = 160, 96
 
 @pytest.fixture(scope='module')
 def standing():
-    """The simulator's standing state: pelvis pose, joints and sole positions."""
+    """Return the simulator's standing state: pelvis pose, joints and sole positions."""
     with Simulator() as sim:
         state = sim.reset_standing()
         quat = np.array(matrix_to_quat(state.pelvis_rotation))
@@ -24,7 +24,7 @@ def standing():
 
 
 def sliding_recording(standing, duration=0.5, distance=2.0):
-    """The standing robot carried forward ``distance`` m in ``duration`` s (kinematic)."""
+    """Return the standing robot carried ``distance`` m forward in ``duration`` s."""
     state, quat, _ = standing
     rec = wa.WalkRecording()
     t = np.arange(0.0, duration + 1e-9, 0.004)

@@ -273,17 +273,38 @@ def test_plots_are_written(tmp_path):
     wa.plot_walk(rec, summary, tmp_path / 'walk.png')
     wa.plot_foot_tracking(runs[1][1], runs[1][2], tmp_path / 'feet.png')
     wa.plot_experiment(runs, tmp_path / 'experiment.png')
-    for name in ('walk.png', 'feet.png', 'experiment.png'):
-        data = (tmp_path / name).read_bytes()
-        assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10000
+    import imageio.v2 as imageio
+    dpi = 110       # walk_analysis figures
+    for name, inches in (('walk.png', (13, 6)), ('feet.png', (13, 6)),
+                         ('experiment.png', (5.2 * 3, 8.5))):
+        image = imageio.imread(tmp_path / name)
+        assert image.shape[:2] == (round(inches[1] * dpi), round(inches[0] * dpi)), name
+        # drawn on: a blank (all-white) canvas of the right size would fail here
+        ink = np.any(image[:, :, :3] < 200, axis=2)
+        assert ink.mean() > 0.02, name
 
 
-def test_push_metrics_present():
+def test_push_metrics_are_the_injected_com_error():
+    """
+    The COM is pushed 5 cm sideways off the plan for 1 s, then is 1 cm off.
+
+    Independent reference: the injected offsets. A metric taken on the wrong
+    window (e.g. 'after' = the peak window) or against the wrong reference
+    (the measured COM itself, error 0) breaks the equalities.
+    """
     rec = synthetic_walk()
-    rec.push_time, rec.push_duration = 3.0, 0.1
+    push = 3.0
+    rec.push_time, rec.push_duration = push, 0.1
+    t = rec.com_t
+    rec.com[(t >= push) & (t < push + 1.0), 1] += 0.05
+    rec.com[(t >= push + 1.0) & (t < push + 2.0), 1] += 0.01
     s = wa.summarize(rec)
-    assert s['push_com_error_peak_m'] is not None
-    assert s['push_com_error_after_m'] is not None
+    assert s['push_com_error_before_m'] == pytest.approx(0.0, abs=1e-12)
+    assert s['push_com_error_peak_m'] == pytest.approx(0.05)
+    assert s['push_com_error_after_m'] == pytest.approx(0.01)
+    # the second plan follows the first one's COM: the active reference gives the same
+    assert s['push_com_error_active_peak_m'] == pytest.approx(0.05)
+    assert s['push_com_error_active_after_m'] == pytest.approx(0.01)
 
 
 def test_sole_corners_rotate():
@@ -337,3 +358,75 @@ def test_a_bounce_at_touchdown_is_one_contact():
     fz = np.where((t > 0.3) & ~((t > 0.33) & (t < 0.36)), 800.0, 0.0)   # 30 ms bounce
     assert wa.contact_intervals(t, fz) == [(pytest.approx(0.31), math.inf)]
     assert len(wa.contact_intervals(t, fz, min_gap=0.0)) == 2
+
+
+def _touch(rec, side, t_on, duration, xy):
+    """Put ``side`` on the ground at ``xy`` carrying weight over [t_on, t_on + duration)."""
+    sel = (rec.wrench_t[side] >= t_on) & (rec.wrench_t[side] < t_on + duration)
+    rec.wrench[side][sel, 2] = WEIGHT / 2
+    rec.foot_pose[side][sel, :2] = xy
+    rec.foot_pose[side][sel, 2] = 0.0
+
+
+@pytest.mark.parametrize('contact', ['tap', 'bounce'])
+def test_a_tap_or_bounce_does_not_use_up_a_planned_step(contact):
+    """
+    Mid-swing, the right foot touches down 10 cm short for 60 ms and lifts again.
+
+    A tap is alone in the swing; a bounce is followed, 150 ms later (more than
+    the 0.1 s bounce merge), by the real landing. With the minimum stance time
+    set to zero (the deliberately wrong counter) each uses up a planned step
+    and the foot placement error shows it.
+    """
+    clean = wa.summarize(synthetic_walk())
+    rec = synthetic_walk()
+    lift, land = 1.0 + 1.0 + 1.2 * 1, 1.0 + 1.0 + 1.2 * 1 + 0.8     # step 1 (right) swing
+    t_on = lift + 0.3 if contact == 'tap' else land - 0.21
+    _touch(rec, 'right', t_on, 0.06, (0.4, -0.13))
+    s = wa.summarize(rec)
+    assert s['steps_completed'] == 4
+    assert s['foot_placement_error_max_m'] == pytest.approx(0.0, abs=1e-12)
+    assert [step['touchdown_time_s'] for step in s['steps']] == [
+        step['touchdown_time_s'] for step in clean['steps']]
+    tds = wa.sensed_touchdowns(rec, rec.plans[0].stamp, min_stance=0.0)
+    wrong = [td for td in tds if td.side == 'right']
+    assert len(wrong) == 3 and wrong[0].x == pytest.approx(0.4)   # the tap took step 1
+
+
+def test_min_stance_drops_short_contacts_only():
+    t = np.arange(0.0, 2.0, 0.01)
+    fz = np.zeros(len(t))
+    fz[(t >= 0.2) & (t < 0.35)] = 800.0     # 0.15 s: below the minimum
+    fz[(t >= 0.8) & (t < 1.05)] = 800.0     # 0.25 s: above it
+    fz[t >= 1.9] = 800.0                    # open at the end, 0.09 s long so far
+    intervals = wa.contact_intervals(t, fz, min_duration=wa.MIN_STANCE_DURATION_S)
+    assert intervals == [(pytest.approx(0.8), pytest.approx(1.05))]
+    assert len(wa.contact_intervals(t, fz)) == 3
+
+
+def test_final_errors_name_pelvis_and_com_and_gate_completed():
+    rec = synthetic_walk()
+    rec.com[-1, :2] = (0.75 + 0.03, 0.04)          # COM 5 cm off the final midpoint
+    s = wa.summarize(rec)
+    assert s['final_com_error_m'] == pytest.approx(0.05)
+    assert s['final_position_error_m'] == pytest.approx(0.01)   # the pelvis, 1 cm ahead
+    assert 'pelvis' in s['definitions']['final_position_error_m']
+    assert 'centre of mass' in s['definitions']['final_com_error_m']
+    assert s['completed'] is True
+    rec.com[-1, :2] = (0.75, wa.FINAL_ERROR_LIMIT_M + 0.001)     # just past the limit
+    s = wa.summarize(rec)
+    assert s['steps_completed'] == s['steps_planned'] and not s['fell']
+    assert s['completed'] is False
+    rec = synthetic_walk()
+    rec.pelvis[-1, 1] = 0.2                         # the pelvis past the limit
+    assert wa.summarize(rec)['completed'] is False
+
+
+def test_foot_placement_limit_is_half_the_sole_width():
+    limit = wa.SOLE_WIDTH / 2
+    inside = wa.summarize(synthetic_walk(offset=(0.0, limit - 0.001)))
+    outside = wa.summarize(synthetic_walk(offset=(0.0, limit + 0.001)))
+    assert inside['foot_placement_error_limit_m'] == pytest.approx(limit)
+    assert inside['foot_placement_within_limit'] is True
+    assert outside['foot_placement_within_limit'] is False
+    assert outside['completed'] is True         # reported, not a completion criterion

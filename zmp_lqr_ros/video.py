@@ -25,8 +25,8 @@ from zmp_lqr_ros.walk_analysis import read_mcap, SOLE_LENGTH, SOLE_WIDTH, WalkRe
 
 FPS = 30                    # >= 25 frames per simulated second
 WIDTH, HEIGHT = 640, 360    # modest: TinyRenderer is CPU-only
-CAMERA_DISTANCE = 4.0       # m from the followed point
-CAMERA_PITCH_DEG = -12.0
+CAMERA_DISTANCE = 3.6       # m from the followed point
+CAMERA_PITCH_DEG = -25.0
 CAMERA_YAW_OFFSET_DEG = 50.0    # seen from the front left of the walking direction
 CAMERA_SMOOTHING_S = 0.5    # time constant of the camera's low-pass on the pelvis
 FOOT_COLOURS = {'left': (0.30, 0.45, 0.75, 1.0), 'right': (0.80, 0.30, 0.30, 1.0)}
@@ -87,7 +87,7 @@ def camera_targets(poses: Poses, smoothing: float = CAMERA_SMOOTHING_S) -> tuple
         a = 1.0 - math.exp(-(poses.t[k] - poses.t[k - 1]) / smoothing)
         target[k] = target[k - 1] + a * (poses.pelvis[k] - target[k - 1])
         heading[k] = heading[k - 1] + a * (yaw[k] - heading[k - 1])
-    target[:, 2] = 0.9     # about the middle of the standing robot: it stays in the frame
+    target[:, 2] = 0.8     # about the middle of the standing robot: it stays in the frame
     return target, heading
 
 
