@@ -96,7 +96,11 @@ def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypat
 
 
 def test_stop_kills_the_whole_process_group(tmp_path):
-    # a node that ignores SIGINT and leaves a grandchild behind in its group
+    """
+    A node that ignores SIGINT ends by SIGTERM (exit code -15) with its grandchild.
+
+    A stop that skipped SIGTERM would report -9 (SIGKILL); one that did not wait, None.
+    """
     script = tmp_path / 'stubborn.sh'
     script.write_text('#!/bin/sh\ntrap "" INT\nsleep 600 &\nwhile true; do sleep 0.1; done\n')
     script.chmod(0o755)
@@ -105,7 +109,7 @@ def test_stop_kills_the_whole_process_group(tmp_path):
     assert _group_alive(proc.pid)
     start = time.monotonic()
     code = proc.stop(sigint_timeout=0.5, sigterm_timeout=0.5)
-    assert code is not None
+    assert code == -signal.SIGTERM
     assert time.monotonic() - start < 5.0
     assert not _group_alive(proc.pid)
 
@@ -150,11 +154,34 @@ def test_bad_arguments_exit_with_usage(tmp_path, capsys):
 
 
 def test_plan_only_prints_solve_time_and_writes_the_figure(tmp_path, capsys):
+    """
+    The reported solve time agrees with the test's own timing of the same solve.
+
+    Within a factor 10 either way (the machine is shared): a time in seconds
+    reported as ms (x 1e-3), or a constant, would fail.
+    """
+    import numpy as np
+    from zmp_lqr_ros.lqr import ZmpLqr
     assert demo.main(['--plan-only', '--output', str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert '16 footsteps' in out and 'solve median' in out
     result = json.loads((tmp_path / 'plan.json').read_text())
-    assert result['steps'] == 16 and result['linear_solve_ms_median'] > 0
+    assert result['steps'] == 16
+    plan = demo.load_plan_file(None)
+    ref = plan.zmp_reference('linear')
+    params = demo._yaml_params('zmp_planner')
+    lqr = ZmpLqr(com_height=float(params.get('com_height', 1.0)),
+                 Q=np.reshape(params.get('zmp_weight', [1.0, 0.0, 0.0, 1.0]), (2, 2)),
+                 R=np.reshape(params.get('input_weight', [0.1, 0.0, 0.0, 0.1]), (2, 2)))
+    mid = 0.5 * (plan.initial_left.position + plan.initial_right.position)
+    x0 = np.array([mid[0], mid[1], 0.0, 0.0])
+    lqr.solve(ref.breaks, ref.coefs, x0)
+    times = []
+    for _ in range(20):
+        start = time.perf_counter()
+        lqr.solve(ref.breaks, ref.coefs, x0)
+        times.append(1e3 * (time.perf_counter() - start))
+    assert 0.1 < result['linear_solve_ms_median'] / float(np.median(times)) < 10.0
     assert (tmp_path / 'plan.png').read_bytes()[:4] == b'\x89PNG'
     assert not (tmp_path / 'summary.json').exists()     # no simulation
 
@@ -229,7 +256,7 @@ def test_four_step_walk_with_a_push_completes(walks):
     assert code == 0, s.get('error')
     assert s['completed'] is True and s['fell'] is False
     assert s['steps_planned'] == 4 and s['steps_completed'] == 4
-    assert s['final_position_error_m'] <= 0.10
+    assert s['final_position_error_m'] <= 0.10 and s['final_com_error_m'] <= 0.10
     assert s['final_yaw_error_deg'] <= 10.0
     assert s['foot_placement_error_mean_m'] < 0.05
     assert s['replans'] >= 4                     # at least one per touchdown
@@ -238,7 +265,50 @@ def test_four_step_walk_with_a_push_completes(walks):
     for name in ('summary.json', 'steps.json', 'walk.mcap', 'walk.png',
                  'foot_tracking.png', 'plan.png'):
         assert (out / name).is_file(), name
+    _assert_recording_complete(out / 'walk.mcap', s)
     _assert_no_process_left(out)                 # clean shutdown, no orphans
+
+
+def _assert_recording_complete(path: Path, summary: dict):
+    """
+    walk.mcap decodes (mcap_ros2) with every topic, its type and every message published.
+
+    Reference: the bridge publishes sensing every 1/publish_rate of simulated
+    time (250 Hz) and joint_states every 1/joint_state_rate (50 Hz;
+    config/atlas_bridge.yaml), so the recorded stamps must step by exactly that
+    from the first to the last: a recorder that dropped one message fails
+    (under load it did, with the bridge's publisher history at 10). Plans
+    against the bridge's own count of received plans.
+    """
+    import numpy as np
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from zmp_lqr_ros.nodes.walk_recorder import TOPICS
+    stamps, types = {}, {}
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for schema, channel, _, msg in reader.iter_decoded_messages():
+            types[channel.topic] = schema.name
+            stamp = msg.clock if channel.topic == '/clock' else getattr(msg, 'header', None)
+            stamp = getattr(stamp, 'stamp', stamp)
+            stamps.setdefault(channel.topic, []).append(
+                None if stamp is None else stamp.sec * 10**9 + stamp.nanosec)
+    expected = {('/' + t).replace('//', '/'): name for t, name, _ in TOPICS}
+    assert types == expected
+    bridge = demo._yaml_params('atlas_bridge')
+    period_ns = round(1e9 / float(bridge.get('publish_rate', 250.0)))
+    joint_period_ns = round(1e9 / float(bridge.get('joint_state_rate', 50.0)))
+    for topic in ('/clock', '/left_foot/pose', '/right_foot/pose', '/left_foot/wrench',
+                  '/right_foot/wrench', '/com_state', '/pelvis/pose', '/joint_states'):
+        # the first step may be shorter: the bridge publishes while it holds sim time at
+        # its start, and the joint_states decimation keeps counting through the hold
+        steps = np.diff(np.unique(stamps[topic]))[1:]
+        period = joint_period_ns if topic == '/joint_states' else period_ns
+        assert len(steps) >= summary['sim_time_s'] * 1e9 / period - 3, topic
+        assert np.all(steps == period), (topic, steps[steps != period][:5])
+    plans = int(summary['bridge_diagnostics']['plans_received'])    # the bridge's count
+    assert len(stamps['/com_reference']) == len(stamps['/lqr_gains']) == plans
+    assert len(stamps['/footsteps']) == 1
 
 
 def test_the_push_needs_the_lqr_feedback(walks):
@@ -253,11 +323,40 @@ def test_the_push_needs_the_lqr_feedback(walks):
 def test_a_fall_is_detected_reported_and_ends_the_run(walks):
     code, s, out = walks('big_push')
     assert code == 1
-    assert s['fell'] is True and s['fall_time_s'] is not None
+    assert s['fell'] is True
     assert s['completed'] is False
-    assert s['bridge_diagnostics']['fallen'] == 'True'
+    bridge = s['bridge_diagnostics']
+    assert bridge['fallen'] == 'True'
+    _assert_fall_in_recording(out, s['fall_time_s'], bridge)
     assert s['sim_time_s'] < s['fall_time_s'] + 3.0       # stopped soon after the fall
     _assert_no_process_left(out)
+
+
+def _assert_fall_in_recording(out: Path, fall_time: float, bridge: dict):
+    """
+    Check the fall time against the recorded pelvis: upright until then, past a limit at it.
+
+    Reference: the pelvis/pose samples in walk.mcap and the bridge's limits
+    (config/atlas_bridge.yaml). A fall time taken when the flag was received
+    (it lagged by 1.1 s under load) fails: the pelvis is long past the limit.
+    """
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+    from zmp_lqr_ros import walk_analysis as wa
+    rec = wa.read_mcap(out / 'walk.mcap')
+    params = demo._yaml_params('atlas_bridge')
+    height_limit = float(params.get('fall_height', 0.55))
+    tilt_limit = float(params.get('fall_tilt_deg', 40.0))
+    z = rec.pelvis[:, 2]
+    tilt = np.degrees(np.arccos(np.clip(
+        Rotation.from_quat(rec.pelvis_orientation).as_matrix()[:, 2, 2], -1.0, 1.0)))
+    beyond = (z < height_limit) | (tilt > tilt_limit)
+    assert fall_time > float(bridge['push_start_s'])
+    before = rec.pelvis_t < fall_time - 0.01
+    assert not np.any(beyond[before])
+    if bridge['fall_reason'].startswith(('pelvis height', 'trunk tilt')):
+        near = (rec.pelvis_t >= fall_time - 0.005) & (rec.pelvis_t <= fall_time + 0.01)
+        assert np.any(beyond[near]), (fall_time, bridge['fall_reason'])
 
 
 def test_poor_foot_tracking_needs_replanning(walks):

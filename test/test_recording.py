@@ -115,15 +115,19 @@ def recorded(ros_context, tmp_path_factory):  # noqa: F811
     while any(recorder.bag.counts[names[t]] < len(m) for t, m in published.items()):
         assert time.monotonic() < deadline, recorder.bag.counts
         executor.spin_once(timeout_sec=0.05)
+    recorder.drain(executor, idle_s=0.2, timeout_s=2.0)     # nothing more comes: returns
+    last = SENSING - 1
+    caught_up = (recorder.caught_up(0.01 * last), recorder.caught_up(0.01 * last + 0.001))
+    last_stamp = dict(recorder.last_stamp)
     recorder.close(12.5, push_time=1.2, push_duration=0.1)
     executor.shutdown()
     node.destroy_node()
     recorder.node.destroy_node()
-    return path, published
+    return path, published, last_stamp, caught_up
 
 
 def test_the_file_is_rosbag2_mcap_with_every_topic_its_type_and_count(recorded):
-    path, published = recorded
+    path, published = recorded[:2]
     types = {topic: type_name for topic, type_name, _ in TOPICS}
     counts, schemas = {}, {}
     with open(path, 'rb') as stream:
@@ -146,7 +150,7 @@ def test_the_file_is_rosbag2_mcap_with_every_topic_its_type_and_count(recorded):
 
 
 def test_the_decoded_values_are_the_published_ones(recorded):
-    path, published = recorded
+    path, published = recorded[:2]
     decoded = {}
     for topic, _, _, msg in rosbag_mcap.iter_decoded(path):
         decoded.setdefault(topic.lstrip('/'), []).append(msg)
@@ -159,7 +163,7 @@ def test_the_decoded_values_are_the_published_ones(recorded):
 
 
 def test_read_mcap_rebuilds_the_walk(recorded):
-    path, published = recorded
+    path, published = recorded[:2]
     rec = wa.read_mcap(path)
     assert rec.joint_names == ['a', 'b']
     assert rec.joint_position[:, 0] == pytest.approx([0.1 * i for i in range(SENSING)])
@@ -213,3 +217,12 @@ def test_a_missing_definition_names_where_it_looked(tmp_path):
         rosbag_mcap.message_definition('no_such_msgs/msg/Thing', roots=[tmp_path])
     with pytest.raises(ValueError, match='pkg/msg/Type'):
         rosbag_mcap.split_type_name('Thing')
+
+
+def test_the_live_stamps_read_from_the_raw_bytes_are_the_published_ones(recorded):
+    """The recorder reads header stamps straight from the CDR bytes (no deserializing)."""
+    _, published, last_stamp, caught_up = recorded
+    for topic, stamp in last_stamp.items():
+        header = published[topic][-1].header.stamp
+        assert stamp == pytest.approx(header.sec + 1e-9 * header.nanosec, abs=1e-12), topic
+    assert caught_up == (True, False)

@@ -225,10 +225,14 @@ def write_walk_mcap(rec, path, wall_offset_s=1.7e9):
             x, y, z, yaw = rec.pelvis[k]
             put('/pelvis/pose', {'header': _header(t), 'pose': _pose(x, y, z, yaw)}, t)
         if rec.fall_time is not None:
-            put('/fallen', {'data': True}, rec.fall_time)
+            # received late (the recorder's clock queue lagging): the bridge's time counts
+            put('/fallen', {'data': True}, rec.fall_time + 0.5)
+        fall = 'nan' if rec.fall_time is None else f'{rec.fall_time:.3f}'
         put('/diagnostics', {'header': _header(rec.com_t[-1]), 'status': [
             {'name': 'zmp_planner', 'message': 'ok',
-             'values': [{'key': 'total_ms_median', 'value': '2.0'}]}]}, rec.com_t[-1])
+             'values': [{'key': 'total_ms_median', 'value': '2.0'}]},
+            {'name': 'atlas_bridge', 'message': 'fallen',
+             'values': [{'key': 'fall_time_s', 'value': fall}]}]}, rec.com_t[-1])
         writer.add_metadata('zmp_lqr_demo', {'wall_time_elapsed': repr(rec.wall_time_elapsed),
                                              'push_time': 'none', 'push_duration': '0.0'})
         writer.finish()
@@ -243,9 +247,8 @@ def test_summary_from_the_mcap_file_equals_the_summary_of_the_arrays(tmp_path):
     rec.replan_times_ms = [2.0]
     write_walk_mcap(rec, tmp_path / 'walk.mcap')
     back = wa.read_mcap(tmp_path / 'walk.mcap')
-    # the fall is timed by the last /clock received before the fallen flag
-    assert back.fall_time == pytest.approx(rec.fall_time, abs=DT)
-    rec.fall_time = back.fall_time
+    # the fall time is the bridge's, not the sim time the flag was received at
+    assert back.fall_time == pytest.approx(rec.fall_time, abs=1e-9)
     expected, got = wa.summarize(rec), wa.summarize(back)
     _assert_same_summary(got, expected)
     assert got['steps_completed'] == 3 and got['fell'] is True

@@ -236,6 +236,7 @@ def run_walk(opts: WalkOptions) -> dict:
         procs.start('footstep_publisher', publisher)
         state.wait_for(lambda: bool(recorder.plans), opts.plan_timeout, 'the first plan')
         state.walk()
+        _catch_up(state, recorder)
     except KeyboardInterrupt:
         interrupted = True
         error = 'interrupted'
@@ -246,6 +247,8 @@ def run_walk(opts: WalkOptions) -> dict:
     finally:
         wall = time.monotonic() - wall_start
         codes = procs.stop_all()
+        if recorder is not None and executor is not None:
+            recorder.drain(executor)
         if recorder is not None:
             try:
                 rec = _finish_recording(recorder, wall, push_time, opts)
@@ -393,6 +396,16 @@ class _Loop:
                     f'first plan ({wall - self.wall_start:4.1f} s wall)')
         end = '\n' if final or not sys.stdout.isatty() else '\r'
         print(text, end=end, flush=True)
+
+
+def _catch_up(state, recorder, timeout: float = 30.0) -> None:
+    """Keep spinning until the recorder has every sensing topic up to the walk's end."""
+    end = recorder.sim_time or 0.0
+    deadline = time.monotonic() + timeout
+    while not recorder.caught_up(end) and time.monotonic() < deadline:
+        state.spin()
+    if not recorder.caught_up(end):
+        _say(state.opts, f'recorder behind the walk: last stamps {recorder.last_stamp}')
 
 
 def _finish_recording(recorder, wall: float, push_time: Optional[float],

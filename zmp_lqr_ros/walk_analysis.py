@@ -113,9 +113,12 @@ def read_mcap(path) -> WalkRecording:
     Read a walk recorded by the demo (``walk.mcap``, rosbag2 MCAP) into a WalkRecording.
 
     Decodes with ``mcap_ros2`` (no ROS install needed). Sensing arrays are in
-    header-stamp order; a plan's ``received`` time and the fall time are the
-    sim time (last ``/clock``) when the recorder got them; the sim-clock wall
-    time is measured on the receive (log) times of ``/clock``. Metadata not on
+    header-stamp order; a plan's ``received`` time is the sim time (last
+    ``/clock``) when the recorder got it; the fall time is the bridge's own
+    (its diagnostics' ``fall_time_s``; without it, the sim time when the
+    recorder got ``fallen``: that lags when the recorder's clock queue is
+    long); the sim-clock wall time is measured on the receive (log) times of
+    ``/clock``. Metadata not on
     any topic (whole-run wall time, push) comes from the ``zmp_lqr_demo``
     metadata record. Malformed plans are skipped with a logged warning.
     """
@@ -131,6 +134,7 @@ def read_mcap(path) -> WalkRecording:
     first_clock = last_clock = None
     advance_ns = last_clock_ns = None
     planner_diag = {}
+    bridge_fall = math.nan
     for topic, _, log_ns, msg in rosbag_mcap.iter_decoded(path):
         topic = topic.lstrip('/')
         if topic == 'clock':
@@ -173,8 +177,11 @@ def read_mcap(path) -> WalkRecording:
                 rec.plans.append(plan)
         elif topic == 'diagnostics':
             for status in msg.status:
+                values = {kv.key: kv.value for kv in status.values}
                 if 'planner' in status.name.lower():
-                    planner_diag = {kv.key: kv.value for kv in status.values}
+                    planner_diag = values
+                elif 'bridge' in status.name.lower():
+                    bridge_fall = _float(values.get('fall_time_s'))
     for side in SIDES:
         f, w = _rows(feet[side], 5), _rows(wrenches[side], 7)
         rec.foot_t[side], rec.foot_pose[side] = f[:, 0], f[:, 1:]
@@ -185,6 +192,8 @@ def read_mcap(path) -> WalkRecording:
     rec.pelvis_t, rec.pelvis, rec.pelvis_orientation = p[:, 0], p[:, 1:5], p[:, 5:]
     j = _rows(joints, 1 + len(rec.joint_names))
     rec.joint_t, rec.joint_position = j[:, 0], j[:, 1:]
+    if rec.fall_time is not None and math.isfinite(bridge_fall):
+        rec.fall_time = bridge_fall
     if first_clock is not None:
         rec.sim_time_elapsed = last_clock - first_clock
     if advance_ns is not None:
@@ -193,12 +202,17 @@ def read_mcap(path) -> WalkRecording:
     push = meta.get('push_time', 'none')
     rec.push_time = None if push == 'none' else float(push)
     rec.push_duration = float(meta.get('push_duration', 0.0))
-    try:
-        median = float(planner_diag.get('total_ms_median', 'nan'))
-    except ValueError:
-        median = math.nan
+    median = _float(planner_diag.get('total_ms_median'))
     rec.replan_times_ms = [median] if math.isfinite(median) else []
     return rec
+
+
+def _float(text: Optional[str]) -> float:
+    """Return a diagnostics value as a float (NaN when absent or not a number)."""
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
 
 
 def _read_footsteps(rec: WalkRecording, msg, frames: dict) -> None:

@@ -201,10 +201,11 @@ class AtlasBridge(Node):
         self._contacts = {side: self._detector() for side in SIDES}
         self.backend.set_gains(self._p('foot_tracking_gain_scale'))
 
-        sensing = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        # deep enough that a subscriber lagging under load (the recorder) catches up
+        sensing = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.pub_clock = self.create_publisher(Clock, '/clock', sensing)
         self.pub_joints = self.create_publisher(JointState, 'joint_states', sensing)
         self.pub_pose = {s: self.create_publisher(PoseStamped, f'{s}_foot/pose', sensing)
                          for s in SIDES}

@@ -16,6 +16,7 @@ reads everything back from the file (:func:`zmp_lqr_ros.walk_analysis.read_mcap`
 
 import importlib
 import math
+import struct
 import time
 from typing import Dict, Optional
 
@@ -24,7 +25,7 @@ from zmp_lqr_ros import walk_analysis as wa
 
 # QoS per kind: depth, transient local. Deep sensing queues: the recorder must not drop.
 QOS_KINDS = {
-    'clock': rosbag_mcap.TopicQos(depth=50),
+    'clock': rosbag_mcap.TopicQos(depth=1000),
     'sensing': rosbag_mcap.TopicQos(depth=1000),
     'latched': rosbag_mcap.TopicQos(depth=1, transient_local=True),
     'plans': rosbag_mcap.TopicQos(depth=100, transient_local=True),
@@ -46,6 +47,10 @@ TOPICS = (      # topic, ROS 2 type, QoS kind
     ('diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'diagnostics'),
 )
 METADATA_NAME = 'zmp_lqr_demo'
+STAMPED = ('joint_states', 'left_foot/pose', 'right_foot/pose', 'left_foot/wrench',
+           'right_foot/wrench', 'com_state', 'pelvis/pose')
+# CDR: a 4-byte encapsulation header, then std_msgs/Header's stamp (int32 sec, uint32 ns)
+_CDR_STAMP = struct.Struct('<iI')
 
 
 def message_class(type_name: str):
@@ -93,6 +98,8 @@ class WalkRecorder:
         self._deserialize = deserialize_message
         self.bag = rosbag_mcap.BagWriter(path)
         self.topic_names: Dict[str, str] = {}
+        self.last_stamp = {topic: -math.inf for topic in STAMPED}    # sim s, per topic
+        self.received = 0
         live = {'/clock': self._on_clock, 'left_foot/wrench': self._on_wrench,
                 'right_foot/wrench': self._on_wrench, 'fallen': self._on_fallen,
                 'footsteps': self._on_footsteps, 'com_reference': self._on_reference,
@@ -113,6 +120,10 @@ class WalkRecorder:
             if name is None:
                 name = self.topic_names[topic]
             now = time.time_ns()
+            self.received += 1
+            if topic in self.last_stamp and len(data) >= 12:
+                sec, nanosec = _CDR_STAMP.unpack_from(data, 4)
+                self.last_stamp[topic] = sec + 1e-9 * nanosec
             try:
                 self.bag.write(name, data, now)
             except (OSError, ValueError) as err:
@@ -181,6 +192,19 @@ class WalkRecorder:
                 self.bridge_diag = {'message': status.message, **values}
             elif 'planner' in name:
                 self.planner_diag = {'message': status.message, **values}
+
+    def caught_up(self, t: float) -> bool:
+        """Tell whether every stamped sensing topic has been received up to sim time ``t``."""
+        return all(stamp >= t for stamp in self.last_stamp.values())
+
+    def drain(self, executor, idle_s: float = 0.3, timeout_s: float = 10.0) -> None:
+        """Take what is still queued (after the nodes stopped) until idle for ``idle_s``."""
+        deadline = time.monotonic() + timeout_s
+        last, quiet_since = self.received, time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - quiet_since < idle_s:
+            executor.spin_once(timeout_sec=0.02)
+            if self.received != last:
+                last, quiet_since = self.received, time.monotonic()
 
     def plan_end(self) -> float:
         """Return the end time of the latest plan (sim s; -inf before the first)."""
