@@ -21,10 +21,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from zmp_lqr_ros.robot.model import SIDES, SOLE_LENGTH, SOLE_WIDTH
+
 _LOG = logging.getLogger(__name__)
-SOLE_LENGTH = 0.2604
-SOLE_WIDTH = 0.1286
-SIDES = ('left', 'right')
 # A touchdown is a step only once the foot carried weight (normal force above the
 # contact threshold) this long: taps and bounces do not use up planned steps. Every
 # real stance lasts at least one double support (0.4 s by default).
