@@ -355,15 +355,11 @@ def test_long_horizon_10000_segments(lqr):
     x0 = np.array([0.0, 0.0, 0.1, 0.0])
     fast = lqr.solve(breaks, coefs, x0, method='fast')
     ref = lqr.solve(breaks, coefs, x0, method='reference')
-    assert breaks[-1] - breaks[0] > 10 * lqr._span  # the chunked recurrences are exercised
-    # At every break the reference state is a_j + b_{j,0} (no expm needed).
-    alpha, beta, a, b = ref._data
-    z_ref = a[:n] + b[:n, 0]
-    scale = np.max(np.abs(z_ref))
-    assert np.max(np.abs(fast.com_state(breaks[:-1]) - np.r_[ref.zmp_final, 0, 0]
-                         - z_ref[:, :4])) <= 1e-10 * scale
-    assert np.max(np.abs(fast.s2(breaks[:-1]) - z_ref[:, 4:])) <= 1e-10 * scale
-    assert np.max(np.abs(fast.alpha - alpha)) <= 1e-10 * scale
+    assert breaks[-1] - breaks[0] > 10 * lqr._chunk_span   # many chunks
+    # At every break (the recurrences' own points).
+    scale = np.max(np.abs(ref.com_state(breaks)))
+    assert np.max(np.abs(fast.com_state(breaks) - ref.com_state(breaks))) <= 1e-10 * scale
+    assert np.max(np.abs(fast.s2(breaks) - ref.s2(breaks))) <= 1e-10 * scale
     ts = np.r_[rng.uniform(0, 4000, 150), np.linspace(3990, 4010, 50)]
     for name in ('com_state', 's2', 'k2'):
         got, want = getattr(fast, name)(ts), getattr(ref, name)(ts)
@@ -545,7 +541,7 @@ def test_scaled_expm_matches_scipy():
     """The batched exponential of the reference path's queries, against scipy's expm."""
     for R in (R_ND, 1e-9 * np.eye(2)):                 # fast path and fallback cases
         lqr = ZmpLqr(HEIGHT, Q_ND, R)
-        for mat, expo in ((lqr.Az, lqr._expm_z), (lqr.A_cl, lqr._expm_cl)):
+        for mat, expo in ((lqr.A_cl, lqr._expm_cl),):
             taus = np.r_[0.0, 1e-13, 1e-4, np.linspace(0.01, 3.0, 23), 8.0]
             got = expo(taus)
             assert got.shape == (taus.size, mat.shape[0], mat.shape[0])
@@ -576,12 +572,12 @@ def test_constant_reference_at_rest_is_stationary(lqr):
     (dict(Q=[[1.0, 0.5], [0.0, 1.0]]), 'Q must be symmetric'),
     (dict(Q=[[1.0, 0.0], [0.0, -1.0]]), 'Q must be positive definite'),
     (dict(Q=[[1.0, 0.0], [0.0, 0.0]]), 'Q must be positive definite'),
-    (dict(R=[[1.0, np.inf], [np.inf, 1.0]]), 'R must be finite'),
+    (dict(R=[[1.0, np.inf], [np.inf, 1.0]]), 'R contains non-finite'),
     (dict(R=[[1.0, 2.0], [2.0, 1.0]]), 'R must be positive definite'),
     (dict(com_height='high'), 'com_height'),
     (dict(com_height=np.inf), 'com_height'),
     (dict(gravity=np.nan), 'gravity'),
-    (dict(Q=[[np.nan, 0.0], [0.0, 1.0]]), 'Q must be finite'),
+    (dict(Q=[[np.nan, 0.0], [0.0, 1.0]]), 'Q contains non-finite'),
     (dict(R=np.eye(3)), 'R must have shape'),
     (dict(R=[1.0, 1.0]), 'R must have shape'),
     (dict(R=[[0.1, 0.05], [0.0, 0.1]]), 'R must be symmetric'),

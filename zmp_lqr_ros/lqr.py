@@ -5,42 +5,47 @@ The linear inverted pendulum x = [c; c_dot], u = c_ddot, y = C x + D u (eqs. 1-2
 tracks a piecewise polynomial ZMP reference y_d(t) with the infinite-horizon cost
 (4).  S1 solves the algebraic Riccati equation (17) once per (height, Q, R); the
 time-varying linear term s2 (eq. 22, backward) and the nominal COM (eq. 32,
-forward) have closed forms per segment (eqs. 25, 37), computed here with the
-corrected recursions of ../shared/reference/ERRATA.md.
+forward) have closed forms per segment (eqs. 25, 37).  The derivation, the
+corrections to the printed Algorithms 1 and 2 and the fast path are written out
+in doc/derivation.md; section names below refer to it.
 
-Two solvers produce the same plan:
+Two solvers produce the same plan, both exact for segments of any length:
 
-* the reference path (``method='reference'``): Algorithms 1 and 2 as printed in
-  the errata, one ``scipy.linalg.expm`` per segment duration; queries use a
-  batched scaling-and-squaring exponential (no Python loop per query time);
-* the fast path (``method='fast'``, the default whenever the eigenbasis is well
-  conditioned): Az = [[A + B K1, -B R1^-1 B^T / 2], [0, A2]] is block upper
-  triangular with A2 = -(A + B K1)^T, so with A + B K1 = V diag(lam) V^-1 and the
-  Sylvester solution M of (A + B K1) M - M A2 = B R1^-1 B^T / 2 it diagonalises
-  as Az = Z diag(lam, -lam) Z^-1, Z = [[V, M W], [0, W]], W = V^-T.  In these
-  eight eigen-coordinates zeta = Z^-1 z every mode is a scalar ODE; the four
-  stable ones are solved forward from x0, the four unstable ones (s2) backward
-  from s2(t_f) = 0.  Both recursions over segments are elementwise first-order
-  linear recurrences, evaluated for all segments at once as exponentially
-  weighted cumulative sums, in time chunks short enough that no exponential
-  leaves [e^-CHUNK_EXPONENT, e^CHUNK_EXPONENT].
+* the reference path (``method='reference'``, doc section "Algorithms 1 and 2,
+  corrected"): one ``scipy.linalg.expm`` of the closed loop per distinct
+  segment duration, s2's exponential referenced at each segment's end so that
+  no exponential grows;
+* the fast path (``method='fast'``, the default whenever the eigenbasis of Az is
+  well conditioned; doc section "The fast path"): eight scalar eigen-modes, a
+  backward pass over the four unstable ones (s2) and a forward pass over the
+  four stable ones (the COM), each a first-order linear recurrence over all
+  segments at once, evaluated in time chunks.
 """
 
-import cmath
-from typing import NamedTuple, Tuple, Union
+from typing import List, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_sylvester
 
+from zmp_lqr_ros.polynomials import segment_values
+from zmp_lqr_ros.validation import finite_array, positive_float, spd_matrix
+
 ArrayLike = Union[float, np.ndarray, list, tuple]
 
-#: Largest |Re(rate)| * (time span) inside one cumulative-sum chunk of the fast path.
+#: Largest |Re(lam)| * (time span) inside one chunk of the fast path's recurrences, so
+#: every weight e^{lam (t - T_chunk)} lies in [e^-CHUNK_EXPONENT, 1] (no overflow).
 CHUNK_EXPONENT = 200.0
+#: Largest condition number of Z (the eigenbasis of Az) for which the fast path is used:
+#: its results carry errors of about (condition) * 1e-16 relative to the plan's scale.
+MAX_EIGENBASIS_CONDITION = 1e6
+#: Largest |Z diag(lam, -lam) Z^-1 - Az|, relative to max(1, |Az|), accepted as a basis.
+MAX_EIGENBASIS_RESIDUAL = 1e-9
+#: Plans of at most this many segments fold the final-ZMP rows into the one product of
+#: the particular solution (cheaper than a second call for small plans).
+SMALL_PLAN_SEGMENTS = 256
 #: Largest rows * inner * columns per matrix product: bigger products make OpenBLAS
 #: start threads, which for these skinny products is much slower on a busy machine.
-WIDE_BLOCK = 1 << 17
-#: Largest condition number of Z (the eigenbasis of Az) for which the fast path is used.
-MAX_EIGENBASIS_CONDITION = 1e6
+BLAS_BLOCK_ELEMENTS = 1 << 17
 #: Degree-13 Pade coefficients and their 1-norm bound (Higham 2005, as in scipy's expm).
 PADE13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
                    1187353796428800.0, 129060195264000.0, 10559470521600.0,
@@ -49,16 +54,16 @@ PADE13 = np.array([64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
 THETA13 = 5.371920351148152
 
 
-def _wide(mat: np.ndarray, cols: np.ndarray) -> np.ndarray:
+def _blocked_product(mat: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """Return mat @ cols for a small ``mat`` and a wide ``cols``, in column blocks."""
     n = cols.shape[1]
     if n > 256 and np.iscomplexobj(mat) and not np.iscomplexobj(cols):
         # complex @ real: two real products (numpy's mixed product avoids BLAS).
         out = np.empty((mat.shape[0], n), dtype=complex)
-        out.real = _wide(np.ascontiguousarray(mat.real), cols)
-        out.imag = _wide(np.ascontiguousarray(mat.imag), cols)
+        out.real = _blocked_product(np.ascontiguousarray(mat.real), cols)
+        out.imag = _blocked_product(np.ascontiguousarray(mat.imag), cols)
         return out
-    block = max(64, WIDE_BLOCK // (mat.shape[0] * mat.shape[1]))
+    block = max(64, BLAS_BLOCK_ELEMENTS // (mat.shape[0] * mat.shape[1]))
     if n <= block:
         return mat @ cols
     out = np.empty((mat.shape[0], n), dtype=np.result_type(mat, cols))
@@ -67,7 +72,7 @@ def _wide(mat: np.ndarray, cols: np.ndarray) -> np.ndarray:
     return out
 
 
-class _ScaledExpm:
+class _BatchedExpm:
     """
     exp(A tau) of one fixed matrix A for many scalars tau at once.
 
@@ -107,40 +112,13 @@ class _ScaledExpm:
         return E
 
 
-def _check_spd(name: str, mat: ArrayLike) -> np.ndarray:
-    """Return ``mat`` as a symmetric positive definite (2, 2) array or raise ValueError."""
-    mat = np.array(mat, dtype=float)
-    if mat.shape != (2, 2):
-        raise ValueError('%s must have shape (2, 2), got %s' % (name, mat.shape))
-    if not np.all(np.isfinite(mat)):
-        raise ValueError('%s must be finite, got %s' % (name, mat.tolist()))
-    scale = max(1.0, float(np.max(np.abs(mat))))
-    if np.max(np.abs(mat - mat.T)) > 1e-12 * scale:
-        raise ValueError('%s must be symmetric, got %s' % (name, mat.tolist()))
-    mat = 0.5 * (mat + mat.T)
-    if np.min(np.linalg.eigvalsh(mat)) <= 0.0:
-        raise ValueError('%s must be positive definite, got %s' % (name, mat.tolist()))
-    return mat
-
-
-def _check_positive(name: str, value: float) -> float:
-    """Return ``value`` as a finite float > 0 or raise ValueError."""
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError('%s must be a number, got %r' % (name, value)) from None
-    if not np.isfinite(value) or value <= 0.0:
-        raise ValueError('%s must be finite and > 0, got %r' % (name, value))
-    return value
-
-
-def _poly_map(lhs: np.ndarray, rhs: np.ndarray, degree: int) -> np.ndarray:
+def _particular_solution_map(lhs: np.ndarray, rhs: np.ndarray, degree: int) -> np.ndarray:
     """
-    Map polynomial input coefficients to the particular solution's coefficients.
+    Map input coefficients to the polynomial particular solution's (eq. 27 corrected).
 
     For p(tau) = sum_i P_i tau^i solving p' = lhs p + rhs c(tau) with
     c(tau) = sum_i c_i tau^i: P_k = -lhs^-1 rhs c_k and
-    P_i = lhs^-1 ((i+1) P_{i+1} - rhs c_i) (eq. 27 and Alg. 1, 2 as corrected).
+    P_i = lhs^-1 ((i+1) P_{i+1} - rhs c_i) (doc/derivation.md, "Algorithm 1").
     Returns the matrix T with vec(P) = T vec(c), vec stacking i-major.
     """
     rows, cols = rhs.shape
@@ -154,21 +132,39 @@ def _poly_map(lhs: np.ndarray, rhs: np.ndarray, degree: int) -> np.ndarray:
     return np.block(blocks)
 
 
+def _interleave_real_imag(mat: np.ndarray) -> np.ndarray:
+    """Return the real (2 rows, cols) matrix [Re row 0; Im row 0; Re row 1; ...]."""
+    out = np.empty((2 * mat.shape[0], mat.shape[1]))
+    out[0::2], out[1::2] = mat.real, mat.imag
+    return out
+
+
+class _Chunks(NamedTuple):
+    """Time chunks of the fast path (doc/derivation.md, "Chunking")."""
+
+    weights: np.ndarray
+    """e^{lam (t_j - T_j)} at every break, T_j the start of t_j's chunk, (modes, n+1)."""
+    start: Optional[np.ndarray]
+    """T_j per break, None when the whole plan is one chunk (T_j = t_0)."""
+    cuts: List[int]
+    """Break indices where a new chunk starts (empty for one chunk)."""
+
+
 class ZmpLqr:
     """
     Closed-form ZMP tracking LQR for one COM height and cost (Q, R).
 
     Everything that depends only on (com_height, Q, R, gravity) is computed here
-    once: S1, K1, A2, B2, the eigendecompositions used by the fast path and the
-    Sylvester coupling M.  ``solve`` never re-solves the Riccati equation.
+    once: S1, K1, A2, B2, the coupling M, the eigendecomposition used by the fast
+    path.  ``solve`` never re-solves the Riccati equation.
     """
 
     def __init__(self, com_height: float, Q: ArrayLike, R: ArrayLike,
                  gravity: float = 9.81) -> None:
-        self.com_height = _check_positive('com_height', com_height)
-        self.gravity = _check_positive('gravity', gravity)
-        self.Q = _check_spd('Q', Q)
-        self.R = _check_spd('R', R)
+        self.com_height = positive_float(com_height, 'com_height')
+        self.gravity = positive_float(gravity, 'gravity')
+        self.Q = spd_matrix(Q, 'Q')
+        self.R = spd_matrix(R, 'R')
         eye2, zero2 = np.eye(2), np.zeros((2, 2))
         Q, R = self.Q, self.R
         self.A = np.block([[zero2, eye2], [zero2, zero2]])
@@ -209,28 +205,27 @@ class ZmpLqr:
         """Joint dynamics of z = [xbar; s2] (eq. 35)."""
         self.Bz = np.vstack([B @ self.K_y, self.B2])
         """Joint input matrix of z = [xbar; s2] (eq. 36)."""
-        self._expm_z = _ScaledExpm(self.Az)
-        self._expm_cl = _ScaledExpm(self.A_cl)
+        self.M = solve_sylvester(self.A_cl, -self.A2, -B @ self.K_s2)
+        """Coupling M: (A + B K1) M - M A2 = -B K_s2, so Az [M; I] = [M; I] A2 (eq. D1)."""
+        self._expm_cl = _BatchedExpm(self.A_cl)
         self._setup_eigenbasis()
         self._maps = {}
 
     def _setup_eigenbasis(self) -> None:
-        """Diagonalise Az = Z diag(lam, -lam) Z^-1 (fast path, see module docstring)."""
+        """Diagonalise Az = Z diag(lam, -lam) Z^-1 (doc/derivation.md, "The fast path")."""
         lam, V = np.linalg.eig(self.A_cl)
         self.eigenvalues = lam
         """Closed-loop eigenvalues lam of A + B K1 (A2 has -lam)."""
         try:
             V_inv = np.linalg.inv(V)
-            M = solve_sylvester(self.A_cl, -self.A2, -self.B @ self.K_s2)
-            self.M = M
-            """Coupling M: (A + B K1) M - M A2 = -B K_s2, so xbar - M s2 is decoupled."""
+            M = self.M
             W = V_inv.T
             Z = np.block([[V, M @ W], [np.zeros((4, 4)), W]])
             Z_inv = np.block([[V_inv, -V_inv @ M], [np.zeros((4, 4)), V.T]])
             cond = np.linalg.norm(Z, 2) * np.linalg.norm(Z_inv, 2)
             residual = np.max(np.abs(Z @ np.diag(np.r_[lam, -lam]) @ Z_inv - self.Az))
             ok = (np.isfinite(cond) and cond < MAX_EIGENBASIS_CONDITION
-                  and residual < 1e-9 * max(1.0, np.max(np.abs(self.Az))))
+                  and residual < MAX_EIGENBASIS_RESIDUAL * max(1.0, np.max(np.abs(self.Az))))
         except (np.linalg.LinAlgError, ValueError):
             cond, ok = np.inf, False
         self.eigenbasis_condition = float(cond)
@@ -242,87 +237,79 @@ class ZmpLqr:
         # Real A_cl: eigenvalues come in exact conjugate pairs with conjugate
         # eigenvectors, so only one mode per pair is propagated (weight 2 in
         # z = Re(Z zeta)).  Without exact pairing every mode is kept (weight 1).
-        sel, weight = [], []
+        kept, weight = [], []
         i = 0
         while i < 4:
             if (lam[i].imag > 0 and i + 1 < 4 and lam[i + 1] == np.conj(lam[i])
                     and np.array_equal(V[:, i + 1], np.conj(V[:, i]))):
-                sel.append(i)
+                kept.append(i)
                 weight.append(2.0)
                 i += 2
             elif lam[i].imag == 0:
-                sel.append(i)
+                kept.append(i)
                 weight.append(1.0)
                 i += 1
             else:
-                sel, weight = list(range(4)), [1.0] * 4
+                kept, weight = list(range(4)), [1.0] * 4
                 break
-        sel, weight = np.array(sel), np.array(weight)
-        nm = sel.size
-        modes = np.r_[sel, sel + 4]
-        self._lam = lam[sel]
-        self._lam_col = lam[sel][:, None]
+        kept, weight = np.array(kept), np.array(weight)
+        nm = kept.size
+        modes = np.r_[kept, kept + 4]
         self._n_modes = nm
-        Zw = Z[:, modes] * np.r_[weight, weight]
-        self._Zw = Zw                                   # z = Re(Zw zeta), zeta selected
-        Zs = Z_inv[modes]                                 # zeta = Zs z
-        # Unstable rows negated: the backward sums then need no extra sign flip.
-        self._Zs_g = np.vstack([Zs[:nm], -Zs[nm:]])
-        self._Zs = Zs
-        # Re(W_w eps) = L eps.view(float) for complex eps (interleaved re, im).
-        Ww = Zw[4:, nm:]
+        self._lam = lam[kept]
+        self._lam_col = lam[kept][:, None]
+        self._to_z = Z[:, modes] * np.r_[weight, weight]  # z = Re(_to_z zeta)
+        self._from_z = Z_inv[modes]                         # zeta = _from_z z
+        # Unstable rows negated: the backward pass sums -g^u (eq. F3) without a sign flip.
+        self._jumps_to_modes = np.vstack([self._from_z[:nm], -self._from_z[nm:]])
+        # s2's exponential part Re(W_kept eps) = L [Re eps_0, Im eps_0, ...] for complex eps.
+        W_kept = self._to_z[4:, nm:]
         L = np.empty((4, 2 * nm))
-        L[:, 0::2], L[:, 1::2] = Ww.real, -Ww.imag
-        self._s2_from_eps = L
-        self._span = CHUNK_EXPONENT / float(np.max(np.abs(lam.real)))
+        L[:, 0::2], L[:, 1::2] = W_kept.real, -W_kept.imag
+        self._s2_from_unstable = L
+        self._chunk_span = CHUNK_EXPONENT / float(np.max(np.abs(lam.real)))
 
-    def _poly_maps(self, degree: int) -> dict:
+    def _polynomial_maps(self, degree: int) -> dict:
         """Return (cached) coefficient maps for polynomial references of ``degree``."""
         maps = self._maps.get(degree)
-        if maps is None:
-            k1 = degree + 1
-            b_map = _poly_map(self.Az, self.Bz, degree)
-            maps = {
-                'beta': _poly_map(self.A2, self.B2, degree),
-                'b': b_map,
-                'b00': b_map[:8, :2].copy(),
-                'powers': np.arange(k1)[:, None],
-                # sum_i dt^i b_{j,i} = end @ vec(dt^i c_{j,l})  (b's value at t_{j+1}).
-                'end': np.ascontiguousarray(
-                    b_map.reshape(k1, 8, 2 * k1).transpose(1, 0, 2).reshape(8, 2 * k1 * k1)),
-            }
-            # [b; b(dt)] = b_end @ vec(dt^i c_{j,l}): rows i = 0 of the vector are c itself.
-            b_pad = np.zeros((8 * k1, 2 * k1 * k1))
-            b_pad[:, :2 * k1] = b_map
-            maps['b_end'] = np.vstack([b_pad, maps['end']])
-            # y_d(t_f) = sum_i dt^i c_{n-1,i} and b00 y_d(t_f) from the last column.
-            pick = np.zeros((2, 2 * k1 * k1))
-            for i in range(k1):
-                pick[:, i * 2 * k1 + 2 * i:i * 2 * k1 + 2 * i + 2] = np.eye(2)
-            maps['last'] = np.vstack([pick, maps['b00'] @ pick])
-            maps['b_end_last'] = np.vstack([maps['b_end'], maps['last']])
-            if self.fast_path_available:
-                nm = self._n_modes
-                Zs, L = self._Zs, self._s2_from_eps
-                Zx, Zv = Zs[:nm, :4], Zs[:nm, 4:]
-                b0_map, b00 = b_map[:8], maps['b00']
-                # zeta_s(t0) - P_{0,0} as a linear map of [x0; y_f; c_0; Re, Im of
-                # e^{lam dt_0} r_0], through
-                # zeta_u(t0) = e^{lam dt_0} r_0 + Zs_u (b_{0,0} - b00 y_f),
-                # zeta_s(t0) = Zs_s [x0 - (y_f, 0); W zeta_u(t0)].
-                K = Zv @ L
-
-                def floats(mat):
-                    out = np.empty((2 * mat.shape[0], mat.shape[1]))
-                    out[0::2], out[1::2] = mat.real, mat.imag
-                    return out
-                maps['q0'] = np.hstack([
-                    Zx,
-                    -Zx[:, :2] + Zs[:nm] @ b00 - K @ floats(Zs[nm:] @ b00),
-                    K @ floats(Zs[nm:] @ b0_map) - Zs[:nm] @ b0_map,
-                    K[:, 0::2], K[:, 1::2],
-                ])
-            self._maps[degree] = maps
+        if maps is not None:
+            return maps
+        k1 = degree + 1
+        b_map = _particular_solution_map(self.Az, self.Bz, degree)
+        maps = {
+            'beta': _particular_solution_map(self.A2, self.B2, degree),     # Alg. 1
+            'b': b_map,                                                      # Alg. 2
+            'b00': b_map[:8, :2].copy(),         # b_{j,0} per unit of c_{j,0}: the shift
+            # sum_i dt^i b_{j,i} = end @ vec(dt^i c_{j,l})  (b's value at t_{j+1}).
+            'end': np.ascontiguousarray(
+                b_map.reshape(k1, 8, 2 * k1).transpose(1, 0, 2).reshape(8, 2 * k1 * k1)),
+        }
+        # [b; b(dt)] = b_end @ vec(dt^i c_{j,l}): rows i = 0 of the vector are c itself.
+        b_pad = np.zeros((8 * k1, 2 * k1 * k1))
+        b_pad[:, :2 * k1] = b_map
+        maps['b_end'] = np.vstack([b_pad, maps['end']])
+        # y_d(t_f) = sum_i dt^i c_{n-1,i} and b00 y_d(t_f) from the last column.
+        pick = np.zeros((2, 2 * k1 * k1))
+        for i in range(k1):
+            pick[:, i * 2 * k1 + 2 * i:i * 2 * k1 + 2 * i + 2] = np.eye(2)
+        maps['last'] = np.vstack([pick, maps['b00'] @ pick])
+        maps['b_end_last'] = np.vstack([maps['b_end'], maps['last']])
+        if self.fast_path_available:
+            # q_0 (eq. F5) as one linear map of [x0; y_f; c_0; Re, Im of e^{lam dt_0} r_0]:
+            # q_0 = [Z^-1]_s (z(t0) - b_0(0)) with z(t0) = [x0 - (y_f, 0); s2(t0)],
+            # b_0(0) = b00 c_0 - b00 y_f and s2(t0) = W e^{lam dt_0} r_0 + [b_0(0)]_s2.
+            nm = self._n_modes
+            Zs = self._from_z
+            Zx, Zv = Zs[:nm, :4], Zs[:nm, 4:]
+            b0_map, b00 = b_map[:8], maps['b00']
+            K = Zv @ self._s2_from_unstable
+            maps['q0'] = np.hstack([
+                Zx,
+                -Zx[:, :2] + Zs[:nm] @ b00 - K @ _interleave_real_imag(Zs[nm:] @ b00),
+                K @ _interleave_real_imag(Zs[nm:] @ b0_map) - Zs[:nm] @ b0_map,
+                K[:, 0::2], K[:, 1::2],
+            ])
+        self._maps[degree] = maps
         return maps
 
     def solve(self, breaks: ArrayLike, coefs: ArrayLike, x0: ArrayLike,
@@ -334,30 +321,31 @@ class ZmpLqr:
         y_d(t) = sum_i coefs[j, i] (t - breaks[j])**i on [breaks[j], breaks[j+1]);
         x0: (4,) COM state [x, y, xd, yd] at breaks[0].  ``method`` is 'auto'
         (fast path if the eigenbasis is well conditioned), 'fast' or 'reference'.
+        The plan keeps read-only copies of breaks and coefs.  Raises ValueError on
+        invalid input and when the solution is not finite (never returns garbage).
         """
-        breaks, coefs, x0 = self._check_shapes(breaks, coefs, x0)
         if method == 'auto':
             method = 'fast' if self.fast_path_available else 'reference'
+        elif method not in ('fast', 'reference'):
+            raise ValueError("method must be 'auto', 'fast' or 'reference', got %r"
+                             % (method,))
+        breaks, coefs, x0 = self._copy_inputs(breaks, coefs, x0)
         if method == 'fast':
             if not self.fast_path_available:
                 raise ValueError('fast path unavailable: eigenbasis condition %.3g'
                                  % self.eigenbasis_condition)
             return self._solve_fast(breaks, coefs, x0)
-        if method == 'reference':
-            self._check_values(breaks, coefs, x0)
-            if not np.min(np.diff(breaks)) > 0.0:
-                raise ValueError('breaks must be strictly increasing')
-            return self._solve_reference(breaks, coefs, x0)
-        raise ValueError("method must be 'auto', 'fast' or 'reference', got %r" % (method,))
+        self._check_values(breaks, coefs, x0)
+        return self._solve_reference(breaks, coefs, x0)
 
     @staticmethod
-    def _check_shapes(breaks: ArrayLike, coefs: ArrayLike,
-                      x0: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Convert the solve() inputs to float arrays and check their shapes."""
+    def _copy_inputs(breaks: ArrayLike, coefs: ArrayLike,
+                     x0: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copy the solve() inputs to float arrays and check their shapes."""
         try:
-            breaks = np.asarray(breaks, dtype=float)
-            coefs = np.asarray(coefs, dtype=float)
-            x0 = np.asarray(x0, dtype=float)
+            breaks = np.array(breaks, dtype=float)
+            coefs = np.array(coefs, dtype=float)
+            x0 = np.array(x0, dtype=float)
         except (TypeError, ValueError) as err:
             raise ValueError('breaks, coefs and x0 must be numeric arrays: %s' % err) from None
         shape = coefs.shape
@@ -372,28 +360,59 @@ class ZmpLqr:
 
     @staticmethod
     def _check_values(breaks: np.ndarray, coefs: np.ndarray, x0: np.ndarray) -> None:
-        """Raise ValueError naming the first input that holds a non-finite value."""
+        """Raise ValueError naming the first non-finite input or unordered breaks."""
         for name, arr in (('breaks', breaks), ('coefs', coefs), ('x0', x0)):
-            if not np.all(np.isfinite(arr)):
-                raise ValueError('%s contains non-finite values' % name)
+            finite_array(arr, name)
+        if not np.min(np.diff(breaks)) > 0.0 or not np.isfinite(breaks[-1] - breaks[0]):
+            raise ValueError('breaks must be strictly increasing (with a finite span)')
+
+    def _raise_not_finite(self, breaks: np.ndarray, coefs: np.ndarray, x0: np.ndarray,
+                          path: str) -> None:
+        """Raise ValueError for a non-finite solution: name the input, else overflow."""
+        self._check_values(breaks, coefs, x0)
+        raise ValueError('the %s solve is not finite (overflow): reference or x0 too large '
+                         '(max |coefs| %.3g, max |x0| %.3g)'
+                         % (path, np.max(np.abs(coefs)), np.max(np.abs(x0))))
 
     # ------------------------------------------------------------------ fast path
     def _solve_fast(self, breaks: np.ndarray, coefs: np.ndarray,
                     x0: np.ndarray) -> 'ZmpPlan':
         """
-        Eigen-coordinate solve, all segments at once (see the module docstring).
+        Eigen-coordinate solve of all segments at once (doc/derivation.md, "The fast path").
 
         Arrays are laid out (component, segment) so that every product is a small
         matrix times a wide one.  Non-finite inputs are detected at the end (they
         reach the last forward coefficient), keeping the common path short.
         """
-        n, k1 = coefs.shape[0], coefs.shape[1]
-        maps = self._poly_maps(k1 - 1)
-        nm = self._n_modes
         dt = breaks[1:] - breaks[:-1]
         if not dt.min() > 0.0:
             self._check_values(breaks, coefs, x0)
-            raise ValueError('breaks must be strictly increasing')
+        maps = self._polynomial_maps(coefs.shape[1] - 1)
+        b, jumps, y_f, shift = self._particular_solution(maps, coefs, dt)
+        nm = self._n_modes
+        jumps_in_modes = (self._jumps_to_modes @ jumps if dt.size <= SMALL_PLAN_SEGMENTS
+                          else _blocked_product(self._jumps_to_modes, jumps))
+        chunks = self._chunk_weights(breaks)
+        r, r_at_start = self._backward_unstable_pass(jumps_in_modes[nm:], chunks, breaks)
+        q0 = maps['q0'] @ np.concatenate(
+            (x0, y_f, coefs[0].ravel(), r_at_start.real, r_at_start.imag))
+        q = self._forward_stable_pass(q0, jumps_in_modes[:nm], chunks, breaks)
+        # Every input reaches q_n (through q_0 and the jumps): one small test suffices.
+        if not np.isfinite(q[:, -1]).all():
+            self._raise_not_finite(breaks, coefs, x0, 'fast')
+        return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, shift, q, r))
+
+    def _particular_solution(self, maps: dict, coefs: np.ndarray, dt: np.ndarray
+                             ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return b (eq. 37's polynomial part), its jumps g_j (eq. F2), y_d(t_f), the shift.
+
+        b (8(k+1), n) holds b_{j,i} (rows i-major) for the raw coefficients; ybar_d's
+        shift c_{j,0} - y_d(t_f) only moves b_{j,0}, by -shift = -b00 y_d(t_f).
+        g_j = b_j(dt_j) - b_{j+1}(0) with b_n = 0 (nothing is driven after t_f); the
+        shifts cancel for j < n-1.
+        """
+        n, k1 = coefs.shape[0], coefs.shape[1]
         c = coefs.reshape(n, 2 * k1).T                      # (2(k+1), n): c_{j,i} columns
         dt_pow = np.empty((k1, n))                          # (k+1, n): dt_j^i
         dt_pow[0] = 1.0
@@ -401,128 +420,145 @@ class ZmpLqr:
             dt_pow[1] = dt
             for i in range(2, k1):
                 np.multiply(dt_pow[i - 1], dt, out=dt_pow[i])
-        # b_{j,i} of eq. 37 (errata: top rows xbar, bottom rows beta) for the raw c;
-        # ybar_d's shift c_{j,0} - y_d(t_f) only moves b_{j,0}, by -shift.
-        U = np.multiply(dt_pow[:, None, :], c[None], order='C')  # dt_j^i c_{j,l}
-        U2 = U.reshape(2 * k1 * k1, n)
-        if n <= 256:
-            # Small n: the extra rows [y_d(t_f); b00 y_d(t_f)] cost less than a call.
-            R = maps['b_end_last'] @ U2
-            last = R[8 * k1 + 8:, -1]
+        products = np.multiply(dt_pow[:, None, :], c[None], order='C')   # dt_j^i c_{j,l}
+        products = products.reshape(2 * k1 * k1, n)
+        if n <= SMALL_PLAN_SEGMENTS:
+            out = maps['b_end_last'] @ products
+            last = out[8 * k1 + 8:, -1]
         else:
-            R = _wide(maps['b_end'], U2)
-            last = maps['last'] @ U2[:, -1]
-        y_f = last[:2]                                      # y_d(t_f) (eq. 6)
-        b = R[:8 * k1]                                      # (8(k+1), n)
-        # Jump of the particular solution at t_{j+1}: g_j = b_j(dt_j) - b_{j+1,0}, with
-        # b_{n,0} = 0 (nothing is driven after t_f); the shifts cancel for j < n-1.
-        g = R[8 * k1:8 * k1 + 8]
-        g[:, :-1] -= b[:8, 1:]
-        g[:, -1] -= last[2:]
-        gz = self._Zs_g @ g if n <= 256 else _wide(self._Zs_g, g)   # eigen-coords, unstable -g
-        # e^{lam (t_j - T_j)}, T_j the start of t_j's time chunk.
+            out = _blocked_product(maps['b_end'], products)
+            last = maps['last'] @ products[:, -1]
+        y_f = last[:2].copy()                               # y_d(t_f) (eq. 6)
+        b = out[:8 * k1]
+        jumps = out[8 * k1:8 * k1 + 8]
+        jumps[:, :-1] -= b[:8, 1:]
+        jumps[:, -1] -= last[2:]
+        return b, jumps, y_f, last[2:]
+
+    def _chunk_weights(self, breaks: np.ndarray) -> _Chunks:
+        """Return e^{lam (t_j - T_j)} with T_j the start of t_j's chunk (section "Chunking")."""
         t0 = breaks[0]
-        single = breaks[-1] - t0 < self._span
-        if single:
-            E = np.exp(self._lam_col * (breaks - t0 if t0 else breaks))
-        else:
-            ids = np.floor((breaks - t0) / self._span)
-            ref = t0 + self._span * ids
-            E = np.exp(self._lam_col * (breaks - ref))
-            cuts = (np.flatnonzero(ids[1:] != ids[:-1]) + 1).tolist()
-        E1 = E[:, 1:]
-        q = np.empty((nm, n + 1), dtype=complex)
-        r = np.empty((nm, n), dtype=complex)
-        # Unstable modes (s2, eq. 22; rate -lam) backward from s2(t_f) = 0, referenced at
-        # the segment end: zeta_u = e^{-lam (t - t_{j+1})} r_j + p_j(tau), hence
-        # r_j = e^{lam dt_{j+1}} r_{j+1} - g_j = -sum_{m >= j} e^{lam (t_{m+1} - t_{j+1})} g_m.
-        weighted = gz[nm:] * E1
-        if single:
+        if not breaks[-1] - t0 >= self._chunk_span:
+            return _Chunks(np.exp(self._lam_col * (breaks - t0)), None, [])
+        chunk = np.floor((breaks - t0) / self._chunk_span)
+        start = t0 + self._chunk_span * chunk
+        cuts = (np.flatnonzero(chunk[1:] != chunk[:-1]) + 1).tolist()
+        return _Chunks(np.exp(self._lam_col * (breaks - start)), start, cuts)
+
+    def _backward_unstable_pass(self, minus_jumps: np.ndarray, chunks: _Chunks,
+                                breaks: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """
+        Propagate s2's modes backward from s2(t_f) = 0 (eqs. 22, F3): r_j, e^{lam dt_0} r_0.
+
+        On segment j the unstable modes are e^{-lam (t - t_{j+1})} r_j + p_j(t): r_j is
+        referenced at the segment's end, so no factor grows.  Continuity at t_{j+1}
+        gives r_j = e^{lam dt_{j+1}} r_{j+1} - g^u_j, r_{n-1} = -g^u_{n-1}, i.e.
+        r_j e^{lam (t_{j+1} - T)} = sum_{m >= j} e^{lam (t_{m+1} - T)} (-g^u_m): a
+        reversed cumulative sum per chunk (T its start), carried chunk to chunk.
+        """
+        weights_end = chunks.weights[:, 1:]                 # r_j lives at t_{j+1}
+        weighted = minus_jumps * weights_end
+        r = np.empty(weighted.shape, dtype=complex)
+        n = r.shape[1]
+        if not chunks.cuts:
             weighted[:, ::-1].cumsum(axis=1, out=r[:, ::-1])
-            er0 = r[:, 0]               # = e^{lam dt_0} r_0 before the division below
-            v = np.concatenate((x0, y_f, c[:, 0], er0.real, er0.imag))
-            r /= E1
-        else:
-            # r_j lives at t_{j+1}: its chunks start one index before the breaks' ones.
-            starts = [c - 1 for c in cuts if c > 1]
-            bounds = list(zip([0] + starts, starts + [n]))
-            ends = np.array([e for _, e in bounds[:-1]], dtype=int)
-            # carry r_e into [s, e): r_{e-1} += e^{lam dt_e} r_e (times the chunk weight)
-            carry = np.exp(self._lam_col * (breaks[ends + 1] - ref[ends]))
-            for ci in range(len(bounds) - 1, -1, -1):
-                s, e = bounds[ci]
-                if e < n:
-                    weighted[:, e - 1] += carry[:, ci] * r[:, e]
-                r_se = r[:, s:e]
-                weighted[:, s:e][:, ::-1].cumsum(axis=1, out=r_se[:, ::-1])
-                r_se /= E1[:, s:e]
-            er0 = np.exp(self._lam * dt[0]) * r[:, 0]
-            v = np.concatenate((x0, y_f, c[:, 0], er0.real, er0.imag))
-        # Stable modes (xbar - M s2, eq. 32) start at zeta_s(t0) = [Z^-1 z(t0)]_s, with
-        # s2(t0) = W zeta_u(t0), zeta_u(t0) = e^{lam dt_0} r_0 + P_{0,0} (folded in maps['q0']).
-        weighted = np.empty((nm, n + 1), dtype=complex)
-        weighted[:, 0] = maps['q0'] @ v
-        # Forward: q_{j+1} = e^{lam dt_j} q_j + g_j, q_j the coefficient of e^{lam tau} on
-        # segment j (q_n: the closed-loop decay after t_f), as a weighted cumulative sum.
-        np.divide(gz[:nm], E1, out=weighted[:, 1:])
-        if single:
+            r_at_start = r[:, 0].copy()                     # = e^{lam (t_1 - t_0)} r_0
+            r /= weights_end
+            return r, r_at_start
+        # Chunks of r's index: one index before the breaks' chunks.
+        starts = [cut - 1 for cut in chunks.cuts if cut > 1]
+        bounds = list(zip([0] + starts, starts + [n]))
+        ends = np.array([end for _, end in bounds[:-1]], dtype=int)
+        # r_{e-1} gets e^{lam dt_e} r_e, in chunk weights: e^{lam (t_{e+1} - T_{e-1 chunk})}.
+        carry = np.exp(self._lam_col * (breaks[ends + 1] - chunks.start[ends]))
+        for index in range(len(bounds) - 1, -1, -1):
+            s, e = bounds[index]
+            if e < n:
+                weighted[:, e - 1] += carry[:, index] * r[:, e]
+            r_chunk = r[:, s:e]
+            weighted[:, s:e][:, ::-1].cumsum(axis=1, out=r_chunk[:, ::-1])
+            r_chunk /= weights_end[:, s:e]
+        return r, np.exp(self._lam * (breaks[1] - breaks[0])) * r[:, 0]
+
+    def _forward_stable_pass(self, q0: np.ndarray, jumps: np.ndarray, chunks: _Chunks,
+                             breaks: np.ndarray) -> np.ndarray:
+        """
+        Propagate the COM's modes forward from x0 (eqs. 32, F4): q_j for j = 0..n.
+
+        On segment j the stable modes are e^{lam (t - t_j)} q_j + p_j(t): q_j is
+        referenced at the segment's start, so no factor grows.  Continuity at t_{j+1}
+        gives q_{j+1} = e^{lam dt_j} q_j + g^s_j, i.e.
+        q_j e^{-lam (t_j - T)} = q_0 e^{-lam (t_0 - T)} + sum_{m < j} e^{-lam (t_{m+1} - T)}
+        g^s_m: a cumulative sum per chunk.  q_n is the closed-loop decay after t_f.
+        """
+        weights = chunks.weights
+        weighted = np.empty(weights.shape, dtype=complex)
+        weighted[:, 0] = q0
+        np.divide(jumps, weights[:, 1:], out=weighted[:, 1:])
+        q = np.empty(weights.shape, dtype=complex)
+        if not chunks.cuts:
             weighted.cumsum(axis=1, out=q)
-            q *= E
-        else:
-            starts = np.array(cuts, dtype=int)
-            # carry q_{s-1} into [s, e): q_s += e^{lam dt_{s-1}} q_{s-1} (times the weight)
-            carry = np.exp(self._lam_col * (ref[starts] - breaks[starts - 1]))
-            for ci, (s, e) in enumerate(zip([0] + cuts, cuts + [n + 1])):
-                if s > 0:
-                    weighted[:, s] += carry[:, ci - 1] * q[:, s - 1]
-                q_se = q[:, s:e]
-                weighted[:, s:e].cumsum(axis=1, out=q_se)
-                q_se *= E[:, s:e]
-        # Every input reaches q_n: one scalar test catches non-finite data or overflow
-        if not cmath.isfinite(q[0, n]):   # NaN/inf reach every entry of q_n
-            self._check_values(breaks, coefs, x0)
-            raise ValueError('the solution overflowed: reference or x0 too large')
-        return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, q, r))
+            q *= weights
+            return q
+        starts = np.array(chunks.cuts, dtype=int)
+        # q_s gets e^{lam dt_{s-1}} q_{s-1}, in chunk weights: e^{lam (T_s - t_{s-1})}.
+        carry = np.exp(self._lam_col * (chunks.start[starts] - breaks[starts - 1]))
+        for index, (s, e) in enumerate(zip([0] + chunks.cuts, chunks.cuts + [q.shape[1]])):
+            if s > 0:
+                weighted[:, s] += carry[:, index - 1] * q[:, s - 1]
+            q_chunk = q[:, s:e]
+            weighted[:, s:e].cumsum(axis=1, out=q_chunk)
+            q_chunk *= weights[:, s:e]
+        return q
 
     # ------------------------------------------------------------- reference path
     def _solve_reference(self, breaks: np.ndarray, coefs: np.ndarray,
                          x0: np.ndarray) -> 'ZmpPlan':
-        """Algorithms 1 and 2 (as corrected in the errata), one expm per segment."""
+        """
+        Algorithms 1 and 2, corrected, with one expm per segment duration (eqs. 25-37).
+
+        s2 on segment j is e^{A2 (t - t_{j+1})} alpha_end_j + sum_i beta_{j,i} tau^i
+        (eq. R1: alpha_end_j = e^{A2 dt_j} alpha_j, referenced at the segment's end)
+        and z = [xbar; s2] is [e^{(A + B K1) tau} a_j + M h_j(t); h_j(t)] + sum_i
+        b_{j,i} tau^i with h_j(t) = e^{A2 (t - t_{j+1})} alpha_end_j (eq. R3): every
+        exponential decays, for segments of any length.
+        """
         n, k1 = coefs.shape[0], coefs.shape[1]
-        k = k1 - 1
-        maps = self._poly_maps(k)
+        maps = self._polynomial_maps(k1 - 1)
         dt = np.diff(breaks)
-        y_f = np.polynomial.polynomial.polyval(dt[-1], coefs[-1])
+        y_f = segment_values(coefs, [n - 1], dt[-1:])[0]    # y_d(t_f) (eq. 6)
         cbar = coefs.copy()
         cbar[:, 0] -= y_f                                  # ybar_d coefficients (eq. 6)
-        # Alg. 1: beta_{j,i} (eq. 27 corrected) for all segments.
         c_cols = cbar.reshape(n, -1).T
-        beta = _wide(maps['beta'], c_cols).T.reshape(n, k1, 4)
-        exp_cache = {}      # segments of equal duration share their matrix exponentials
+        beta = _blocked_product(maps['beta'], c_cols).T.reshape(n, k1, 4)   # eq. 27
+        b = _blocked_product(maps['b'], c_cols).T.reshape(n, k1, 8)         # Alg. 2
+        expm_cache = {}     # segments of equal duration share their exponential
 
-        def exps(dt_j):
-            if dt_j not in exp_cache:
-                exp_cache[dt_j] = (expm(-self.A2 * dt_j), expm(self.Az * dt_j))
-            return exp_cache[dt_j]
-        alpha = np.zeros((n, 4))
-        nxt = np.zeros(4)                                  # alpha_{j+1} + beta_{j+1,0}
+        def closed_loop_expm(duration: float) -> np.ndarray:
+            """e^{(A + B K1) duration}; e^{-A2 duration} is its transpose."""
+            if duration not in expm_cache:
+                expm_cache[duration] = expm(self.A_cl * duration)
+            return expm_cache[duration]
+        # Algorithm 1 (eq. R2), backward: s2(t_{j+1}) = alpha_end_j + beta_j(dt_j).
+        beta_end = segment_values(beta, np.arange(n), dt)   # sum_i beta_{j,i} dt_j^i
+        alpha_end = np.zeros((n, 4))
+        s2_next = np.zeros(4)                              # s2(t_{j+1}); s2(t_f) = 0
         for j in range(n - 1, -1, -1):
-            tail = np.polynomial.polynomial.polyval(dt[j], beta[j])   # sum_i beta dt^i
-            alpha[j] = exps(dt[j])[0] @ (nxt - tail)
-            nxt = alpha[j] + beta[j, 0]
-        # Alg. 2: b_{j,i}, a_j, forward xbar(t_j).
-        b = np.zeros((n + 1, k1, 8))
-        b[:n] = _wide(maps['b'], c_cols).T.reshape(n, k1, 8)
-        a = np.zeros((n + 1, 8))
+            alpha_end[j] = s2_next - beta_end[j]
+            s2_next = closed_loop_expm(dt[j]).T @ alpha_end[j] + beta[j, 0]
+        # Algorithm 2 (eq. R4), forward from xbar(t_0) = x0 - [y_d(t_f); 0].
+        b_end = segment_values(b[:, :, :4], np.arange(n), dt)
+        a = np.zeros((n + 1, 4))
         xbar = x0.copy()
         xbar[:2] -= y_f
         for j in range(n):
-            a[j, :4] = xbar - b[j, 0, :4]
-            a[j, 4:] = alpha[j]
-            zend = exps(dt[j])[1] @ a[j] + np.polynomial.polynomial.polyval(dt[j], b[j])
-            xbar = zend[:4]
-        a[n, :4] = xbar                                    # closed-loop decay after t_f
-        return ZmpPlan(self, breaks, coefs, y_f, 'reference', (alpha, beta, a, b))
+            E = closed_loop_expm(dt[j])
+            a[j] = xbar - b[j, 0, :4] - self.M @ (E.T @ alpha_end[j])
+            xbar = E @ a[j] + self.M @ alpha_end[j] + b_end[j]
+        a[n] = xbar                                        # closed-loop decay after t_f
+        if not (np.isfinite(xbar).all() and np.isfinite(s2_next).all()):
+            self._raise_not_finite(breaks, coefs, x0, 'reference')
+        return ZmpPlan(self, breaks, coefs, y_f, 'reference', (alpha_end, beta, a, b))
 
 
 class PlanSamples(NamedTuple):
@@ -543,11 +579,14 @@ class ZmpPlan:
     Times may be scalars (results (d,)) or arrays of m times (results (m, d)).
     Times before breaks[0] are clamped to breaks[0]; after t_final the reference
     is held at zmp_final, s2 = k2 = 0 and the COM follows the closed loop
-    xbar(t) = exp((A + B K1)(t - t_f)) xbar(t_f) exactly.
+    xbar(t) = exp((A + B K1)(t - t_f)) xbar(t_f) exactly (doc/derivation.md,
+    "After t_f").  breaks, coefs and zmp_final are read-only copies.
     """
 
     def __init__(self, lqr: ZmpLqr, breaks: np.ndarray, coefs: np.ndarray,
                  zmp_final: np.ndarray, method: str, data: tuple) -> None:
+        for arr in (breaks, coefs, zmp_final):
+            arr.flags.writeable = False
         self.lqr = lqr
         self.breaks = breaks
         """Segment boundaries t_0 < ... < t_n."""
@@ -579,45 +618,55 @@ class ZmpPlan:
         """Return (xbar (m, 4), s2 (m, 4), ybar_d (m, 2), scalar?) at times t."""
         t, j, tau, scalar = self._locate(t)
         n = self.coefs.shape[0]
-        k1 = self.coefs.shape[1]
         inside = j < n
         jc = np.minimum(j, n - 1)
-        tau_pow = tau[:, None] ** np.arange(k1)
-        ybar = np.einsum('mi,mid->md', tau_pow, self.coefs[jc]) - self.zmp_final
+        ybar = segment_values(self.coefs, jc, tau) - self.zmp_final
         ybar[~inside] = 0.0
         if self.method == 'fast':
-            b, q, r = self._data
-            lqr = self.lqr
-            shift = lqr._poly_maps(k1 - 1)['b00'] @ self.zmp_final
-            nm = lqr._n_modes
-            t_next = np.append(self.breaks[1:], self.breaks[-1])
-            arg = np.empty((2 * nm, t.size), dtype=complex)
-            arg[:nm] = lqr._lam_col * tau
-            arg[nm:] = -lqr._lam_col * np.minimum(t - t_next[j], 0.0)
-            coef = np.empty((2 * nm, t.size), dtype=complex)
-            coef[:nm] = q[:, j]
-            coef[nm:] = r[:, jc]
-            coef[nm:, ~inside] = 0.0                        # s2 = 0 after t_f
-            zt = (lqr._Zw @ (np.exp(arg) * coef)).real      # (8, m)
-            b3 = b.reshape(k1, 8, n)
-            poly = b3[0][:, jc] - shift[:, None]
-            for i in range(1, k1):
-                poly += tau ** i * b3[i][:, jc]
-            poly[:, ~inside] = 0.0
-            zt += poly
-            z = zt.T
+            z = self._z_fast(t, j, jc, tau, inside)
         else:
-            alpha, beta, a, b = self._data
-            lqr = self.lqr
-            z = np.zeros((t.size, 8))
-            if np.any(inside):
-                E = lqr._expm_z(tau[inside])
-                z[inside] = (np.einsum('mrc,mc->mr', E, a[j[inside]])
-                             + np.einsum('mi,mik->mk', tau_pow[inside], b[j[inside]]))
-            if not np.all(inside):
-                E = lqr._expm_cl(tau[~inside])
-                z[~inside, :4] = np.einsum('mrc,c->mr', E, a[n, :4])
+            z = self._z_reference(j, jc, tau, inside)
         return z[:, :4], z[:, 4:], ybar, scalar
+
+    def _z_fast(self, t: np.ndarray, j: np.ndarray, jc: np.ndarray, tau: np.ndarray,
+                inside: np.ndarray) -> np.ndarray:
+        """Return z = [xbar; s2] from the eigen-modes (eq. F1), (m, 8)."""
+        b, shift, q, r = self._data
+        lqr = self.lqr
+        nm = lqr._n_modes
+        k1 = self.coefs.shape[1]
+        t_next = np.append(self.breaks[1:], self.breaks[-1])
+        exponent = np.empty((2 * nm, t.size), dtype=complex)
+        exponent[:nm] = lqr._lam_col * tau
+        exponent[nm:] = -lqr._lam_col * np.minimum(t - t_next[j], 0.0)
+        coef = np.empty((2 * nm, t.size), dtype=complex)
+        coef[:nm] = q[:, j]
+        coef[nm:] = r[:, jc]
+        coef[nm:, ~inside] = 0.0                            # s2 = 0 after t_f
+        z = (lqr._to_z @ (np.exp(exponent) * coef)).real.T  # (m, 8)
+        # b is (8(k+1), n) i-major: as (n, k+1, 8) it is a piecewise polynomial.
+        poly = segment_values(b.reshape(k1, 8, -1).transpose(2, 0, 1), jc, tau) - shift
+        poly[~inside] = 0.0
+        return z + poly
+
+    def _z_reference(self, j: np.ndarray, jc: np.ndarray, tau: np.ndarray,
+                     inside: np.ndarray) -> np.ndarray:
+        """Return z = [xbar; s2] from Algorithms 1 and 2 (eq. R3), (m, 8)."""
+        alpha_end, beta, a, b = self._data
+        lqr = self.lqr
+        z = np.zeros((tau.size, 8))
+        if np.any(inside):
+            jin, tin = j[inside], tau[inside]
+            m = tin.size
+            E = lqr._expm_cl(np.r_[tin, np.diff(self.breaks)[jin] - tin])
+            h = np.einsum('mcr,mc->mr', E[m:], alpha_end[jin])   # e^{A2 (t - t_{j+1})} alpha_end
+            z[inside] = segment_values(b, jin, tin)
+            z[inside, :4] += np.einsum('mrc,mc->mr', E[:m], a[jin]) + h @ lqr.M.T
+            z[inside, 4:] += h
+        if not np.all(inside):
+            E = lqr._expm_cl(tau[~inside])
+            z[~inside, :4] = np.einsum('mrc,c->mr', E, a[-1])
+        return z
 
     @staticmethod
     def _out(values: np.ndarray, scalar: bool) -> np.ndarray:
@@ -682,17 +731,9 @@ class ZmpPlan:
             raise ValueError('derivative must be an integer >= 0, got %r' % (derivative,))
         derivative = int(derivative)
         t, j, tau, scalar = self._locate(t)
-        n, k1 = self.coefs.shape[0], self.coefs.shape[1]
+        n = self.coefs.shape[0]
         inside = j < n
-        jc = np.minimum(j, n - 1)
-        out = np.zeros((t.size, 2))
-        if derivative < k1:
-            i = np.arange(derivative, k1)
-            factor = np.ones(i.size)
-            for d in range(derivative):
-                factor *= i - d
-            tau_pow = tau[:, None] ** (i - derivative) * factor
-            out = np.einsum('mi,mid->md', tau_pow, self.coefs[jc][:, derivative:])
+        out = segment_values(self.coefs, np.minimum(j, n - 1), tau, derivative)
         out[~inside] = self.zmp_final if derivative == 0 else 0.0
         return self._out(out, scalar)
 
@@ -700,23 +741,25 @@ class ZmpPlan:
     @property
     def alpha(self) -> np.ndarray:
         """alpha_j of eq. 25 (s2's exponential coefficient at each t_j), (n, 4)."""
-        if self.method == 'reference':
-            return self._data[0]
-        r = self._data[2]
+        dt = np.diff(self.breaks)
         lqr = self.lqr
+        if self.method == 'reference':
+            alpha_end = self._data[0]
+            # alpha_j = e^{-A2 dt_j} alpha_end_j = e^{(A + B K1) dt_j}^T alpha_end_j
+            return np.einsum('mcr,mc->mr', lqr._expm_cl(dt), alpha_end)
+        r = self._data[3]
         nm = lqr._n_modes
-        eps = np.exp(lqr._lam_col * np.diff(self.breaks)) * r
-        return (lqr._Zw[4:, nm:] @ eps).real.T
+        return (lqr._to_z[4:, nm:] @ (np.exp(lqr._lam_col * dt) * r)).real.T
 
     @property
     def beta(self) -> np.ndarray:
         """beta_{j,i} of eq. 25 (s2's polynomial coefficients), (n, k+1, 4)."""
         if self.method == 'reference':
-            return self._data[1]
+            return self._data[1].copy()
         n, k1 = self.coefs.shape[0], self.coefs.shape[1]
-        cbar = self.coefs.copy()
-        cbar[:, 0] -= self.zmp_final
-        return (cbar.reshape(n, -1) @ self.lqr._poly_maps(k1 - 1)['beta'].T).reshape(n, k1, 4)
+        b = self._data[0].reshape(k1, 8, n)[:, 4:].transpose(2, 0, 1).copy()
+        b[:, 0] -= self._data[1][4:]                        # the shift of ybar_d
+        return b
 
     @property
     def gamma(self) -> np.ndarray:
