@@ -160,7 +160,14 @@ def test_solve_does_not_resolve_riccati(lqr, monkeypatch):
                                                     (7, 1, False, 2), (7, 3, False, 3),
                                                     (1, 1, False, 4), (1, 2, False, 6)])
 def test_against_integration(lqr, pm, n, k, continuous, seed):
-    """s2 (backward eq. 22) and the closed-loop COM (forward eq. 32) from solve_ivp."""
+    """
+    Every output of evaluate() and of the accessors against solve_ivp, on both paths.
+
+    s2 is integrated backward (eq. 22), the COM forward under u = K1 xbar + k2 with
+    k2 from the integrated s2 (eq. 21, PaperMatrices), y_d from numpy's polyval:
+    nothing on the reference side comes from lqr.py.  The check has teeth: the plan
+    of x0 moved by 1e-5 fails it.
+    """
     rng = np.random.default_rng(seed)
     breaks, coefs = random_reference(rng, n, k, continuous=continuous)
     x0 = np.r_[rng.normal(scale=0.3, size=2), rng.normal(scale=0.2, size=2)]
@@ -169,13 +176,22 @@ def test_against_integration(lqr, pm, n, k, continuous, seed):
     ts = np.r_[np.linspace(breaks[0], breaks[-1] + 4.0, 97), breaks[1:-1] + 1e-9]
     s2_ref = np.array([s2_ivp(t) for t in ts])
     x_ref = np.array([x_ivp(t) for t in ts])
+    zmp_ref = np.array([ref_value(breaks, coefs, t) for t in ts])
+    y_f = ref_value(breaks, coefs, breaks[-1])
+    k2_ref = np.array([pm.k2(s2, zmp - y_f) for s2, zmp in zip(s2_ref, zmp_ref)])
+    u_ref = (x_ref - np.r_[y_f, 0, 0]) @ pm.K1.T + k2_ref
+    want = dict(com=x_ref[:, :2], com_velocity=x_ref[:, 2:], com_acceleration=u_ref,
+                zmp=zmp_ref, s2=s2_ref, k2=k2_ref)
+
+    def worst(plan):
+        samples = plan.evaluate(ts)
+        errors = [np.max(np.abs(getattr(samples, name) - value)) for name, value in want.items()]
+        errors += [np.max(np.abs(getattr(plan, name)(ts) - value)) for name, value in want.items()]
+        return max(errors + [np.max(np.abs(plan.com_state(ts) - x_ref))])
     for method in ('fast', 'reference'):
-        plan = lqr.solve(breaks, coefs, x0, method=method)
-        assert np.max(np.abs(plan.s2(ts) - s2_ref)) <= 1e-7
-        assert np.max(np.abs(plan.com(ts) - x_ref[:, :2])) <= 1e-7
-        assert np.max(np.abs(plan.com_velocity(ts) - x_ref[:, 2:])) <= 1e-7
-        assert np.max(np.abs(plan.com_state(ts) - x_ref)) <= 1e-7
-    assert np.max(np.abs(s2_ref)) > 0.1  # the comparison is not trivially zero
+        assert worst(lqr.solve(breaks, coefs, x0, method=method)) <= 1e-7, method
+    assert worst(lqr.solve(breaks, coefs, x0 + 1e-5)) > 1e-6          # a wrong plan fails
+    assert np.max(np.abs(s2_ref)) > 0.1 and np.max(np.abs(k2_ref)) > 0.01   # not trivial
 
 
 def test_x0_far_from_reference(lqr, pm):
@@ -337,9 +353,73 @@ def test_fast_matches_reference(lqr, n, k, seed):
     for name in ('com', 'com_velocity', 'com_acceleration', 's2', 'k2'):
         a, b = getattr(fast, name)(ts), getattr(ref, name)(ts)
         assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
-    assert np.max(np.abs(fast.alpha - ref.alpha)) < 1e-10
-    assert np.max(np.abs(fast.beta - ref.beta)) < 1e-10
-    assert np.max(np.abs(fast.gamma - ref.gamma)) < 1e-10
+
+
+def printed_beta(pm, cbar):
+    """Return beta by the printed eq. 27 (beta_{j,0} = B2 c_0): a deliberately wrong input."""
+    beta = np.zeros(cbar.shape[:2] + (4,))
+    k = cbar.shape[1] - 1
+    A2_inv_T = np.linalg.inv(pm.A2).T
+    beta[:, k] = -cbar[:, k] @ pm.B2.T @ A2_inv_T
+    for i in range(k - 1, -1, -1):
+        beta[:, i] = ((i + 1) * beta[:, i + 1] - cbar[:, i] @ pm.B2.T) @ A2_inv_T
+    beta[:, 0] = cbar[:, 0] @ pm.B2.T
+    return beta
+
+
+@pytest.mark.parametrize('method', ['fast', 'reference'])
+def test_segment_parameters_against_the_odes(lqr, pm, method):
+    """
+    alpha, beta, gamma (eqs. 25-29) against the ODE (22) and the integrated s2.
+
+    beta must make sum_i beta_{j,i} tau^i a particular solution of eq. 22 (a
+    polynomial identity in PaperMatrices' A2, B2); alpha must carry what is left of
+    the integrated s2: s2_ivp(t_j + tau) - beta_j(tau) = e^{A2 tau} alpha_j; gamma
+    must give the integrated k2 by eq. 28.  The printed beta_{j,0} = B2 c_0 and the
+    printed exponent sign e^{+A2 dt} fail these checks (shown at the end).
+    """
+    rng = np.random.default_rng(41)
+    breaks, coefs = random_reference(rng, 6, 3)
+    plan = lqr.solve(breaks, coefs, np.zeros(4), method=method)
+    alpha, beta, gamma = plan.alpha, plan.beta, plan.gamma
+    y_f = ref_value(breaks, coefs, breaks[-1])
+    cbar = coefs.copy()
+    cbar[:, 0] -= y_f
+
+    def ode_residual(beta):
+        # d/dtau sum beta_i tau^i - A2 beta(tau) - B2 cbar(tau), coefficient by coefficient.
+        lhs = np.zeros_like(beta)
+        lhs[:, :-1] = beta[:, 1:] * np.arange(1, beta.shape[1])[None, :, None]
+        return np.max(np.abs(lhs - beta @ pm.A2.T - cbar @ pm.B2.T))
+    assert ode_residual(beta) < 1e-12
+    s2_ivp = integrate_s2(pm, breaks, coefs)
+    taus = np.linspace(0.0, 1.0, 6)[:, None] * np.diff(breaks)[None, :]
+
+    def alpha_error(alpha, beta):
+        err = 0.0
+        for j in range(len(breaks) - 1):
+            for tau in taus[:, j]:
+                rest = s2_ivp(breaks[j] + tau) - np.polynomial.polynomial.polyval(tau, beta[j])
+                err = max(err, np.max(np.abs(rest - expm(pm.A2 * tau) @ alpha[j])))
+        return err
+    assert alpha_error(alpha, beta) < 1e-8
+    assert np.max(np.abs(alpha)) > 0.01
+    K_y = np.linalg.solve(pm.R1, pm.D @ pm.Q)
+    K_s2 = -0.5 * np.linalg.solve(pm.R1, pm.B.T)
+    assert np.max(np.abs(gamma - (cbar @ K_y.T + beta @ K_s2.T))) < 1e-12       # eq. 29
+    ts = breaks[:-1] + 0.37 * np.diff(breaks)
+    j = np.arange(ts.size)
+    k2_ivp = np.array([pm.k2(s2_ivp(t), ref_value(breaks, coefs, t) - y_f) for t in ts])
+    k2_eq28 = np.array([K_s2 @ expm(pm.A2 * (t - breaks[i])) @ alpha[i]
+                        + np.polynomial.polynomial.polyval(t - breaks[i], gamma[i])
+                        for i, t in zip(j, ts)])
+    assert np.max(np.abs(k2_eq28 - k2_ivp)) < 1e-8
+    # Deliberately wrong inputs fail: the printed beta_{j,0}, the printed exponent sign.
+    wrong = printed_beta(pm, cbar)
+    assert np.max(np.abs(wrong[:, 1:] - beta[:, 1:])) < 1e-10 and ode_residual(wrong) > 1e-2
+    dt = np.diff(breaks)
+    alpha_printed_sign = np.array([expm(2 * pm.A2 * d) @ a for d, a in zip(dt, alpha)])
+    assert alpha_error(alpha_printed_sign, beta) > 1e-2
 
 
 def test_long_horizon_10000_segments(lqr):
@@ -389,21 +469,72 @@ def test_long_segment_and_tiny_segments(lqr, pm):
     assert np.max(np.abs(fast.s2(tt) - ref.s2(tt))) < 1e-11
 
 
-def test_ill_conditioned_eigenbasis_falls_back(pm):
-    """A nearly critically damped closed loop (tiny R): reference path, still exact."""
+def test_ill_conditioned_eigenbasis_falls_back():
+    """
+    A nearly critically damped closed loop (R = 1e-9 I): the reference path, exact.
+
+    The COM and s2 (not only s2) on 0.3 s ramps and a 20 s hold against solve_ivp;
+    a deliberately wrong input (the plan of coefficients moved by 1e-6) fails.
+    """
     lqr = ZmpLqr(1.0, np.eye(2), 1e-9 * np.eye(2))
     assert not lqr.fast_path_available and lqr.eigenbasis_condition > 1e6
-    rng = np.random.default_rng(2)
-    breaks, coefs = random_reference(rng, 4, 1)
-    plan = lqr.solve(breaks, coefs, np.zeros(4))
+    breaks = np.array([0.0, 0.3, 0.6, 20.6, 20.9, 21.2])
+    knots = np.array([[0, 0], [0.1, 0.1], [0.2, -0.1], [0.2, -0.1], [0.4, 0.1], [0.4, 0.1]])
+    coefs = np.stack([knots[:-1], np.diff(knots, axis=0) / np.diff(breaks)[:, None]], 1)
+    x0 = np.array([0.05, -0.02, 0.1, 0.0])
+    plan = lqr.solve(breaks, coefs, x0)
     assert plan.method == 'reference'
     with pytest.raises(ValueError, match='fast path'):
-        lqr.solve(breaks, coefs, np.zeros(4), method='fast')
+        lqr.solve(breaks, coefs, x0, method='fast')
     pm_stiff = PaperMatrices(1.0, np.eye(2), 1e-9 * np.eye(2))
     s2_ivp = integrate_s2(pm_stiff, breaks, coefs)
-    ts = np.linspace(breaks[0], breaks[-1], 30)
-    ref = np.array([s2_ivp(t) for t in ts])
-    assert np.max(np.abs(plan.s2(ts) - ref)) <= 1e-7 * max(1, np.max(np.abs(ref)))
+    x_ivp = integrate_com(pm_stiff, breaks, coefs, x0, s2_ivp)
+    ts = np.r_[np.linspace(0, 0.6, 31), np.linspace(0.6, 20.6, 41), np.linspace(20.6, 24, 31)]
+    s2_ref = np.array([s2_ivp(t) for t in ts])
+    x_ref = np.array([x_ivp(t) for t in ts])
+    assert np.max(np.abs(plan.s2(ts) - s2_ref)) <= 1e-8 and np.max(np.abs(s2_ref)) > 0.05
+    assert np.max(np.abs(plan.com_state(ts) - x_ref)) <= 1e-8
+    moved = coefs.copy()
+    moved[3, 0] += 1e-6
+    assert np.max(np.abs(lqr.solve(breaks, moved, x0).com_state(ts) - x_ref)) > 1e-7
+
+
+def test_plan_keeps_read_only_copies(lqr):
+    """Mutating breaks, coefs or x0 after solve changes nothing (issue 10.3)."""
+    rng = np.random.default_rng(13)
+    breaks, coefs = random_reference(rng, 5, 2)
+    x0 = rng.normal(size=4)
+    ts = np.linspace(breaks[0], breaks[-1] + 1, 57)
+    for method in ('fast', 'reference'):
+        b, c, x = breaks.copy(), coefs.copy(), x0.copy()
+        plan = lqr.solve(b, c, x, method=method)
+        before = plan.evaluate(ts)
+        b[2] += 0.1
+        c[:] *= 3.0
+        x[:] = 7.0
+        after = plan.evaluate(ts)
+        for name in before._fields:
+            assert np.array_equal(getattr(before, name), getattr(after, name)), name
+        assert np.array_equal(plan.breaks, breaks) and np.array_equal(plan.coefs, coefs)
+        for arr in (plan.breaks, plan.coefs, plan.zmp_final):
+            with pytest.raises(ValueError, match='read-only'):
+                arr[0] = 1.0
+    # The same mutation before solving does change the plan: the check can fail.
+    c = coefs.copy()
+    c[:] *= 3.0
+    assert np.max(np.abs(lqr.solve(breaks, c, x0).k2(ts) - before.k2)) > 1e-3
+
+
+@pytest.mark.parametrize('method', ['fast', 'reference'])
+def test_overflow_raises_instead_of_returning_garbage(lqr, method):
+    """Finite but absurd inputs whose solution overflows raise a clear ValueError."""
+    breaks = np.array([0.0, 1.0, 2.0])
+    coefs = np.zeros((2, 2, 2))
+    coefs[0, 1] = 1e308
+    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match='not finite'):
+        lqr.solve(breaks, coefs, np.zeros(4), method=method)
+    coefs[0, 1] = 1e3                                    # large but fine
+    assert np.all(np.isfinite(lqr.solve(breaks, coefs, np.zeros(4), method=method).com(1.5)))
 
 
 # ---------------------------------------------------------------- the ZmpPlan API
@@ -432,12 +563,9 @@ def test_plan_api_shapes_and_vectorization(lqr):
                        atol=1e-12)
     # Times before breaks[0] are clamped to breaks[0].
     assert np.allclose(plan.com_state(breaks[0] - 5.0), plan.com_state(breaks[0]))
-    # evaluate() gives every quantity from one pass, equal to the single methods.
-    for t in (ts, ts[4]):
-        samples = plan.evaluate(t)
-        for name in samples._fields:
-            assert np.allclose(getattr(samples, name), getattr(plan, name)(t), rtol=0,
-                               atol=1e-14), name
+    # evaluate(): shapes here; its values are checked against integration above.
+    samples = plan.evaluate(ts[4])
+    assert [getattr(samples, name).shape for name in samples._fields] == [(2,)] * 4 + [(4,), (2,)]
 
 
 def test_zmp_reference_and_derivatives(lqr):

@@ -195,3 +195,35 @@ def test_paper_walk_matches_drake(lqr, interpolation):
                          (plan.com_acceleration, 'get_nominal_comdd'), (plan.s2, 'get_Vx')):
         assert np.max(np.abs(ours(ts) - drake_series(planner, ts, getter))) <= TOL
     assert np.max(np.abs(plan.com(ref.t_final) - [2.0, 0.0])) < 0.05   # walked 2 m
+
+
+@pytest.mark.parametrize('r_scale', [1e-9, 1e-6, 1e-3, 1.0])
+def test_20_s_holds_match_drake_for_every_r(r_scale):
+    """
+    A 20 s hold mid-plan and a 20 s final hold, Q = I, R from 1e-9 I to I, every path.
+
+    The previous reference path (exponentials from each segment's start) was
+    6.6e8 m off here at R = 1e-3 I and 6.1e10 m at R = 1e-9 I (the default then).
+    On 300 s holds Drake itself fails (NaN or a wrong s2), so those are checked
+    against integration only (test_lqr_long_segments.py).
+    """
+    hold = 20.0
+    times = np.array([0.0, 0.5, 1.0, 1.0 + hold, 1.5 + hold, 1.5 + 2 * hold])
+    points = np.array([[0.0, 0.1, 0.2, 0.2, 0.4, 0.4], [0.0, 0.1, -0.1, -0.1, 0.1, 0.1]])
+    pp = PiecewisePolynomial.FirstOrderHold(times, points)
+    x0 = np.array([0.05, -0.02, 0.1, 0.0])
+    Q, R = np.eye(2), r_scale * np.eye(2)
+    planner = drake_plan(pp, x0, Q=Q, R=R, height=1.0)
+    breaks, coefs = coefs_of(pp)
+    lqr = ZmpLqr(1.0, Q, R, gravity=GRAVITY)
+    ts = np.r_[np.linspace(0.0, times[-1], 801)[:-1], times[1:-1] - 1e-9]
+    com = drake_series(planner, ts, 'get_nominal_com')
+    comd = drake_series(planner, ts, 'get_nominal_comd')
+    vx = drake_series(planner, ts, 'get_Vx')
+    assert np.all(np.isfinite(com)) and np.max(np.abs(vx)) > 0.1
+    methods = ['auto', 'reference'] + (['fast'] if lqr.fast_path_available else [])
+    for method in methods:
+        plan = lqr.solve(breaks, coefs, x0, method=method)
+        assert np.max(np.abs(plan.com(ts) - com)) <= TOL, method
+        assert np.max(np.abs(plan.com_velocity(ts) - comd)) <= TOL, method
+        assert np.max(np.abs(plan.s2(ts) - vx)) <= TOL, method
