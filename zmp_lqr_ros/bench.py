@@ -3,10 +3,17 @@ Benchmark ``zmp-lqr-bench``: ZmpLqr.solve against Drake's ZmpPlanner.Plan.
 
 Both planners get the same footstep-like piecewise-linear ZMP references
 (holds on alternating feet, ramps between them, the last segment stationary) of
-35, 200, 1,000 and 10,000 segments.  The median wall time of many repeats
-(time.perf_counter) is measured for both in the same run, interleaved, and
-reported with the ratio and the time per segment.  Drake (the ``drake`` wheel)
-is imported only here, so the package does not need it.
+35, 200, 1,000 and 10,000 segments, in two modes measured in the same run:
+
+* ``warm``: the median of many back-to-back calls (caches hot, as in a loop);
+* ``cold``: every timed call is preceded by other work, as in a node that does
+  other things between replans: the other planner's call and a write over
+  ``COLD_SCRATCH_BYTES`` of memory (evicting the CPU's L1 and L2 caches).  Each
+  call is timed alone; the median over the calls is reported.
+
+The ratio ours / Drake and the time per segment are reported for each size and
+mode.  Drake (the ``drake`` wheel) is imported only here, so the package does
+not need it.
 """
 
 import argparse
@@ -19,6 +26,12 @@ import numpy as np
 from zmp_lqr_ros.lqr import ZmpLqr
 
 DEFAULT_SEGMENTS = (35, 200, 1000, 10000)
+MODES = ('warm', 'cold')
+#: Memory written between two timed calls in the cold mode (more than this machine's
+#: per-core L2 cache of 2 MiB).
+COLD_SCRATCH_BYTES = 8 << 20
+#: The clock of every measurement (a module attribute so that a test can replace it).
+clock = time.perf_counter
 
 
 def footstep_reference(n_segments: int, single_support: float = 0.8,
@@ -55,20 +68,50 @@ def median_time(func: Callable[[], object], repeats: int) -> float:
     func()
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         func()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return float(np.median(times))
 
 
+def cold_times(funcs: Sequence[Callable[[], object]], samples: int,
+               scratch: np.ndarray) -> List[float]:
+    """
+    Return the median single-call time of each of funcs, caches cold.
+
+    The calls are interleaved (funcs[0], funcs[1], funcs[0], ...), and before each
+    timed call ``scratch`` is written over, so that every call starts after other
+    work, like a replan in a busy node.
+    """
+    times = [[] for _ in funcs]
+    for _ in range(samples):
+        for func, record in zip(funcs, times):
+            scratch += 1.0                               # other work between calls
+            start = clock()
+            func()
+            record.append(clock() - start)
+    return [float(np.median(record)) for record in times]
+
+
+def _row(n: int, mode: str, ours: float, drake: float, repeats: int, err: float) -> dict:
+    """Return one table row (times in s)."""
+    return dict(segments=n, mode=mode, ours=ours, drake=drake, ratio=ours / drake,
+                ours_per_segment=ours / n, drake_per_segment=drake / n, repeats=repeats,
+                max_com_difference=err)
+
+
 def run(segments: Sequence[int] = DEFAULT_SEGMENTS, com_height: float = 1.0,
-        budget: float = 1.0, rounds: int = 5) -> List[dict]:
+        budget: float = 1.0, rounds: int = 5, modes: Sequence[str] = MODES) -> List[dict]:
     """
     Measure ZmpLqr.solve and Drake's ZmpPlanner.Plan on the same references.
 
-    ``budget`` seconds of repeats per planner and size are split into ``rounds``
-    interleaved rounds (ours, Drake, ours, ...) so that load changes hit both.
+    ``budget`` seconds of repeats per planner, size and mode.  In the warm mode they
+    are split into ``rounds`` interleaved rounds (ours, Drake, ours, ...) so that
+    load changes hit both; in the cold mode every single call alternates.
     """
+    unknown = set(modes) - set(MODES)
+    if unknown or not modes:
+        raise ValueError('modes must be a non-empty subset of %s, got %s' % (MODES, modes))
     try:
         from pydrake.planning import ZmpPlanner
         from pydrake.trajectories import PiecewisePolynomial
@@ -77,6 +120,7 @@ def run(segments: Sequence[int] = DEFAULT_SEGMENTS, com_height: float = 1.0,
                            'pip install drake (%s)' % err) from None
     Q, R, gravity = np.eye(2), 0.1 * np.eye(2), 9.81
     lqr = ZmpLqr(com_height, Q, R, gravity)
+    scratch = np.zeros(COLD_SCRATCH_BYTES // 8)
     rows = []
     for n in segments:
         breaks, knots = footstep_reference(n)
@@ -100,34 +144,40 @@ def run(segments: Sequence[int] = DEFAULT_SEGMENTS, com_height: float = 1.0,
                   for t in ts)
         t_ours = median_time(ours, 3)
         t_theirs = median_time(theirs, 3)
-        reps_ours = max(5, int(budget / rounds / t_ours))
-        reps_theirs = max(3, int(budget / rounds / t_theirs))
-        ours_t, theirs_t = [], []
-        for _ in range(rounds):
-            ours_t.append(median_time(ours, reps_ours))
-            theirs_t.append(median_time(theirs, reps_theirs))
-        t_ours, t_theirs = float(np.median(ours_t)), float(np.median(theirs_t))
-        rows.append(dict(segments=n, ours=t_ours, drake=t_theirs, ratio=t_ours / t_theirs,
-                         ours_per_segment=t_ours / n, drake_per_segment=t_theirs / n,
-                         repeats=rounds * reps_ours, max_com_difference=err))
+        if 'warm' in modes:
+            reps_ours = max(5, int(budget / rounds / t_ours))
+            reps_theirs = max(3, int(budget / rounds / t_theirs))
+            ours_t, theirs_t = [], []
+            for _ in range(rounds):
+                ours_t.append(median_time(ours, reps_ours))
+                theirs_t.append(median_time(theirs, reps_theirs))
+            rows.append(_row(n, 'warm', float(np.median(ours_t)), float(np.median(theirs_t)),
+                             rounds * reps_ours, err))
+        if 'cold' in modes:
+            # The scratch write costs about as much as Drake's call: count it in the budget.
+            samples = max(11, int(budget / (t_ours + 2 * t_theirs)))
+            cold_ours, cold_theirs = cold_times((ours, theirs), samples, scratch)
+            rows.append(_row(n, 'cold', cold_ours, cold_theirs, samples, err))
     return rows
 
 
 def format_table(rows: List[dict], markdown: bool = False) -> str:
     """Format the benchmark rows as plain text or as a markdown table."""
-    head = ['segments', 'ZmpLqr.solve', 'Drake Plan', 'ratio', 'ours / segment',
+    head = ['segments', 'mode', 'ZmpLqr.solve', 'Drake Plan', 'ratio', 'ours / segment',
             'ours marginal / segment', 'Drake / segment', 'max COM difference']
     body = []
-    previous = None
+    previous = {}
     for row in rows:
         # Marginal cost: time added per extra segment since the previous (smaller) size.
         marginal = '-'
-        if previous is not None and row['segments'] > previous['segments']:
-            marginal = '%.2f us' % ((row['ours'] - previous['ours'])
-                                    / (row['segments'] - previous['segments']) * 1e6)
-        previous = row
+        before = previous.get(row['mode'])
+        if before is not None and row['segments'] > before['segments']:
+            marginal = '%.2f us' % ((row['ours'] - before['ours'])
+                                    / (row['segments'] - before['segments']) * 1e6)
+        previous[row['mode']] = row
         body.append([
             '%d' % row['segments'],
+            row['mode'],
             '%.1f us' % (row['ours'] * 1e6),
             '%.1f us' % (row['drake'] * 1e6),
             '%.3f' % row['ratio'],
@@ -149,17 +199,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``zmp-lqr-bench`` console script."""
     parser = argparse.ArgumentParser(
         description='Median solve time of ZmpLqr.solve vs Drake ZmpPlanner.Plan on '
-                    'footstep-like piecewise-linear ZMP references.')
+                    'footstep-like piecewise-linear ZMP references, warm and cold.')
     parser.add_argument('--segments', type=int, nargs='+', default=list(DEFAULT_SEGMENTS),
                         help='reference sizes (default: %(default)s)')
     parser.add_argument('--budget', type=float, default=1.0,
                         help='seconds of repeats per planner and size (default: %(default)s)')
     parser.add_argument('--height', type=float, default=1.0,
                         help='COM height in m (default: %(default)s)')
+    parser.add_argument('--modes', nargs='+', choices=MODES, default=list(MODES),
+                        help='warm: back-to-back calls; cold: other work between calls '
+                             '(default: %(default)s)')
     parser.add_argument('--markdown', action='store_true', help='print a markdown table')
     args = parser.parse_args(argv)
     try:
-        rows = run(args.segments, com_height=args.height, budget=args.budget)
+        rows = run(args.segments, com_height=args.height, budget=args.budget,
+                   modes=args.modes)
     except RuntimeError as err:
         print(err, file=sys.stderr)
         return 1

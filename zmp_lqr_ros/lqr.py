@@ -22,6 +22,7 @@ Two solvers produce the same plan, both exact for segments of any length:
   segments at once, evaluated in time chunks.
 """
 
+import cmath
 from typing import List, NamedTuple, Optional, Tuple, Union
 
 import numpy as np
@@ -385,7 +386,7 @@ class ZmpLqr:
         reach the last forward coefficient), keeping the common path short.
         """
         dt = breaks[1:] - breaks[:-1]
-        if not dt.min() > 0.0:
+        if not np.minimum.reduce(dt) > 0.0:
             self._check_values(breaks, coefs, x0)
         maps = self._polynomial_maps(coefs.shape[1] - 1)
         b, jumps, y_f, shift = self._particular_solution(maps, coefs, dt)
@@ -397,8 +398,9 @@ class ZmpLqr:
         q0 = maps['q0'] @ np.concatenate(
             (x0, y_f, coefs[0].ravel(), r_at_start.real, r_at_start.imag))
         q = self._forward_stable_pass(q0, jumps_in_modes[:nm], chunks, breaks)
-        # Every input reaches q_n (through q_0 and the jumps): one small test suffices.
-        if not np.isfinite(q[:, -1]).all():
+        # Every input reaches q_n (through q_0 and the jumps), and a NaN or inf in any
+        # mode makes the sum non-finite: one scalar test suffices.
+        if not cmath.isfinite(q[:, -1].sum()):
             self._raise_not_finite(breaks, coefs, x0, 'fast')
         return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, shift, q, r))
 
@@ -414,14 +416,13 @@ class ZmpLqr:
         """
         n, k1 = coefs.shape[0], coefs.shape[1]
         c = coefs.reshape(n, 2 * k1).T                      # (2(k+1), n): c_{j,i} columns
-        dt_pow = np.empty((k1, n))                          # (k+1, n): dt_j^i
-        dt_pow[0] = 1.0
-        if k1 > 1:
-            dt_pow[1] = dt
-            for i in range(2, k1):
-                np.multiply(dt_pow[i - 1], dt, out=dt_pow[i])
-        products = np.multiply(dt_pow[:, None, :], c[None], order='C')   # dt_j^i c_{j,l}
-        products = products.reshape(2 * k1 * k1, n)
+        # Rows (i, l) of dt_j^i c_{j,l}, i-major: the particular solution is linear in them.
+        parts, dt_power = [c], dt
+        for i in range(1, k1):
+            parts.append(c * dt_power)
+            if i + 1 < k1:
+                dt_power = dt_power * dt
+        products = np.concatenate(parts) if k1 > 1 else c
         if n <= SMALL_PLAN_SEGMENTS:
             out = maps['b_end_last'] @ products
             last = out[8 * k1 + 8:, -1]
@@ -462,9 +463,7 @@ class ZmpLqr:
         n = r.shape[1]
         if not chunks.cuts:
             weighted[:, ::-1].cumsum(axis=1, out=r[:, ::-1])
-            r_at_start = r[:, 0].copy()                     # = e^{lam (t_1 - t_0)} r_0
-            r /= weights_end
-            return r, r_at_start
+            return r / weights_end, r[:, 0]                 # r[:, 0] = e^{lam dt_0} r_0
         # Chunks of r's index: one index before the breaks' chunks.
         starts = [cut - 1 for cut in chunks.cuts if cut > 1]
         bounds = list(zip([0] + starts, starts + [n]))
