@@ -119,7 +119,7 @@ def _particular_solution_map(lhs: np.ndarray, rhs: np.ndarray, degree: int) -> n
 
     For p(tau) = sum_i P_i tau^i solving p' = lhs p + rhs c(tau) with
     c(tau) = sum_i c_i tau^i: P_k = -lhs^-1 rhs c_k and
-    P_i = lhs^-1 ((i+1) P_{i+1} - rhs c_i) (doc/derivation.md, "Algorithm 1").
+    P_i = lhs^-1 ((i+1) P_{i+1} - rhs c_i) (doc/derivation.md, "Particular solutions").
     Returns the matrix T with vec(P) = T vec(c), vec stacking i-major.
     """
     rows, cols = rhs.shape
@@ -141,7 +141,7 @@ def _interleave_real_imag(mat: np.ndarray) -> np.ndarray:
 
 
 class _Chunks(NamedTuple):
-    """Time chunks of the fast path (doc/derivation.md, "Chunking")."""
+    """Time chunks of the fast path (doc/derivation.md, "Vectorisation and chunking")."""
 
     weights: np.ndarray
     """e^{lam (t_j - T_j)} at every break, T_j the start of t_j's chunk, (modes, n+1)."""
@@ -437,7 +437,7 @@ class ZmpLqr:
         return b, jumps, y_f, last[2:]
 
     def _chunk_weights(self, breaks: np.ndarray) -> _Chunks:
-        """Return e^{lam (t_j - T_j)} with T_j the start of t_j's chunk (section "Chunking")."""
+        """Return e^{lam (t_j - T_j)}, T_j the start of t_j's chunk (see _Chunks)."""
         t0 = breaks[0]
         if not breaks[-1] - t0 >= self._chunk_span:
             return _Chunks(np.exp(self._lam_col * (breaks - t0)), None, [])
