@@ -12,6 +12,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.lqr',
     'zmp_lqr_ros.validation',
     'zmp_lqr_ros.polynomials',
+    'zmp_lqr_ros.zmp_plan',
     'zmp_lqr_ros.footsteps',
     'zmp_lqr_ros.footstep_plans',
     'zmp_lqr_ros.replanning',

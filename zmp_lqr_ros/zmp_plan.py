@@ -1,0 +1,226 @@
+"""
+The plan returned by ZmpLqr.solve: s2, k2, the nominal COM and the policy at any time.
+
+Evaluation of both solvers' closed forms (doc/derivation.md: eq. F1 for the fast
+path, eq. R3 for the reference path, "After t_f" past the last break), vectorized
+over query times.  Pure: numpy only.
+"""
+
+from typing import TYPE_CHECKING, NamedTuple, Tuple, Union
+
+import numpy as np
+
+from zmp_lqr_ros.polynomials import segment_values
+
+if TYPE_CHECKING:                                # only for annotations: no import cycle
+    from zmp_lqr_ros.lqr import ZmpLqr
+
+ArrayLike = Union[float, np.ndarray, list, tuple]
+
+
+class PlanSamples(NamedTuple):
+    """A plan at m query times (ZmpPlan.evaluate); each field (m, d), or (d,) for a scalar."""
+
+    com: np.ndarray
+    com_velocity: np.ndarray
+    com_acceleration: np.ndarray
+    zmp: np.ndarray
+    s2: np.ndarray
+    k2: np.ndarray
+
+
+class ZmpPlan:
+    """
+    Result of ZmpLqr.solve: s2, k2, the nominal COM and the policy, at any time.
+
+    Times may be scalars (results (d,)) or arrays of m times (results (m, d)).
+    Times before breaks[0] are clamped to breaks[0]; after t_final the reference
+    is held at zmp_final, s2 = k2 = 0 and the COM follows the closed loop
+    xbar(t) = exp((A + B K1)(t - t_f)) xbar(t_f) exactly (doc/derivation.md,
+    "After t_f").  breaks, coefs and zmp_final are read-only copies.
+    """
+
+    def __init__(self, lqr: 'ZmpLqr', breaks: np.ndarray, coefs: np.ndarray,
+                 zmp_final: np.ndarray, method: str, data: tuple) -> None:
+        for arr in (breaks, coefs, zmp_final):
+            arr.flags.writeable = False
+        self.lqr = lqr
+        self.breaks = breaks
+        """Segment boundaries t_0 < ... < t_n."""
+        self.coefs = coefs
+        """Reference coefficients (n, k+1, 2) relative to each segment start."""
+        self.zmp_final = zmp_final
+        """y_d(t_f), where the reference is held after t_final (eq. 6)."""
+        self.t_final = float(breaks[-1])
+        """t_f = breaks[-1]."""
+        self.method = method
+        """'fast' (eigen-coordinates) or 'reference' (Algorithms 1, 2 with expm)."""
+        self._data = data
+
+    # ---------------------------------------------------------------- evaluation
+    def _locate(self, t: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Return (times, segment index 0..n with n = after t_f, tau, scalar?)."""
+        t = np.asarray(t, dtype=float)
+        scalar = t.ndim == 0
+        t = np.atleast_1d(t)
+        if t.ndim != 1:
+            raise ValueError('t must be a scalar or a 1-D array, got shape %s' % (t.shape,))
+        if not np.all(np.isfinite(t)):
+            raise ValueError('t contains non-finite values')
+        t = np.maximum(t, self.breaks[0])
+        j = np.searchsorted(self.breaks, t, side='right') - 1
+        return t, j, t - self.breaks[j], scalar
+
+    def _z(self, t: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Return (xbar (m, 4), s2 (m, 4), ybar_d (m, 2), scalar?) at times t."""
+        t, j, tau, scalar = self._locate(t)
+        n = self.coefs.shape[0]
+        inside = j < n
+        jc = np.minimum(j, n - 1)
+        ybar = segment_values(self.coefs, jc, tau) - self.zmp_final
+        ybar[~inside] = 0.0
+        if self.method == 'fast':
+            z = self._z_fast(t, j, jc, tau, inside)
+        else:
+            z = self._z_reference(j, jc, tau, inside)
+        return z[:, :4], z[:, 4:], ybar, scalar
+
+    def _z_fast(self, t: np.ndarray, j: np.ndarray, jc: np.ndarray, tau: np.ndarray,
+                inside: np.ndarray) -> np.ndarray:
+        """Return z = [xbar; s2] from the eigen-modes (eq. F1), (m, 8)."""
+        b, shift, q, r = self._data
+        lqr = self.lqr
+        nm = lqr._n_modes
+        k1 = self.coefs.shape[1]
+        t_next = np.append(self.breaks[1:], self.breaks[-1])
+        exponent = np.empty((2 * nm, t.size), dtype=complex)
+        exponent[:nm] = lqr._lam_col * tau
+        exponent[nm:] = -lqr._lam_col * np.minimum(t - t_next[j], 0.0)
+        coef = np.empty((2 * nm, t.size), dtype=complex)
+        coef[:nm] = q[:, j]
+        coef[nm:] = r[:, jc]
+        coef[nm:, ~inside] = 0.0                            # s2 = 0 after t_f
+        z = (lqr._to_z @ (np.exp(exponent) * coef)).real.T  # (m, 8)
+        # b is (8(k+1), n) i-major: as (n, k+1, 8) it is a piecewise polynomial.
+        poly = segment_values(b.reshape(k1, 8, -1).transpose(2, 0, 1), jc, tau) - shift
+        poly[~inside] = 0.0
+        return z + poly
+
+    def _z_reference(self, j: np.ndarray, jc: np.ndarray, tau: np.ndarray,
+                     inside: np.ndarray) -> np.ndarray:
+        """Return z = [xbar; s2] from Algorithms 1 and 2 (eq. R3), (m, 8)."""
+        alpha_end, beta, a, b = self._data
+        lqr = self.lqr
+        z = np.zeros((tau.size, 8))
+        if np.any(inside):
+            jin, tin = j[inside], tau[inside]
+            m = tin.size
+            E = lqr._expm_cl(np.r_[tin, np.diff(self.breaks)[jin] - tin])
+            h = np.einsum('mcr,mc->mr', E[m:], alpha_end[jin])   # e^{A2 (t - t_{j+1})} alpha_end
+            z[inside] = segment_values(b, jin, tin)
+            z[inside, :4] += np.einsum('mrc,mc->mr', E[:m], a[jin]) + h @ lqr.M.T
+            z[inside, 4:] += h
+        if not np.all(inside):
+            E = lqr._expm_cl(tau[~inside])
+            z[~inside, :4] = np.einsum('mrc,c->mr', E, a[-1])
+        return z
+
+    @staticmethod
+    def _out(values: np.ndarray, scalar: bool) -> np.ndarray:
+        """Return (d,) for a scalar query, else (m, d)."""
+        return values[0] if scalar else values
+
+    def com(self, t: ArrayLike) -> np.ndarray:
+        """Nominal COM position (eq. 37 top, shifted back by y_d(t_f)), (m, 2)."""
+        xbar, _, _, scalar = self._z(t)
+        return self._out(xbar[:, :2] + self.zmp_final, scalar)
+
+    def com_velocity(self, t: ArrayLike) -> np.ndarray:
+        """Nominal COM velocity (eq. 37 top), (m, 2)."""
+        xbar, _, _, scalar = self._z(t)
+        return self._out(xbar[:, 2:], scalar)
+
+    def com_acceleration(self, t: ArrayLike) -> np.ndarray:
+        """Nominal COM acceleration u = K1 xbar + k2 (eq. 20), (m, 2)."""
+        xbar, s2, ybar, scalar = self._z(t)
+        return self._out(xbar @ self.lqr.K1.T + self._k2(s2, ybar), scalar)
+
+    def com_state(self, t: ArrayLike) -> np.ndarray:
+        """Nominal COM state [x, y, xd, yd], (m, 4)."""
+        xbar, _, _, scalar = self._z(t)
+        xbar[:, :2] += self.zmp_final
+        return self._out(xbar, scalar)
+
+    def evaluate(self, t: ArrayLike) -> PlanSamples:
+        """Return COM, COM velocity, u (eq. 20), y_d, s2 and k2 at t from one closed-form pass."""
+        xbar, s2, ybar, scalar = self._z(t)
+        k2 = self._k2(s2, ybar)
+        u = xbar @ self.lqr.K1.T + k2
+        out = [xbar[:, :2] + self.zmp_final, xbar[:, 2:], u, ybar + self.zmp_final, s2, k2]
+        return PlanSamples(*(self._out(v, scalar) for v in out))
+
+    def s2(self, t: ArrayLike) -> np.ndarray:
+        """Linear cost-to-go term s2 of eqs. 22 and 25, (m, 4)."""
+        _, s2, _, scalar = self._z(t)
+        return self._out(s2, scalar)
+
+    def k2(self, t: ArrayLike) -> np.ndarray:
+        """Feedforward k2 = -R1^-1 (B^T s2 / 2 - D Q ybar_d) (eq. 21), (m, 2)."""
+        _, s2, ybar, scalar = self._z(t)
+        return self._out(self._k2(s2, ybar), scalar)
+
+    def _k2(self, s2: np.ndarray, ybar: np.ndarray) -> np.ndarray:
+        """k2 = -R1^-1 (B^T s2 / 2 - D Q ybar_d) (eq. 21) from s2 and ybar_d rows."""
+        return s2 @ self.lqr.K_s2.T + ybar @ self.lqr.K_y.T
+
+    def control(self, t: ArrayLike, x: ArrayLike) -> np.ndarray:
+        """Optimal policy u = K1 (x - [y_f; 0]) + k2(t) (eq. 20) for states x (4,) or (m, 4)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape[-1:] != (4,) or x.ndim > 2:
+            raise ValueError('x must have shape (4,) or (m, 4), got %s' % (x.shape,))
+        xbar = x.copy()
+        xbar[..., :2] -= self.zmp_final
+        return xbar @ self.lqr.K1.T + self.k2(t)
+
+    def zmp(self, t: ArrayLike, derivative: int = 0) -> np.ndarray:
+        """Desired ZMP y_d(t) or its ``derivative``-th time derivative (eq. 3), (m, 2)."""
+        if int(derivative) != derivative or derivative < 0:
+            raise ValueError('derivative must be an integer >= 0, got %r' % (derivative,))
+        derivative = int(derivative)
+        t, j, tau, scalar = self._locate(t)
+        n = self.coefs.shape[0]
+        inside = j < n
+        out = segment_values(self.coefs, np.minimum(j, n - 1), tau, derivative)
+        out[~inside] = self.zmp_final if derivative == 0 else 0.0
+        return self._out(out, scalar)
+
+    # ------------------------------------------------------- segment parameters
+    @property
+    def alpha(self) -> np.ndarray:
+        """alpha_j of eq. 25 (s2's exponential coefficient at each t_j), (n, 4)."""
+        dt = np.diff(self.breaks)
+        lqr = self.lqr
+        if self.method == 'reference':
+            alpha_end = self._data[0]
+            # alpha_j = e^{-A2 dt_j} alpha_end_j = e^{(A + B K1) dt_j}^T alpha_end_j
+            return np.einsum('mcr,mc->mr', lqr._expm_cl(dt), alpha_end)
+        r = self._data[3]
+        nm = lqr._n_modes
+        return (lqr._to_z[4:, nm:] @ (np.exp(lqr._lam_col * dt) * r)).real.T
+
+    @property
+    def beta(self) -> np.ndarray:
+        """beta_{j,i} of eq. 25 (s2's polynomial coefficients), (n, k+1, 4)."""
+        if self.method == 'reference':
+            return self._data[1].copy()
+        n, k1 = self.coefs.shape[0], self.coefs.shape[1]
+        b = self._data[0].reshape(k1, 8, n)[:, 4:].transpose(2, 0, 1).copy()
+        b[:, 0] -= self._data[1][4:]                        # the shift of ybar_d
+        return b
+
+    @property
+    def gamma(self) -> np.ndarray:
+        """gamma_{j,i} of eqs. 28-29 (k2's polynomial coefficients), (n, k+1, 2)."""
+        cbar = self.coefs.copy()
+        cbar[:, 0] -= self.zmp_final
+        return cbar @ self.lqr.K_y.T + self.beta @ self.lqr.K_s2.T
