@@ -15,7 +15,6 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, solve_continuous_are
 
-import zmp_lqr_ros.lqr as lqr_module
 from zmp_lqr_ros.lqr import ZmpLqr
 
 HEIGHT = 0.9
@@ -160,19 +159,15 @@ def test_solve_does_not_resolve_riccati(lqr, monkeypatch):
 @pytest.mark.parametrize('n, k, continuous, seed', [(7, 0, False, 0), (7, 1, True, 1),
                                                     (7, 1, False, 2), (7, 3, False, 3),
                                                     (1, 1, False, 4), (1, 2, False, 6)])
-@pytest.mark.parametrize('recurrence', ['scalar', 'cumulative'])
-def test_against_integration(lqr, pm, n, k, continuous, seed, recurrence, monkeypatch):
+def test_against_integration(lqr, pm, n, k, continuous, seed):
     """
     Every output of evaluate() and of the accessors against solve_ivp, on both paths.
 
     s2 is integrated backward (eq. 22), the COM forward under u = K1 xbar + k2 with
     k2 from the integrated s2 (eq. 21, PaperMatrices), y_d from numpy's polyval:
     nothing on the reference side comes from lqr.py.  The check has teeth: the plan
-    of x0 moved by 1e-5 fails it.  The fast path's recurrences run as scalar loops
-    (the default for small plans) and as cumulative sums (forced).
+    of x0 moved by 1e-5 fails it.
     """
-    if recurrence == 'cumulative':
-        monkeypatch.setattr(lqr_module, 'SCALAR_RECURRENCE_SEGMENTS', 0)
     rng = np.random.default_rng(seed)
     breaks, coefs = random_reference(rng, n, k, continuous=continuous)
     x0 = np.r_[rng.normal(scale=0.3, size=2), rng.normal(scale=0.2, size=2)]
@@ -346,7 +341,7 @@ def test_policy_cost_beats_perturbations(lqr, pm):
 
 # ------------------------------------------------------- fast vs reference path
 @pytest.mark.parametrize('n, k, seed', [(1, 0, 0), (1, 2, 1), (3, 4, 2), (40, 1, 3),
-                                        (25, 3, 4), (200, 0, 5), (64, 1, 6), (65, 1, 7)])
+                                        (25, 3, 4), (200, 0, 5)])
 def test_fast_matches_reference(lqr, n, k, seed):
     rng = np.random.default_rng(seed)
     breaks, coefs = random_reference(rng, n, k)

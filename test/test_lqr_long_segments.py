@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-import zmp_lqr_ros.lqr as lqr_module
 from test_lqr import PaperMatrices, integrate_com, integrate_s2
 from zmp_lqr_ros.lqr import ZmpLqr
 
@@ -50,22 +49,12 @@ def integrated(hold, r_scale):
     return _INTEGRATED[key]
 
 
-@pytest.mark.parametrize('recurrence', ['scalar', 'cumulative'])
 @pytest.mark.parametrize('hold', HOLDS)
 @pytest.mark.parametrize('r_scale', R_SCALES)
-def test_long_holds_against_integration(monkeypatch, hold, r_scale, recurrence):
-    """
-    COM state and s2 on every path; the fast path refuses when its basis is bad.
-
-    The fast path's recurrences run both as scalar loops (small plans, the default
-    here) and as chunked cumulative sums (forced): a 300 s hold spans several chunks.
-    """
-    if recurrence == 'cumulative':
-        monkeypatch.setattr(lqr_module, 'SCALAR_RECURRENCE_SEGMENTS', 0)
+def test_long_holds_against_integration(hold, r_scale):
+    """COM state and s2 on every path; the fast path refuses when its basis is bad."""
     lqr = ZmpLqr(HEIGHT, np.eye(2), r_scale * np.eye(2))
     breaks, coefs = long_hold_reference(hold)
-    if hold == 300.0 and lqr.fast_path_available:     # each 300 s hold crosses chunks
-        assert hold > lqr._chunk_span
     ts, s2_ref, x_ref = integrated(hold, r_scale)
     assert np.max(np.abs(s2_ref)) > 0.1 and np.max(np.abs(x_ref[:, 2:])) > 0.05
     methods = ['auto', 'reference'] + (['fast'] if lqr.fast_path_available else [])

@@ -46,10 +46,6 @@ MAX_EIGENBASIS_RESIDUAL = 1e-9
 #: Plans of at most this many segments fold the final-ZMP rows into the one product of
 #: the particular solution (cheaper than a second call for small plans).
 SMALL_PLAN_SEGMENTS = 256
-#: Plans of at most this many segments run the recurrences F3, F4 as scalar loops:
-#: fewer numpy calls, which is faster when the caches are cold (a replan in a busy
-#: node); longer plans use the chunked cumulative sums (faster per segment).
-SCALAR_RECURRENCE_SEGMENTS = 64
 #: Largest rows * inner * columns per matrix product: bigger products make OpenBLAS
 #: start threads, which for these skinny products is much slower on a busy machine.
 BLAS_BLOCK_ELEMENTS = 1 << 17
@@ -399,15 +395,11 @@ class ZmpLqr:
         nm = self._n_modes
         jumps_in_modes = (self._jumps_to_modes @ jumps if dt.size <= SMALL_PLAN_SEGMENTS
                           else _blocked_product(self._jumps_to_modes, jumps))
-        if dt.size <= SCALAR_RECURRENCE_SEGMENTS:
-            steps, chunks = np.exp(self._lam_col * dt).tolist(), None   # e^{lam dt_j}
-        else:
-            steps, chunks = None, self._chunk_weights(breaks)
-        r, r_at_start = self._backward_unstable_pass(jumps_in_modes[nm:], steps, chunks,
-                                                     breaks)
+        chunks = self._chunk_weights(breaks)
+        r, r_at_start = self._backward_unstable_pass(jumps_in_modes[nm:], chunks, breaks)
         q0 = maps['q0'] @ np.concatenate(
             (x0, y_f, coefs[0].ravel(), r_at_start.real, r_at_start.imag))
-        q = self._forward_stable_pass(q0, jumps_in_modes[:nm], steps, chunks, breaks)
+        q = self._forward_stable_pass(q0, jumps_in_modes[:nm], chunks, breaks)
         # Every input reaches q_n (through q_0 and the jumps), and a NaN or inf in any
         # mode makes the sum non-finite: one scalar test suffices.
         if not cmath.isfinite(q[:, -1].sum()):
@@ -456,31 +448,17 @@ class ZmpLqr:
         cuts = (np.flatnonzero(chunk[1:] != chunk[:-1]) + 1).tolist()
         return _Chunks(np.exp(self._lam_col * (breaks - start)), start, cuts)
 
-    def _backward_unstable_pass(self, minus_jumps: np.ndarray, steps: Optional[list],
-                                chunks: Optional[_Chunks], breaks: np.ndarray
-                                ) -> Tuple[np.ndarray, np.ndarray]:
+    def _backward_unstable_pass(self, minus_jumps: np.ndarray, chunks: _Chunks,
+                                breaks: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """
         Propagate s2's modes backward from s2(t_f) = 0 (eqs. 22, F3): r_j, e^{lam dt_0} r_0.
 
         On segment j the unstable modes are e^{-lam (t - t_{j+1})} r_j + p_j(t): r_j is
         referenced at the segment's end, so no factor grows.  Continuity at t_{j+1}
-        gives r_j = e^{lam dt_{j+1}} r_{j+1} - g^u_j, r_{n-1} = -g^u_{n-1}: a scalar
-        loop over ``steps`` = e^{lam dt_j} for small plans; otherwise
-        r_j e^{lam (t_{j+1} - T)} = sum_{m >= j} e^{lam (t_{m+1} - T)} (-g^u_m), a
+        gives r_j = e^{lam dt_{j+1}} r_{j+1} - g^u_j, r_{n-1} = -g^u_{n-1}, i.e.
+        r_j e^{lam (t_{j+1} - T)} = sum_{m >= j} e^{lam (t_{m+1} - T)} (-g^u_m): a
         reversed cumulative sum per chunk (T its start), carried chunk to chunk.
         """
-        if steps is not None:
-            rows, at_start = [], []
-            for step, minus_jump in zip(steps, minus_jumps.tolist()):
-                value = minus_jump[-1]
-                row = [value]
-                for j in range(len(step) - 2, -1, -1):
-                    value = step[j + 1] * value + minus_jump[j]
-                    row.append(value)
-                row.reverse()
-                rows.append(row)
-                at_start.append(step[0] * row[0])
-            return np.array(rows), np.array(at_start)
         weights_end = chunks.weights[:, 1:]                 # r_j lives at t_{j+1}
         weighted = minus_jumps * weights_end
         r = np.empty(weighted.shape, dtype=complex)
@@ -503,27 +481,17 @@ class ZmpLqr:
             r_chunk /= weights_end[:, s:e]
         return r, np.exp(self._lam * (breaks[1] - breaks[0])) * r[:, 0]
 
-    def _forward_stable_pass(self, q0: np.ndarray, jumps: np.ndarray, steps: Optional[list],
-                             chunks: Optional[_Chunks], breaks: np.ndarray) -> np.ndarray:
+    def _forward_stable_pass(self, q0: np.ndarray, jumps: np.ndarray, chunks: _Chunks,
+                             breaks: np.ndarray) -> np.ndarray:
         """
         Propagate the COM's modes forward from x0 (eqs. 32, F4): q_j for j = 0..n.
 
         On segment j the stable modes are e^{lam (t - t_j)} q_j + p_j(t): q_j is
         referenced at the segment's start, so no factor grows.  Continuity at t_{j+1}
-        gives q_{j+1} = e^{lam dt_j} q_j + g^s_j: a scalar loop over ``steps`` for
-        small plans; otherwise q_j e^{-lam (t_j - T)} = q_0 e^{-lam (t_0 - T)} +
-        sum_{m < j} e^{-lam (t_{m+1} - T)} g^s_m, a cumulative sum per chunk.  q_n is
-        the closed-loop decay after t_f.
+        gives q_{j+1} = e^{lam dt_j} q_j + g^s_j, i.e.
+        q_j e^{-lam (t_j - T)} = q_0 e^{-lam (t_0 - T)} + sum_{m < j} e^{-lam (t_{m+1} - T)}
+        g^s_m: a cumulative sum per chunk.  q_n is the closed-loop decay after t_f.
         """
-        if steps is not None:
-            rows = []
-            for value, step, jump in zip(q0.tolist(), steps, jumps.tolist()):
-                row = [value]
-                for step_j, jump_j in zip(step, jump):
-                    value = step_j * value + jump_j
-                    row.append(value)
-                rows.append(row)
-            return np.array(rows)
         weights = chunks.weights
         weighted = np.empty(weights.shape, dtype=complex)
         weighted[:, 0] = q0
