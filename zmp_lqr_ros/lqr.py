@@ -402,7 +402,7 @@ class ZmpLqr:
         q = self._forward_stable_pass(q0, jumps_in_modes[:nm], chunks, breaks)
         # Every input reaches q_n (through q_0 and the jumps), and a NaN or inf in any
         # mode makes the sum non-finite: one scalar test suffices.
-        if not cmath.isfinite(q[:, -1].sum()):
+        if not cmath.isfinite(np.add.reduce(q[:, -1])):
             self._raise_not_finite(breaks, coefs, x0, 'fast')
         return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, shift, q, r))
 
@@ -419,12 +419,12 @@ class ZmpLqr:
         n, k1 = coefs.shape[0], coefs.shape[1]
         c = coefs.reshape(n, 2 * k1).T                      # (2(k+1), n): c_{j,i} columns
         # Rows (i, l) of dt_j^i c_{j,l}, i-major: the particular solution is linear in them.
-        parts, dt_power = [c], dt
+        rows = 2 * k1
+        products = np.empty((k1 * rows, n))
+        products[:rows] = c
         for i in range(1, k1):
-            parts.append(c * dt_power)
-            if i + 1 < k1:
-                dt_power = dt_power * dt
-        products = np.concatenate(parts) if k1 > 1 else c
+            np.multiply(products[(i - 1) * rows:i * rows], dt,
+                        out=products[i * rows:(i + 1) * rows])
         if n <= SMALL_PLAN_SEGMENTS:
             out = maps['b_end_last'] @ products
             last = out[8 * k1 + 8:, -1]
