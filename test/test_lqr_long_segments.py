@@ -52,9 +52,16 @@ def integrated(hold, r_scale):
 @pytest.mark.parametrize('hold', HOLDS)
 @pytest.mark.parametrize('r_scale', R_SCALES)
 def test_long_holds_against_integration(hold, r_scale):
-    """COM state and s2 on every path; the fast path refuses when its basis is bad."""
+    """
+    COM state and s2 on every path; the fast path refuses when its basis is bad.
+
+    A 300 s hold is longer than one chunk of the fast path's recurrences, so the
+    carry from chunk to chunk inside one segment is exercised.
+    """
     lqr = ZmpLqr(HEIGHT, np.eye(2), r_scale * np.eye(2))
     breaks, coefs = long_hold_reference(hold)
+    if hold == 300.0 and lqr.fast_path_available:
+        assert hold > lqr._chunk_span
     ts, s2_ref, x_ref = integrated(hold, r_scale)
     assert np.max(np.abs(s2_ref)) > 0.1 and np.max(np.abs(x_ref[:, 2:])) > 0.05
     methods = ['auto', 'reference'] + (['fast'] if lqr.fast_path_available else [])
