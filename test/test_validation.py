@@ -12,7 +12,8 @@ def test_scalars():
     assert positive_float(1e-300, 'x') == 1e-300
     for value, match in ((np.nan, 'x must be finite'), (np.inf, 'x must be finite'),
                          ('high', 'x must be a number'), (None, 'x must be a number'),
-                         (True, 'x must be a number'), ([1.0], 'x must be a number')):
+                         (True, 'x must be a number'), (np.True_, 'x must be a number'),
+                         ([1.0], 'x must be a number')):
         with pytest.raises(ValueError, match=match):
             finite_float(value, 'x')
     for value in (0.0, -1.0, -0.0):

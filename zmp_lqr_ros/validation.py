@@ -14,7 +14,7 @@ import numpy as np
 
 def finite_float(value: object, what: str) -> float:
     """Return ``value`` as a finite float, or raise ValueError naming ``what``."""
-    if isinstance(value, bool):             # True is not a number a user meant
+    if isinstance(value, (bool, np.bool_)):  # True is not a number a user meant
         raise ValueError('%s must be a number, got %r' % (what, value))
     try:
         number = float(value)
