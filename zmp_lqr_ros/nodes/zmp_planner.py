@@ -62,14 +62,15 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP,
+from zmp_lqr_ros.footstep_plans import MAX_STEPS
+from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP, SIDES,
                                    StepTiming, support_polygon_violations)
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.replanning import (ContactDetector, LEFT_LIMIT_NS, MIN_CONTACT_DEBOUNCE,
                                     MIN_CONTACT_HYSTERESIS, PlanLimits, Replan, WalkingSession)
+from zmp_lqr_ros.validation import finite_array, spd_matrix
 
 NODE_NAME = 'zmp_planner'
-SIDES = ('left', 'right')
 
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -102,8 +103,8 @@ PARAMETERS = {
                                     'stance foot (s)', _float_range(0.01, 30.0)),
     'final_settle_duration': (1.0, 'Hold at the final feet midpoint at the end of a plan (s)',
                               _float_range(0.01, 30.0)),
-    'interpolation': ('linear', "ZMP reference through the sole centres: 'linear' or "
-                                "'cubic'", None),
+    'interpolation': ('linear', 'ZMP reference through the sole centres: '
+                      + INTERPOLATION_HELP, None),
     'sample_period': (0.2, 'Largest spacing (s) of published trajectory points (a point is '
                            'also put at every ZMP break and 1 us before it); see '
                            'doc/planner_node.md for the reconstruction error',
@@ -129,7 +130,8 @@ PARAMETERS = {
                            'foot pose that a replan uses; older: the previous plan\'s '
                            'predicted state and the planned foot placement, with a WARN',
                       _float_range(0.001, 3600.0)),
-    'max_steps': (200, 'Largest number of footsteps accepted in a plan', _int_range(1, 100000)),
+    'max_steps': (MAX_STEPS, 'Largest number of footsteps accepted in a plan',
+                  _int_range(1, 100000)),
     'max_step_length': (1.0, 'Largest distance (m) of a step target from the stance foot',
                         _float_range(0.01, 10.0)),
     'default_left_foot': ([0.0, 0.13, 0.0],
@@ -162,17 +164,11 @@ TIMING_PARAMETERS = ('single_support_duration', 'double_support_duration',
 
 
 def _matrix(values, name: str) -> np.ndarray:
-    values = [float(v) for v in values]
+    """Return a 2x2 row-major parameter as a symmetric positive definite matrix."""
+    values = list(values)
     if len(values) != 4:
         raise ValueError('%s must have 4 entries (2x2 row-major), got %d' % (name, len(values)))
-    m = np.array(values).reshape(2, 2)
-    if not np.all(np.isfinite(m)):
-        raise ValueError('%s contains NaN or inf' % name)
-    if not np.allclose(m, m.T, rtol=0.0, atol=1e-12 * (1.0 + np.abs(m).max())):
-        raise ValueError('%s must be symmetric, got %s' % (name, values))
-    if np.linalg.eigvalsh(m).min() <= 0.0:
-        raise ValueError('%s must be positive definite, got %s' % (name, values))
-    return m
+    return spd_matrix(np.reshape(finite_array(values, name), (2, 2)), name)
 
 
 def validate_config(cfg: Dict[str, object]) -> None:
@@ -637,7 +633,7 @@ class ZmpPlannerNode(Node):
             return
         text = ('the %s ZMP reference leaves the support polygon %d times, by up to %.1f cm: '
                 'a controller that keeps the centre of pressure in the soles cannot track it '
-                '(interpolation linear stays inside)'
+                '(interpolations linear and cubic stay inside)'
                 % (self.session.interpolation, len(violations),
                    100.0 * max(v.max_distance for v in violations)))
         if self.warnings.get('zmp_support') != text:
