@@ -11,6 +11,9 @@ import pytest
 
 PURE_MODULES = [
     'zmp_lqr_ros.lqr',
+    'zmp_lqr_ros.validation',
+    'zmp_lqr_ros.polynomials',
+    'zmp_lqr_ros.zmp_plan',
     'zmp_lqr_ros.footsteps',
     'zmp_lqr_ros.footstep_plans',
     'zmp_lqr_ros.sole_geometry',
@@ -18,6 +21,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.replanning',
     'zmp_lqr_ros.trajectory_interpolation',
     'zmp_lqr_ros.walk_analysis',
+    'zmp_lqr_ros.rosbag_mcap',
+    'zmp_lqr_ros.video',
     'zmp_lqr_ros.plotting',
     'zmp_lqr_ros.robot.model',
     'zmp_lqr_ros.robot.leg_ik',
