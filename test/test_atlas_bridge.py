@@ -449,7 +449,10 @@ def test_real_backend_publishes_noisy_sensing_the_estimate_and_the_ground_truth(
     h.wait(lambda: len(got['truth_com']) > 10 and len(got['joints']) > 5, timeout=60.0)
     imu = got['imu'][-1]
     assert imu.header.frame_id == 'pelvis'
-    assert imu.linear_acceleration.z == pytest.approx(9.81, abs=0.5)   # standing: -g
+    # standing: the specific force is -g (the median: contact impulses make single samples
+    # of the differentiated velocity spike)
+    accel_z = np.median([m.linear_acceleration.z for m in got['imu']])
+    assert accel_z == pytest.approx(9.81, abs=0.3)
     assert imu.orientation.w == pytest.approx(1.0, abs=1e-3)
     for cov in (imu.orientation_covariance, imu.angular_velocity_covariance,
                 imu.linear_acceleration_covariance):
