@@ -228,8 +228,10 @@ def walks(tmp_path_factory):
         'nominal_push': ['--push', '150'],
         'no_feedback_push': ['--push', '150', '--feedback-gain-scale', '0'],
         'big_push': ['--push', '3000'],
-        'poor_replan': ['--poor-foot-tracking'],
-        'poor_no_replan': ['--poor-foot-tracking', '--no-replan'],
+        # the poor-tracking contrast in lockstep: free-running at real-time pace on this
+        # machine it completes only part of the time (doc/state_estimation.md, acceptance)
+        'poor_replan': ['--poor-foot-tracking', '--lockstep'],
+        'poor_no_replan': ['--poor-foot-tracking', '--no-replan', '--lockstep'],
     }
     done = {}
 
