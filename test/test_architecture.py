@@ -19,6 +19,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.robot.model',
     'zmp_lqr_ros.robot.leg_ik',
     'zmp_lqr_ros.robot.walking_controller',
+    'zmp_lqr_ros.robot.dynamics',
     'zmp_lqr_ros.robot.simulator',
     'zmp_lqr_ros.robot.sim_backend',
     'zmp_lqr_ros.bench',
