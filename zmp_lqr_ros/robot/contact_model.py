@@ -43,15 +43,26 @@ def cone_edges(mu: float) -> np.ndarray:
     return edges / np.linalg.norm(edges, axis=1, keepdims=True)
 
 
-def sole_wrench_basis(side: str, sole_rotation: np.ndarray, edges: np.ndarray,
+def sole_contact_points(side: str, margin: float) -> np.ndarray:
+    """Return the four sole corners (4, 3) about the sole centre, moved in by ``margin`` (m)."""
+    corners = sole_corners(side) - sole_offset(side)
+    half = np.abs(corners[:, :2])
+    if not (0.0 <= margin < half.min()):
+        raise ValueError(f'cop margin must be in [0, {half.min():.3f}) m, got {margin}')
+    corners[:, :2] -= margin * np.sign(corners[:, :2])
+    return corners
+
+
+def sole_wrench_basis(points: np.ndarray, sole_rotation: np.ndarray, edges: np.ndarray,
                       out: Optional[np.ndarray] = None) -> np.ndarray:
     """
     Return W (6, 16): the wrench [f; m] about the sole centre of unit edge forces.
 
-    Column 4 i + k is edge k at corner i; ``sole_rotation`` is the sole's
-    world rotation (its corners are offsets in the foot frame).
+    Column 4 i + k is edge k at contact point i (``points`` (4, 3) in the sole
+    frame, from sole_contact_points); ``sole_rotation`` is the sole's world
+    rotation.
     """
-    corners = (sole_corners(side) - sole_offset(side)) @ np.asarray(sole_rotation).T
+    corners = points @ np.asarray(sole_rotation).T
     W = np.empty((6, BETAS_PER_SOLE)) if out is None else out
     W[:3] = np.tile(edges.T, CORNERS_PER_SOLE)
     W[3:] = np.cross(corners[:, None, :], edges[None, :, :]).reshape(BETAS_PER_SOLE, 3).T

@@ -29,7 +29,8 @@ import pinocchio as pin
 from proxsuite import proxqp
 
 from zmp_lqr_ros.robot.contact_model import (
-    BETAS_PER_SOLE, cone_edges, ContactRoles, sole_wrench_basis, SwingPath, Touchdown)
+    BETAS_PER_SOLE, cone_edges, ContactRoles, sole_contact_points, sole_wrench_basis, SwingPath,
+    Touchdown)
 from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
 from zmp_lqr_ros.robot.leg_ik import rot_z, yaw_of
 from zmp_lqr_ros.robot.model import nominal_joint_positions, SIDES, WALK_COM_HEIGHT
@@ -81,8 +82,10 @@ class QpGains:
     force_weight: float = 1e-7
     # stance soles: J vd + Jdot v = -stance_kd J v (damps the touchdown velocity)
     stance_kd: float = 10.0
-    # friction: mu used = friction_margin * the simulator's mu
+    # friction: mu used = friction_margin * the simulator's mu; the cone's corners lie
+    # cop_margin (m) inside the sole's (model errors and pushes must not roll the foot)
     friction_margin: float = 0.7
+    cop_margin: float = 0.015
     # contact roles: sensed contact above this normal force (N); an early touchdown
     # counts after this fraction of the swing; late: descend at this speed to this depth
     contact_force: float = 50.0
@@ -173,6 +176,8 @@ class QpController:
         self.mass = self.dyn.total_mass
         self.efforts = self.dyn.effort_limits.copy()
         self.edges = cone_edges(self.gains.friction_margin * float(friction))
+        self.contact_points = {side: sole_contact_points(side, self.gains.cop_margin)
+                               for side in SIDES}
         self.roles = ContactRoles(self.gains.contact_force, self.gains.early_touchdown_fraction)
         self._q_nominal = nominal_joint_positions()
         g = self.gains
@@ -299,7 +304,8 @@ class QpController:
         dyn, gains = self.dyn, self.gains
         H, g, G = self.H, self.g, self.G
         for i, side in enumerate(SIDES):
-            W = sole_wrench_basis(side, dyn.sole_rotation[side], self.edges, self.W[side])
+            W = sole_wrench_basis(self.contact_points[side], dyn.sole_rotation[side], self.edges,
+                                  self.W[side])
             G[:, i * BETAS_PER_SOLE:(i + 1) * BETAS_PER_SOLE] = dyn.sole_jacobian[side].T @ W
         # dynamics: floating-base rows are equalities, actuated rows are the torque limits
         self.A[:, :NV] = dyn.M[:6]
