@@ -78,7 +78,7 @@ def test_lqr_terms_recover_the_planners_weights():
 
 
 def test_unconstrained_hamiltonian_minimizer_is_eq20(lqr):
-    """argmin of eq. 15's Hamiltonian = K1 xbar + k2(t) of the LQR core (eq. 20)."""
+    """The minimizer of eq. 15's Hamiltonian is K1 xbar + k2(t) of the LQR core (eq. 20)."""
     plan_steps = generate_plan(0.75)
     reference = plan_steps.zmp_reference(t0=0.0)
     plan = lqr.solve(reference.breaks, reference.coefs, np.zeros(4))
@@ -230,7 +230,8 @@ def _double_phase(start=1.8, end=2.2):
 
 
 def test_early_touchdown_is_stance_at_once():
-    roles = ContactRoles(contact_force=50.0, early_fraction=0.5)
+    roles = ContactRoles(contact_force=50.0, early_fraction=0.5, release_force=20.0,
+                         bounce_window=0.2)
     swing = _swing_phase()
     loaded = {'left': 800.0, 'right': 800.0}
     assert roles.update(1.0, swing, loaded)['right'] is False       # lift-off, even loaded
@@ -239,11 +240,12 @@ def test_early_touchdown_is_stance_at_once():
     assert roles.update(1.6, swing, {'left': 800.0, 'right': 120.0})['right'] is True
     assert roles.events == [('right', 'touchdown')]
     # and it does not lift again in the same swing
-    assert roles.update(1.7, swing, {'left': 800.0, 'right': 10.0})['right'] is True
+    assert roles.update(1.7, swing, {'left': 800.0, 'right': 30.0})['right'] is True
 
 
 def test_late_touchdown_keeps_descending_at_a_bounded_rate():
-    roles = ContactRoles(contact_force=50.0, early_fraction=0.5)
+    roles = ContactRoles(contact_force=50.0, early_fraction=0.5, release_force=20.0,
+                         bounce_window=0.2)
     swing, double = _swing_phase(), _double_phase()
     roles.update(1.0, swing, {'left': 800.0, 'right': 800.0})
     air = {'left': 800.0, 'right': 0.0}
@@ -256,6 +258,19 @@ def test_late_touchdown_keeps_descending_at_a_bounded_rate():
     assert late.position[2] == pytest.approx(-0.02) and late.velocity[2] == -0.2
     assert path(5.0).position[2] == pytest.approx(-0.05) and path(5.0).velocity[2] == 0.0
     np.testing.assert_allclose(path(1.9).position[:2], [0.25, -0.13])
+
+
+def test_a_bounce_after_touchdown_is_in_the_air_again():
+    roles = ContactRoles(contact_force=50.0, early_fraction=0.5, release_force=20.0,
+                         bounce_window=0.2)
+    swing, double = _swing_phase(), _double_phase()
+    roles.update(1.0, swing, {'left': 800.0, 'right': 800.0})
+    assert roles.update(1.7, swing, {'left': 800.0, 'right': 300.0})['right'] is True
+    assert roles.update(1.75, swing, {'left': 800.0, 'right': 5.0})['right'] is False
+    assert roles.events == [('right', 'bounce')]
+    assert roles.update(1.85, double, {'left': 800.0, 'right': 200.0})['right'] is True
+    # long after its touchdown an unloaded stance foot stays a stance foot (on the ground)
+    assert roles.update(2.2, double, {'left': 900.0, 'right': 0.0})['right'] is True
 
 
 def test_swing_path_derivatives_are_consistent():

@@ -31,6 +31,7 @@ import numpy as np
 from zmp_lqr_ros import resources
 from zmp_lqr_ros import walk_analysis as wa
 from zmp_lqr_ros.node_processes import NODE_CONFIGS, private_environment, ProcessSet, RunError
+from zmp_lqr_ros.robot.sim_backend import CONTROLLERS
 
 PAPER_PLAN = 'paper_walk.yaml'
 EXPERIMENT_RUNS = (
@@ -56,6 +57,7 @@ class WalkOptions:
     settle: float = 1.0              # sim seconds after the plan's end
     real_time_factor: float = 0.0    # bridge limit, 0 = as fast as possible
     feedback_gain_scale: float = 1.0
+    controller: Optional[str] = None    # bridge default when None
     domain_id: Optional[int] = None
     bridge_params: dict = field(default_factory=dict)
     planner_params: dict = field(default_factory=dict)
@@ -185,6 +187,8 @@ def run_walk(opts: WalkOptions) -> dict:
               'feedback_gain_scale': float(opts.feedback_gain_scale),
               'wait_for_replan': bool(opts.replan),
               'wait_for_plan': True, 'wait_for_subscribers': 2}   # planner + recorder
+    if opts.controller is not None:
+        bridge['controller'] = opts.controller
     if opts.push:
         bridge.update(push_force=float(opts.push), push_time=push_time, push_duration=0.1)
     planner_cfg = _yaml_params('zmp_planner')
@@ -395,9 +399,10 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
         'push_newtons': opts.push, 'poor_foot_tracking': opts.poor_foot_tracking,
         'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking else 1.0,
         'replan_on_contact': opts.replan, 'feedback_gain_scale': opts.feedback_gain_scale,
-        'real_time_factor_limit': opts.real_time_factor}
+        'real_time_factor_limit': opts.real_time_factor, 'controller': opts.controller}
     summary['completed'] = (summary['steps_completed'] == summary['steps_planned']
                             and not summary['fell'] and error is None)
+    summary.update(wa.controller_summary(recorder.bridge_diag))
     summary['bridge_diagnostics'] = recorder.bridge_diag
     summary['planner_diagnostics'] = recorder.planner_diag
     summary['exit_codes'] = codes
@@ -430,7 +435,8 @@ def print_summary(summary: dict) -> None:
     """Print the headline numbers of one walk."""
     keys = ('steps_planned', 'steps_completed', 'fell', 'final_position_error_m',
             'final_yaw_error_deg', 'foot_placement_error_mean_m', 'foot_placement_error_max_m',
-            'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor')
+            'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor',
+            'controller', 'controller_tick_ms_median', 'qp_failures')
     for key in keys:
         value = summary.get(key)
         if isinstance(value, float):
@@ -501,6 +507,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help='planner does not replan on contact changes')
     p.add_argument('--feedback-gain-scale', type=float, default=1.0,
                    help='scale of the LQR feedback K1 in the bridge (0 = open loop replay)')
+    p.add_argument('--controller', choices=CONTROLLERS, default=None,
+                   help='whole-body controller of the bridge (default: the bridge\'s, '
+                        'jacobian_transpose); see doc/qp_controller.md')
     p.add_argument('--experiment', action='store_true',
                    help='run nominal, poor tracking with and without replanning; write '
                         'experiment.json and experiment.png')
@@ -569,7 +578,7 @@ def main(argv=None) -> int:
                        poor_foot_tracking=args.poor_foot_tracking, replan=not args.no_replan,
                        timeout=args.timeout, real_time_factor=rtf,
                        feedback_gain_scale=args.feedback_gain_scale,
-                       domain_id=args.domain_id, quiet=args.quiet,
+                       controller=args.controller, domain_id=args.domain_id, quiet=args.quiet,
                        bridge_params=args.bridge_param, planner_params=args.planner_param)
     try:
         if args.experiment:

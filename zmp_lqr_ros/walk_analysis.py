@@ -513,6 +513,25 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
     return summary
 
 
+#: The bridge's controller diagnostics copied into the summary (name: type).
+CONTROLLER_FIELDS = {'controller': str, 'controller_rate_hz': float,
+                     'controller_tick_ms_median': float, 'controller_tick_ms_p99': float,
+                     'qp_solve_ms_median': float, 'qp_failures': int}
+
+
+def controller_summary(bridge_diagnostics: dict) -> dict:
+    """Return the controller fields of the summary from the bridge's last diagnostics."""
+    out = {}
+    for name, kind in CONTROLLER_FIELDS.items():
+        text = bridge_diagnostics.get(name)
+        try:
+            value = kind(float(text)) if kind is int else kind(text)
+        except (TypeError, ValueError):
+            value = None
+        out[name] = None if isinstance(value, float) and not math.isfinite(value) else value
+    return out
+
+
 def _com_error_metrics(rec: WalkRecording, t0: float) -> dict:
     """COM error against the first (un-replanned) plan, overall and around a push."""
     out = {'com_error_vs_first_plan_max_m': None}

@@ -67,7 +67,7 @@ from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.replanning import ContactDetector
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
-from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+from zmp_lqr_ros.robot.sim_backend import CONTROLLERS, PyBulletBackend
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
 NS = 1_000_000_000
@@ -92,6 +92,8 @@ PARAMETERS = {
     'physics_rate': (1000, 'physics steps per simulated second (Hz)', 100, 5000, True),
     'control_rate': (500, 'whole-body controller rate (Hz, torques held between ticks)', 50,
                      5000, True),
+    'controller': ('jacobian_transpose', 'whole-body controller: ' + ' or '.join(CONTROLLERS)
+                   + ' (doc/qp_controller.md)', None, None, True),
     'publish_rate': (250.0, '/clock and sensing publication rate in sim time (Hz)',
                      10.0, 1000.0, False),
     'joint_state_rate': (50.0, 'joint_states rate in sim time (Hz, at most publish_rate)',
@@ -225,7 +227,8 @@ class AtlasBridge(Node):
         self._joint_state_every = max(1, int(round(self._p('publish_rate')
                                                    / self._p('joint_state_rate'))))
         self.get_logger().info(
-            f'atlas_bridge: physics {1.0 / self.dt:.0f} Hz, publish '
+            f'atlas_bridge: controller {self._p("controller")} at '
+            f'{self._p("control_rate")} Hz, physics {1.0 / self.dt:.0f} Hz, publish '
             f'{self._p("publish_rate"):.0f} Hz, real-time factor limit '
             f'{self._p("real_time_factor")} (0 = unlimited), lockstep '
             f'{self._p("wait_for_replan")}')
@@ -246,7 +249,8 @@ class AtlasBridge(Node):
                                fall_tilt=math.radians(self._p('fall_tilt_deg')),
                                control_period=1.0 / self._p('control_rate'),
                                foot_tracking_gain_scale=self._p('foot_tracking_gain_scale'),
-                               feedback_gain_scale=self._p('feedback_gain_scale'))
+                               feedback_gain_scale=self._p('feedback_gain_scale'),
+                               controller=self._p('controller'))
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
@@ -595,7 +599,14 @@ class AtlasBridge(Node):
             'schedule_t0_s': 'nan' if self._schedule_t0 is None else f'{self._schedule_t0:.3f}',
             'errors': str(self._errors),
             'last_error': self._last_error,
+            **self._controller_values(),
         }
+
+    def _controller_values(self) -> Dict[str, str]:
+        stats = getattr(self.backend, 'controller_stats', None)
+        if stats is None:
+            return {}
+        return {k: (f'{v:.3f}' if isinstance(v, float) else str(v)) for k, v in stats().items()}
 
     def _publish_diagnostics(self, force_error: bool = False) -> None:
         msg = DiagnosticArray()

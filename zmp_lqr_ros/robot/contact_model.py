@@ -62,10 +62,15 @@ def sole_wrench_basis(points: np.ndarray, sole_rotation: np.ndarray, edges: np.n
     frame, from sole_contact_points); ``sole_rotation`` is the sole's world
     rotation.
     """
-    corners = points @ np.asarray(sole_rotation).T
+    r = points @ np.asarray(sole_rotation).T
     W = np.empty((6, BETAS_PER_SOLE)) if out is None else out
     W[:3] = np.tile(edges.T, CORNERS_PER_SOLE)
-    W[3:] = np.cross(corners[:, None, :], edges[None, :, :]).reshape(BETAS_PER_SOLE, 3).T
+    # r_i x d_k for every (corner i, edge k), column 4 i + k
+    rx, ry, rz = (np.repeat(r[:, j], EDGES_PER_CORNER) for j in range(3))
+    dx, dy, dz = (np.tile(edges[:, j], CORNERS_PER_SOLE) for j in range(3))
+    W[3] = ry * dz - rz * dy
+    W[4] = rz * dx - rx * dz
+    W[5] = rx * dy - ry * dx
     return W
 
 
@@ -176,17 +181,26 @@ def swing_key(phase) -> Optional[Tuple[str, float, float]]:
 class ContactRoles:
     """Stance or swing per foot, from the contact schedule and the sensed normal forces."""
 
-    def __init__(self, contact_force: float, early_fraction: float):
-        """Contact is sensed above ``contact_force`` (N) of normal force."""
+    def __init__(self, contact_force: float, early_fraction: float, release_force: float,
+                 bounce_window: float):
+        """
+        Contact is sensed above ``contact_force`` (N) of normal force.
+
+        A foot that bounces (below ``release_force`` within ``bounce_window``
+        s of its touchdown) is in the air again: it lands anew.
+        """
         self.contact_force = float(contact_force)
         self.early_fraction = float(early_fraction)
+        self.release_force = float(release_force)
+        self.bounce_window = float(bounce_window)
         self.reset()
 
     def reset(self) -> None:
         """Both feet in stance, no swing."""
         self.stance = {side: True for side in SIDES}
         self.swings: Dict[str, tuple] = {}            # side -> (key, phase) of its last swing
-        self.events: List[Tuple[str, str]] = []       # (side, 'liftoff' | 'touchdown') this tick
+        self.touchdown_time = {side: -math.inf for side in SIDES}
+        self.events: List[Tuple[str, str]] = []       # (side, 'liftoff' | 'touchdown' | 'bounce')
 
     def update(self, t: float, phase, normal_forces: Dict[str, float]) -> Dict[str, bool]:
         """Advance to time t with the schedule's phase; return stance per foot."""
@@ -196,6 +210,7 @@ class ContactRoles:
         for side in SIDES:
             other = SIDES[1 - SIDES.index(side)]
             last = self.swings.get(side)
+            force = normal_forces[side]
             if self.stance[side]:
                 # lift off at the scheduled swing (once per swing), other foot in stance
                 if (phase.swing_side == side and (last is None or last[0] != key)
@@ -203,10 +218,17 @@ class ContactRoles:
                     self.stance[side] = False
                     self.swings[side] = (key, phase)
                     self.events.append((side, 'liftoff'))
-            elif normal_forces[side] > self.contact_force:
-                swing = last[1]
-                done = (t - swing.start) / max(swing.end - swing.start, 1e-6)
-                if key != last[0] or done >= self.early_fraction:
+                elif (force < self.release_force
+                      and t - self.touchdown_time[side] < self.bounce_window):
+                    self.stance[side] = False
+                    self.touchdown_time[side] = -math.inf
+                    self.events.append((side, 'bounce'))
+            elif force > self.contact_force:
+                swing = last[1] if last is not None else None
+                done = (1.0 if swing is None
+                        else (t - swing.start) / max(swing.end - swing.start, 1e-6))
+                if last is None or key != last[0] or done >= self.early_fraction:
                     self.stance[side] = True
+                    self.touchdown_time[side] = t
                     self.events.append((side, 'touchdown'))
         return self.stance

@@ -78,8 +78,10 @@ class WholeBodyDynamics:
         """Set q and v (Pinocchio convention) from a simulator RobotState."""
         rot = np.asarray(state.pelvis_rotation, dtype=float)
         omega_world = np.asarray(state.pelvis_angular_velocity, dtype=float)
-        origin_velocity = (np.asarray(state.pelvis_velocity, dtype=float)
-                           - np.cross(omega_world, rot @ self.base_com_offset))
+        wx, wy, wz = omega_world
+        cx, cy, cz = rot @ self.base_com_offset
+        origin_velocity = np.asarray(state.pelvis_velocity, dtype=float) - (
+            wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx)    # - w x (R c)
         self.q[:3] = state.pelvis_position
         self.q[3:7] = pin.Quaternion(rot).coeffs()      # x, y, z, w
         self.q[self._idx_q] = state.q

@@ -90,6 +90,10 @@ class QpGains:
     # counts after this fraction of the swing; late: descend at this speed to this depth
     contact_force: float = 50.0
     early_touchdown_fraction: float = 0.5
+    # a stance foot below release_force (N) within bounce_window (s) of its touchdown
+    # bounced: it is in the air again and lands anew
+    release_force: float = 20.0
+    bounce_window: float = 0.2
     descent_speed: float = 0.2
     max_descent: float = 0.05
     # fallback: hold the last QP torques for at most this long (s), then static torques
@@ -178,7 +182,8 @@ class QpController:
         self.edges = cone_edges(self.gains.friction_margin * float(friction))
         self.contact_points = {side: sole_contact_points(side, self.gains.cop_margin)
                                for side in SIDES}
-        self.roles = ContactRoles(self.gains.contact_force, self.gains.early_touchdown_fraction)
+        self.roles = ContactRoles(self.gains.contact_force, self.gains.early_touchdown_fraction,
+                                  self.gains.release_force, self.gains.bounce_window)
         self._q_nominal = nominal_joint_positions()
         g = self.gains
         self._posture_weight = np.full(N_TORQUE, g.posture_weight_legs)
@@ -212,8 +217,9 @@ class QpController:
         self.task_target = np.zeros(32)
         self.task_weight = np.zeros(32)
         self.tasks[16:, 6:] = np.eye(N_TORQUE)
+        self._acceleration_regularization = 2.0 * self.gains.acceleration_weight * np.eye(NV)
+        self.H[NV:, NV:] = 2.0 * self.gains.force_weight * np.eye(NB)
         self.qp = None
-        self.fresh = True
 
     def _new_solver(self):
         solver = proxqp.dense.QP(NV + NB, 6, self.n_in)
@@ -289,6 +295,10 @@ class QpController:
                     (target.x, target.y, target.yaw), t, phase.end, self.step_height,
                     self.gains.descent_speed, self.gains.max_descent)
                 self._swing_steps[side] = (phase.step_index, target)
+            elif event == 'bounce':     # land again where it is: the late descent at once
+                pos, yaw = dyn.sole_position[side], yaw_of(dyn.sole_rotation[side])
+                self.paths[side] = SwingPath(pos, yaw, (pos[0], pos[1], yaw), t - 1.0, t, 0.0,
+                                             self.gains.descent_speed, self.gains.max_descent)
             else:
                 step = self._swing_steps.pop(side, None)
                 self.paths.pop(side, None)
@@ -361,8 +371,7 @@ class QpController:
         wc = gains.com_weight
         weighted = tasks * weight[:, None]
         H[:NV, :NV] = 2.0 * (tasks.T @ weighted + wc * (Jxy.T @ R1 @ Jxy))
-        H[:NV, :NV] += 2.0 * gains.acceleration_weight * np.eye(NV)
-        H[NV:, NV:] = 2.0 * gains.force_weight * np.eye(NB)
+        H[:NV, :NV] += self._acceleration_regularization
         drift = dyn.com_drift[:2]
         g[:NV] = -2.0 * weighted.T @ target + wc * Jxy.T @ (2.0 * R1 @ drift + g_u)
         g[NV:] = 0.0

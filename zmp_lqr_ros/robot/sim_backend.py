@@ -10,6 +10,7 @@ owns one and feeds it what its topics carry.
 """
 
 import math
+import time
 
 import numpy as np
 
@@ -21,6 +22,30 @@ from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingControl
 SIDES = ('left', 'right')
 #: Physics time the robot stands before the clock starts (s).
 SETTLE_TIME = 0.05
+#: The whole-body controllers: the QP of robot.qp_controller (pin and proxsuite, imported
+#: only when chosen) and the quasi-static J^T controller of robot.walking_controller.
+CONTROLLERS = ('qp', 'jacobian_transpose')
+#: Control ticks kept for the tick-time statistics.
+TICK_HISTORY = 4096
+
+
+def make_controller(name: str, control_period: float, foot_tracking_gain_scale: float,
+                    feedback_gain_scale: float, friction: float):
+    """Return a whole-body controller by name (see CONTROLLERS)."""
+    if name == 'qp':
+        try:
+            from zmp_lqr_ros.robot.qp_controller import QpController   # pin, proxsuite
+        except ImportError as err:
+            raise ValueError(f"controller 'qp' needs pin and proxsuite (the sim extra): "
+                             f'{err}') from None
+        return QpController(control_period=control_period, friction=friction,
+                            foot_tracking_gain_scale=foot_tracking_gain_scale,
+                            feedback_gain_scale=feedback_gain_scale)
+    if name == 'jacobian_transpose':
+        return WalkingController(control_period=control_period,
+                                 foot_tracking_gain_scale=foot_tracking_gain_scale,
+                                 feedback_gain_scale=feedback_gain_scale)
+    raise ValueError(f'controller must be one of {CONTROLLERS}, got {name!r}')
 
 
 class PyBulletBackend:
@@ -36,9 +61,13 @@ class PyBulletBackend:
     def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
                  stance_width: float = 0.26, fall_height: float = 0.55,
                  fall_tilt: float = math.radians(40.0), control_period: float = 0.002,
-                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0):
+                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0,
+                 controller: str = 'jacobian_transpose'):
         """Create the simulator (robot standing at ``initial_pose``) and the controller."""
+        import pybullet
         from zmp_lqr_ros.robot.simulator import Simulator   # imports pybullet
+        if controller not in CONTROLLERS:
+            raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
         self.dt = 1.0 / float(rate)
         self.sim = Simulator(gui=gui, time_step=self.dt, fall_pelvis_height=fall_height,
                              fall_tilt=fall_tilt)
@@ -50,9 +79,17 @@ class PyBulletBackend:
         self.joint_names = list(ACTUATED_JOINTS)
         self.torques = np.zeros(len(self.joint_names))
         self.control_every = max(1, int(round(control_period / self.dt)))
-        self.controller = WalkingController(control_period=self.control_every * self.dt,
-                                            foot_tracking_gain_scale=foot_tracking_gain_scale,
-                                            feedback_gain_scale=feedback_gain_scale)
+        self.controller_name = controller
+        self.controller_rate = 1.0 / (self.control_every * self.dt)
+        # the ground's and the soles' friction combine by product in PyBullet
+        friction = (pybullet.getDynamicsInfo(self.sim.ground, -1, self.sim.client)[1]
+                    * pybullet.getDynamicsInfo(self.sim.robot, self.sim.foot_link_ids['left'],
+                                               self.sim.client)[1])
+        self.controller = make_controller(controller, self.control_every * self.dt,
+                                          foot_tracking_gain_scale, feedback_gain_scale,
+                                          friction)
+        self._tick_ms = np.zeros(TICK_HISTORY)
+        self._tick_count = 0
         self.controller.reset(state)
         feet = {s: Footstep(s, float(state.sole_positions[s][0]),
                             float(state.sole_positions[s][1]), yaw_of(state.sole_rotations[s]))
@@ -68,6 +105,7 @@ class PyBulletBackend:
             self.step(0.0, None, None)
         self.sim.time = 0.0
         self._ticks = 0
+        self._tick_count = 0
         self.controller.reset(self.sim.state())
 
     def set_gains(self, foot_tracking_gain_scale: float) -> None:
@@ -100,12 +138,26 @@ class PyBulletBackend:
             if schedule is None:
                 plan = None
             sample = self._sample(t, plan)
+            start = time.perf_counter()
             tau = self.controller.update(self.sim.state(), sample,
                                          schedule if schedule is not None
                                          else self._stand_schedule)
+            self._tick_ms[self._tick_count % TICK_HISTORY] = 1e3 * (time.perf_counter() - start)
+            self._tick_count += 1
             self.torques = self.sim.set_torques(tau)
         self._ticks += 1
         self.sim.step()
+
+    def controller_stats(self) -> dict:
+        """Return the controller name, rate (Hz), tick ms (median, p99), QP solve ms, failures."""
+        ticks = self._tick_ms[:min(self._tick_count, TICK_HISTORY)]
+        solve = getattr(self.controller, 'solve_ms_median', None)
+        return {'controller': self.controller_name, 'controller_rate_hz': self.controller_rate,
+                'controller_tick_ms_median': float(np.median(ticks)) if len(ticks) else math.nan,
+                'controller_tick_ms_p99': (float(np.percentile(ticks, 99)) if len(ticks)
+                                           else math.nan),
+                'qp_solve_ms_median': solve() if solve is not None else math.nan,
+                'qp_failures': int(getattr(self.controller, 'qp_failures', 0))}
 
     def push(self, force, duration: float) -> None:
         """Push the pelvis with a world-frame force for ``duration`` s."""
