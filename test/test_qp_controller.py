@@ -12,7 +12,9 @@ import pytest
 from zmp_lqr_ros.footstep_plans import generate_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference, ContactPhase, Footstep, StepTiming
 from zmp_lqr_ros.lqr import ZmpLqr
-from zmp_lqr_ros.robot.contact_model import ContactRoles, SwingPath
+from zmp_lqr_ros.robot.contact_model import (
+    cone_edges, ContactRoles, sole_contact_points, SoleCone, SwingPath)
+from zmp_lqr_ros.robot.leg_ik import rot_z
 from zmp_lqr_ros.robot.model import SIDES, SOLE_X_RANGE, SOLE_Y_RANGE_LEFT, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.qp_controller import (
     com_hamiltonian, lqr_terms, QpController, QpGains)
@@ -93,6 +95,23 @@ def test_unconstrained_hamiltonian_minimizer_is_eq20(lqr):
         g_u = com_hamiltonian(sample, x, R1, NT)
         u_star = -0.5 * np.linalg.solve(R1, g_u)
         np.testing.assert_allclose(u_star, plan.control(t, x), atol=1e-8)
+
+
+def test_cone_basis_edges_and_moments():
+    """W columns: unit edges on the cone (mu), and r x d about the sole centre."""
+    mu = 0.6
+    edges = cone_edges(mu)
+    points = sole_contact_points('right', 0.01)
+    rotation = rot_z(0.4)
+    W = SoleCone(points, edges).wrench_basis(rotation, np.zeros((6, 16)))
+    for i, point in enumerate(points):
+        for k, edge in enumerate(edges):
+            column = W[:, 4 * i + k]
+            np.testing.assert_allclose(column[:3], edge)
+            np.testing.assert_allclose(column[3:], np.cross(rotation @ point, edge), atol=1e-12)
+    assert np.allclose(np.hypot(edges[:, 0], edges[:, 1]), mu * edges[:, 2])
+    np.testing.assert_allclose(np.abs(points[:, 0]), 0.5 * 0.2604 - 0.01, atol=1e-9)
+    np.testing.assert_allclose(np.abs(points[:, 1]), 0.5 * 0.1286 - 0.01, atol=1e-9)
 
 
 # ---- the QP on the robot ------------------------------------------------------------------

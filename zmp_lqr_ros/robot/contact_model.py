@@ -1,7 +1,7 @@
 """
 Contacts for the whole-body QP: friction-cone edges at the sole corners, swing paths, roles.
 
-* :func:`sole_wrench_basis`: the linearized friction cone. Each sole corner
+* :class:`SoleCone`: the linearized friction cone. Each sole corner
   carries four edge directions d_k = (e_z + mu t_k) / |e_z + mu t_k|,
   t_k = +-x, +-y of the world (flat ground, normal +z); the contact wrench
   about the sole centre is W beta, with W = [d_k; r_i x d_k] for the 16
@@ -53,25 +53,31 @@ def sole_contact_points(side: str, margin: float) -> np.ndarray:
     return corners
 
 
-def sole_wrench_basis(points: np.ndarray, sole_rotation: np.ndarray, edges: np.ndarray,
-                      out: Optional[np.ndarray] = None) -> np.ndarray:
-    """
-    Return W (6, 16): the wrench [f; m] about the sole centre of unit edge forces.
+class SoleCone:
+    """The friction pyramids at a sole's contact points: their wrench basis W (6, 16)."""
 
-    Column 4 i + k is edge k at contact point i (``points`` (4, 3) in the sole
-    frame, from sole_contact_points); ``sole_rotation`` is the sole's world
-    rotation.
-    """
-    r = points @ np.asarray(sole_rotation).T
-    W = np.empty((6, BETAS_PER_SOLE)) if out is None else out
-    W[:3] = np.tile(edges.T, CORNERS_PER_SOLE)
-    # r_i x d_k for every (corner i, edge k), column 4 i + k
-    rx, ry, rz = (np.repeat(r[:, j], EDGES_PER_CORNER) for j in range(3))
-    dx, dy, dz = (np.tile(edges[:, j], CORNERS_PER_SOLE) for j in range(3))
-    W[3] = ry * dz - rz * dy
-    W[4] = rz * dx - rx * dz
-    W[5] = rx * dy - ry * dx
-    return W
+    def __init__(self, points: np.ndarray, edges: np.ndarray):
+        """``points`` (4, 3) about the sole centre in the sole frame, ``edges`` (4, 3) world."""
+        self.points = np.asarray(points, dtype=float)
+        self.forces = np.tile(edges.T, CORNERS_PER_SOLE)       # column 4 i + k = edge k
+        self._r = np.empty((3, BETAS_PER_SOLE))
+
+    def wrench_basis(self, sole_rotation: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """
+        Fill ``out`` (6, 16) with the wrench [f; m] about the sole centre of unit edge forces.
+
+        Column 4 i + k is edge k at contact point i; ``sole_rotation`` is the
+        sole's world rotation.
+        """
+        r = self._r
+        r.reshape(3, CORNERS_PER_SOLE, EDGES_PER_CORNER)[:] = (
+            np.asarray(sole_rotation) @ self.points.T)[:, :, None]
+        d = self.forces
+        out[:3] = d
+        out[3] = r[1] * d[2] - r[2] * d[1]      # r_i x d_k
+        out[4] = r[2] * d[0] - r[0] * d[2]
+        out[5] = r[0] * d[1] - r[1] * d[0]
+        return out
 
 
 def minimum_jerk3(s: float) -> Tuple[float, float, float]:

@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from zmp_lqr_ros.robot.contact_model import (
-    BETAS_PER_SOLE, cone_edges, sole_contact_points, sole_wrench_basis, SwingPath)
+    BETAS_PER_SOLE, cone_edges, sole_contact_points, SoleCone, SwingPath)
 from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
 from zmp_lqr_ros.robot.leg_ik import rot_z, yaw_of
 from zmp_lqr_ros.robot.model import nominal_joint_positions, SIDES
@@ -144,8 +144,8 @@ class QpProblem:
         self.com_height = float(com_height)
         self.efforts = dynamics.effort_limits.copy()
         self.edges = cone_edges(gains.friction_margin * float(friction))
-        self.contact_points = {side: sole_contact_points(side, gains.cop_margin)
-                               for side in SIDES}
+        self.cones = {side: SoleCone(sole_contact_points(side, gains.cop_margin), self.edges)
+                      for side in SIDES}
         self._q_nominal = nominal_joint_positions()
         self.paths: Dict[str, SwingPath] = {}
         self.foot_tracking_gain_scale = 1.0
@@ -180,8 +180,7 @@ class QpProblem:
         dyn, gains = self.dyn, self.gains
         H, g, G = self.H, self.g, self.G
         for i, side in enumerate(SIDES):
-            W = sole_wrench_basis(self.contact_points[side], dyn.sole_rotation[side], self.edges,
-                                  self.W[side])
+            W = self.cones[side].wrench_basis(dyn.sole_rotation[side], self.W[side])
             G[:, i * BETAS_PER_SOLE:(i + 1) * BETAS_PER_SOLE] = dyn.sole_jacobian[side].T @ W
         # dynamics: floating-base rows are equalities, actuated rows are the torque limits
         self.A[:, :NV] = dyn.M[:6]
