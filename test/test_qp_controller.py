@@ -348,3 +348,27 @@ def test_short_walk_with_the_qp(sim, lqr):
     assert max(td.position_error for td in controller.touchdowns) < 0.03
     assert np.linalg.norm(state.com_position[:2] - sampler(sim.time).com) < 0.05
     assert controller.qp_failures == 0
+
+
+@pytest.mark.ros
+def test_four_steps_through_the_node_processes_with_the_qp(tmp_path):
+    """zmp-lqr-demo --controller qp: planner, bridge and footstep publisher processes."""
+    import json
+
+    from zmp_lqr_ros import demo
+    from zmp_lqr_ros.footstep_plans import save_plan
+
+    plan = generate_plan(0.75, 0.0)
+    plan.name = 'four_steps'
+    save_plan(plan, tmp_path / 'four_steps.yaml')
+    out = tmp_path / 'walk'
+    code = demo.main(['--plan', str(tmp_path / 'four_steps.yaml'), '--output', str(out),
+                      '--controller', 'qp', '--quiet', '--timeout', '600'])
+    summary = json.loads((out / 'summary.json').read_text())
+    assert code == 0, summary.get('error')
+    assert summary['completed'] is True and summary['steps_completed'] == 4
+    assert summary['final_position_error_m'] <= 0.10
+    assert summary['controller'] == 'qp' and summary['controller_rate_hz'] == 500.0
+    assert summary['qp_failures'] == 0
+    assert 0.0 < summary['qp_solve_ms_median'] <= summary['controller_tick_ms_median']
+    assert summary['controller_tick_ms_median'] <= summary['controller_tick_ms_p99']
