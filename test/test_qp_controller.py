@@ -162,8 +162,8 @@ def test_standing_forces_carry_the_weight_cop_in_support_torques_in_limits(sim, 
     _check_forces(controller, state, controller.gains.friction_margin)
     assert np.all(np.abs(tau) <= controller.efforts + 1e-9)
     # the torques are the QP's, not clipped: they satisfy the actuated rows
-    np.testing.assert_allclose(tau, controller.dyn.joint_torques(out.vd, controller.problem.G @ out.beta),
-                               atol=1e-6)
+    generalized = controller.problem.G @ out.beta
+    np.testing.assert_allclose(tau, controller.dyn.joint_torques(out.vd, generalized), atol=1e-6)
     assert np.linalg.norm(state.com_position[:2] - mid) < 0.01
 
 
