@@ -233,6 +233,18 @@ def test_infeasible_request_is_counted_and_gives_safe_torques(sim, lqr):
     assert controller.output.solved and controller.qp_failures == 1
 
 
+def test_a_non_finite_state_is_counted_and_holds_the_last_torques(sim, lqr):
+    controller = QpController(control_period=0.002)
+    state = sim.reset_standing()
+    controller.reset(state)
+    sample = ReferenceSample.hold(0.0, _feet_mid(state), lqr.K1, lqr.S1)
+    good = controller.update(state, sample, _stand_schedule(state))
+    state.com_velocity[1] = np.nan
+    tau = controller.update(state, sample, _stand_schedule(state))
+    assert controller.qp_failures == 1 and controller.output.status == 'non-finite state'
+    np.testing.assert_array_equal(tau, good)
+
+
 # ---- stance and swing --------------------------------------------------------------------
 
 def _swing_phase(start=1.0, end=1.8):

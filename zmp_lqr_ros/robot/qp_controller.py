@@ -30,6 +30,16 @@ from zmp_lqr_ros.robot.walking_controller import ReferenceSample
 GRAVITY = 9.81
 
 
+def _finite_state(state) -> bool:
+    """Return True if every number of the state the QP uses is finite."""
+    total = (float(np.sum(state.q)) + float(np.sum(state.qd))
+             + float(np.sum(state.pelvis_position)) + float(np.sum(state.pelvis_rotation))
+             + float(np.sum(state.pelvis_velocity)) + float(np.sum(state.pelvis_angular_velocity))
+             + float(np.sum(state.com_position)) + float(np.sum(state.com_velocity))
+             + sum(c.normal_force for c in state.contacts.values()))
+    return math.isfinite(total)
+
+
 @dataclass
 class QpOutput:
     """What the QP controller commanded at the last tick (for logging and tests)."""
@@ -116,6 +126,13 @@ class QpController:
         if not self._initialised:
             self.reset(state)
         t = reference.t
+        if not _finite_state(state):
+            # a state with NaN or inf (a bad estimate): nothing to solve; the last QP
+            # torques (or zero) for this tick, counted as a failure
+            self.qp_failures += 1
+            self.output.solved, self.output.status = False, 'non-finite state'
+            return (self._last_good.copy() if self._last_good is not None
+                    else np.zeros(N_TORQUE))
         phase = schedule.phase_at(t)
         dyn = self.dyn
         dyn.update(state)
