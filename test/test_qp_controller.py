@@ -384,3 +384,23 @@ def test_four_steps_through_the_node_processes_with_the_qp(tmp_path):
     assert summary['qp_failures'] == 0
     assert 0.0 < summary['qp_solve_ms_median'] <= summary['controller_tick_ms_median']
     assert summary['controller_tick_ms_median'] <= summary['controller_tick_ms_p99']
+
+
+def test_the_backend_chooses_the_controller_by_name():
+    from zmp_lqr_ros.robot.sim_backend import make_controller, PyBulletBackend
+    from zmp_lqr_ros.robot.walking_controller import WalkingController
+    assert isinstance(make_controller('qp', 0.002, 1.0, 1.0, 1.0), QpController)
+    assert isinstance(make_controller('jacobian_transpose', 0.002, 1.0, 1.0, 1.0),
+                      WalkingController)
+    with pytest.raises(ValueError, match='controller must be one of'):
+        make_controller('pid', 0.002, 1.0, 1.0, 1.0)
+    backend = PyBulletBackend(controller='qp')
+    try:
+        for _ in range(20):
+            backend.step(backend.sim.time, None, None)
+        stats = backend.controller_stats()
+        assert stats['controller'] == 'qp' and stats['controller_rate_hz'] == 500.0
+        assert stats['qp_failures'] == 0 and stats['qp_solve_ms_median'] > 0.0
+        assert stats['controller_tick_ms_median'] <= stats['controller_tick_ms_p99']
+    finally:
+        backend.close()
