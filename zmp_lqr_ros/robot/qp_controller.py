@@ -201,7 +201,9 @@ class QpController:
                 self.qp = self._new_solver()
                 self.qp.init(qp.H, qp.g, qp.A, qp.b, qp.C, qp.lower, qp.upper)
             else:
-                self.qp.update(qp.H, qp.g, qp.A, qp.b, qp.C, qp.lower, qp.upper)
+                # the scaling of init is kept: recomputing it every tick costs 4 x the solve
+                self.qp.update(qp.H, qp.g, qp.A, qp.b, qp.C, qp.lower, qp.upper,
+                               update_preconditioner=False)
             self.qp.solve()
             result = self.qp.results
             status = str(result.info.status).rsplit('.', 1)[-1]
