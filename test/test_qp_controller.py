@@ -335,7 +335,7 @@ def test_no_force_on_a_swing_foot(sim, lqr):
     controller.update(state, sample, Schedule())
     assert controller.support == ('left',)
     assert controller.output.solved
-    np.testing.assert_allclose(controller.output.wrenches['right'], np.zeros(6), atol=1e-9)
+    np.testing.assert_array_equal(controller.output.wrenches['right'], np.zeros(6))
     assert controller.output.wrenches['left'][2] > 0.0
 
 

@@ -216,7 +216,10 @@ class QpController:
                                                                       - start)
         self.solve_count += 1
         if ok:
-            vd, beta = x[:NV], x[NV:]
+            vd = x[:NV]
+            # beta to its bounds (it is within the solver's tolerance of them): a swing
+            # foot's force is exactly zero, a stance foot's edge weights never negative
+            beta = np.clip(x[NV:], self.problem.lower[-NB:], self.problem.upper[-NB:])
             tau = self.dyn.joint_torques(vd, self.problem.G @ beta)
             # the QP's limits hold to its tolerance; more than 1 % over is a failure
             ok = bool(np.all(np.abs(tau) <= 1.01 * self.efforts + 1e-3))

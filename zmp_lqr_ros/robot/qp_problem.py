@@ -61,16 +61,17 @@ class QpGains:
     swing_z_kd: float = 40.0
     swing_rotation_kp: float = 300.0
     swing_rotation_kd: float = 35.0
-    # pelvis orientation (upright, yaw = the feet's mean yaw)
-    pelvis_weight: float = 10.0
-    pelvis_kp: float = 150.0
-    pelvis_kd: float = 25.0
+    # pelvis orientation (upright, yaw = the feet's mean yaw): soft, so that the QP may
+    # tilt the trunk to move the COM further than the soles allow (the hip strategy)
+    pelvis_weight: float = 0.3
+    pelvis_kp: float = 50.0
+    pelvis_kd: float = 15.0
     # whole-body COM height (the LIPM's constant height)
     height_weight: float = 10.0
     height_kp: float = 100.0
     height_kd: float = 20.0
     # joint posture (nominal walking posture; back and neck upright)
-    posture_weight_trunk: float = 1.0
+    posture_weight_trunk: float = 0.01
     posture_weight_legs: float = 0.01
     posture_kp: float = 25.0
     posture_kd: float = 10.0
