@@ -245,6 +245,19 @@ def test_a_non_finite_state_is_counted_and_holds_the_last_torques(sim, lqr):
     np.testing.assert_array_equal(tau, good)
 
 
+def test_gains_that_are_no_lqrs_track_eq20(sim, lqr):
+    """An S1, K1 pair from which no positive definite R1 recovers: the QP tracks eq. 20."""
+    controller = QpController(control_period=0.002, gains=QpGains(com_weight=1e6))
+    state = sim.reset_standing()
+    controller.reset(state)
+    target = _feet_mid(state) + np.array([0.02, 0.0])
+    sample = ReferenceSample.hold(0.0, target, lqr.K1, -np.eye(4))   # S1 not K1's
+    controller.update(state, sample, _stand_schedule(state))
+    assert controller.lqr_gain_mismatches == 1 and controller.output.solved
+    x = np.concatenate([state.com_position[:2], state.com_velocity[:2]])
+    np.testing.assert_allclose(controller.output.u_lqr, sample.control(x), atol=1e-9)
+
+
 # ---- stance and swing --------------------------------------------------------------------
 
 def _swing_phase(start=1.0, end=1.8):

@@ -28,6 +28,8 @@ from zmp_lqr_ros.robot.qp_problem import (
 from zmp_lqr_ros.robot.walking_controller import ReferenceSample
 
 GRAVITY = 9.81
+#: The planner's default input weight R (Q = I): for gains that are no LQR's only.
+DEFAULT_R = 1e-3
 
 
 def _finite_state(state) -> bool:
@@ -93,6 +95,11 @@ class QpController:
         self.touchdowns: List[Touchdown] = []
         self.output = QpOutput()
         self._lqr_cache = (None, None, None, None)
+        # R1 = R + D^T Q D of the planner's default weights (Q = I, R = 1e-3 I), used only
+        # with gains from which no R1 recovers
+        D = self.com_height / GRAVITY
+        self._default_R1 = (DEFAULT_R + D * D) * np.eye(2)
+        self.lqr_gain_mismatches = 0
         self._initialised = False
 
     def _new_solver(self):
@@ -144,7 +151,10 @@ class QpController:
         x_nominal = np.concatenate([reference.com, reference.com_velocity])
         x_used = x_nominal + self.feedback_gain_scale * (x - x_nominal)
         R1, NT = self._lqr(reference)
-        g_u = com_hamiltonian(reference, x_used, R1, NT)
+        if NT is not None:
+            g_u = com_hamiltonian(reference, x_used, R1, NT)
+        else:   # gains that are no LQR's: track eq. 20's u with the default R1
+            g_u = -2.0 * R1 @ reference.control(x_used)
         self.problem.build(state, stance, t, R1, g_u, self.paths, self.foot_tracking_gain_scale)
         tau, solved, status = self._solve(state, stance, t)
         out = self.output
@@ -160,8 +170,10 @@ class QpController:
         if S1 is None or not (np.array_equal(S1, reference.S1)
                               and np.array_equal(K1, reference.K1)):
             R1, NT = lqr_terms(reference.S1, reference.K1)
-            if not np.all(np.linalg.eigvalsh(R1) > 0.0):
-                raise ValueError('lqr gains: S1 and K1 do not give a positive definite R1')
+            if not (np.all(np.isfinite(R1)) and np.all(np.linalg.eigvalsh(R1) > 0.0)):
+                # S1 and K1 are not the gains of one LQR: no Hamiltonian to descend
+                self.lqr_gain_mismatches += 1
+                R1, NT = self._default_R1, None
             self._lqr_cache = (reference.S1.copy(), reference.K1.copy(), R1, NT)
         return R1, NT
 

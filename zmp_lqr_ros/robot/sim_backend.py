@@ -62,7 +62,7 @@ class PyBulletBackend:
                  stance_width: float = 0.26, fall_height: float = 0.55,
                  fall_tilt: float = math.radians(40.0), control_period: float = 0.002,
                  foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0,
-                 controller: str = 'jacobian_transpose'):
+                 controller: str = 'qp'):
         """Create the simulator (robot standing at ``initial_pose``) and the controller."""
         import pybullet
         from zmp_lqr_ros.robot.simulator import Simulator   # imports pybullet
