@@ -256,6 +256,9 @@ def test_gains_that_are_no_lqrs_track_eq20(sim, lqr):
     assert controller.lqr_gain_mismatches == 1 and controller.output.solved
     x = np.concatenate([state.com_position[:2], state.com_velocity[:2]])
     np.testing.assert_allclose(controller.output.u_lqr, sample.control(x), atol=1e-9)
+    singular = ReferenceSample.hold(0.0, target, np.zeros((2, 4)), lqr.S1)   # K1 = 0
+    controller.update(state, singular, _stand_schedule(state))
+    assert controller.lqr_gain_mismatches == 2 and controller.output.solved
 
 
 # ---- stance and swing --------------------------------------------------------------------

@@ -169,8 +169,12 @@ class QpController:
         S1, K1, R1, NT = self._lqr_cache
         if S1 is None or not (np.array_equal(S1, reference.S1)
                               and np.array_equal(K1, reference.K1)):
-            R1, NT = lqr_terms(reference.S1, reference.K1)
-            if not (np.all(np.isfinite(R1)) and np.all(np.linalg.eigvalsh(R1) > 0.0)):
+            try:
+                R1, NT = lqr_terms(reference.S1, reference.K1)
+                recovered = np.all(np.isfinite(R1)) and np.all(np.linalg.eigvalsh(R1) > 0.0)
+            except np.linalg.LinAlgError:       # K1's velocity block singular
+                recovered = False
+            if not recovered:
                 # S1 and K1 are not the gains of one LQR: no Hamiltonian to descend
                 self.lqr_gain_mismatches += 1
                 R1, NT = self._default_R1, None
