@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from zmp_lqr_ros.resources import urdf_path
+from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
 from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, load_model, SIDES, SOLE_LINKS
 
 WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -72,7 +73,6 @@ class WholeBodyDynamics:
         self.sole_rotation: Dict[str, np.ndarray] = {}
         self.pelvis_jacobian = np.zeros((6, self.nv))
         self.pelvis_drift = np.zeros(6)
-        self._upper = np.triu_indices(self.nv, 1)
 
     def set_state(self, state) -> None:
         """Set q and v (Pinocchio convention) from a simulator RobotState."""
@@ -83,7 +83,7 @@ class WholeBodyDynamics:
         origin_velocity = np.asarray(state.pelvis_velocity, dtype=float) - (
             wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx)    # - w x (R c)
         self.q[:3] = state.pelvis_position
-        self.q[3:7] = pin.Quaternion(rot).coeffs()      # x, y, z, w
+        self.q[3:7] = matrix_to_quat(rot)               # x, y, z, w
         self.q[self._idx_q] = state.q
         self.v[:3] = rot.T @ origin_velocity
         self.v[3:6] = rot.T @ omega_world
@@ -98,13 +98,12 @@ class WholeBodyDynamics:
         """Compute every term at the current ``q`` and ``v``."""
         model, data, q, v = self.model, self.data, self.q, self.v
         pin.computeAllTerms(model, data, q, v)
-        M = data.M
-        M[self._upper[1], self._upper[0]] = M[self._upper]    # CRBA fills the upper triangle
-        self.M[:] = M
+        self.M[:] = data.M              # full and symmetric in Pinocchio 4 (the test checks)
         self.h[:] = data.nle
-        self.com[:] = data.com[0]
-        self.com_velocity[:] = data.vcom[0]
         self.J_com[:] = data.Jcom
+        # the COM from its subtree sums (reading data.com[0] converts the whole list)
+        self.com[:] = pin.centerOfMass(model, data, pin.KinematicLevel.POSITION, False)
+        np.dot(self.J_com, v, out=self.com_velocity)
         pin.updateFramePlacements(model, data)
         for side, frame in self._sole_frames.items():
             self.sole_jacobian[side] = pin.getFrameJacobian(model, data, frame, WORLD_ALIGNED)
