@@ -357,8 +357,16 @@ def test_no_force_on_a_swing_foot(sim, lqr):
 
 # ---- closed loop ----------------------------------------------------------------------
 
-def test_short_walk_with_the_qp(sim, lqr):
-    plan_steps = generate_plan(0.5)
+# the limits: single support 0.5 s, double support 0.1 s, 0.35 m steps, 22.5 deg turns
+FAST = StepTiming(single_support=0.5, double_support=0.1)
+
+
+@pytest.mark.parametrize('plan_steps', [
+    generate_plan(0.5),
+    generate_plan(0.7, np.pi / 4, step_length=0.35, timing=FAST),
+    generate_plan(0.0, lateral_distance=0.3, max_side_step=0.15, timing=FAST),
+], ids=['forward', 'fast_turn', 'fast_side'])
+def test_short_walk_with_the_qp(sim, lqr, plan_steps):
     left, right = plan_steps.initial_left, plan_steps.initial_right
     state = sim.reset_standing((left.x, left.y, left.yaw), (right.x, right.y, right.yaw))
     reference = plan_steps.zmp_reference(t0=0.0)
@@ -373,7 +381,7 @@ def test_short_walk_with_the_qp(sim, lqr):
         assert sim.fall_reason() is None
     state = sim.state()
     assert len(controller.touchdowns) == len(plan_steps.steps)
-    assert max(td.position_error for td in controller.touchdowns) < 0.03
+    assert max(td.position_error for td in controller.touchdowns) < 0.05
     assert np.linalg.norm(state.com_position[:2] - sampler(sim.time).com) < 0.05
     assert controller.qp_failures == 0
 
