@@ -386,6 +386,49 @@ def test_short_walk_with_the_qp(sim, lqr, plan_steps):
     assert controller.qp_failures == 0
 
 
+def test_four_steps_on_the_estimated_state_through_the_backend(lqr):
+    """
+    The QP on PyBulletBackend's default sensing: the state estimator's output, not the truth.
+
+    It fell after 3 of these 4 steps while the estimator held the trunk joints at
+    zero (COM estimate off by 6 cm rms, 13 cm at most, as the QP tilts the trunk).
+    """
+    from sim_plans import SampledPlan
+
+    from zmp_lqr_ros.robot.sensors import SensorParameters
+    from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+    plan_steps = generate_plan(0.75, 0.0)
+    left, right = plan_steps.initial_left, plan_steps.initial_right
+    midline = (0.5 * (left.x + right.x), 0.5 * (left.y + right.y), left.yaw)
+    backend = PyBulletBackend(initial_pose=midline, controller='qp',
+                              sensor_parameters=SensorParameters(seed=3))
+    try:
+        assert backend.sensing == 'estimated'
+        state = backend.sense()
+        reference = plan_steps.zmp_reference(t0=0.0)
+        x0 = np.concatenate([state.com_position[:2], state.com_velocity[:2]])
+        sampled = SampledPlan(lqr.solve(reference.breaks, reference.coefs, x0))
+        t, readings, com_errors = 0.0, None, []
+        while t < reference.t_final + 0.5:
+            backend.step(t, sampled, reference.schedule)
+            t += backend.dt
+            if backend.readings is not readings:
+                readings = backend.readings
+                com_errors.append(backend.sense().com_position
+                                  - backend.ground_truth().com_position)
+            assert backend.fall_reason() is None, f'fell at t = {t:.2f} s'
+        truth = backend.ground_truth()
+        controller = backend.controller
+        assert len(controller.touchdowns) == len(plan_steps.steps)
+        assert max(td.position_error for td in controller.touchdowns) < 0.05
+        assert np.linalg.norm(truth.com_position[:2] - sampled.com(t)) < 0.05
+        # the estimate the QP ran on (measured: 0.7 mm rms per axis)
+        assert np.sqrt(np.mean(np.square(com_errors))) < 0.005
+        assert controller.qp_failures == 0
+    finally:
+        backend.close()
+
+
 @pytest.mark.ros
 def test_four_steps_through_the_node_processes_with_the_qp(tmp_path):
     """

@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from sim_plans import SampledPlan
 from zmp_lqr_ros.estimation.kinematics import EstimatorKinematics
 from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
 from zmp_lqr_ros.footstep_plans import load_plan
@@ -22,7 +23,6 @@ from zmp_lqr_ros.resources import config_path
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_x, rot_z, yaw_of
 from zmp_lqr_ros.robot.model import LEG_SLICE, nominal_joint_positions, SIDES, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.sensors import SensorParameters, SensorReadings
-from zmp_lqr_ros.robot.walking_controller import PlanSampler
 
 #: Bounds over the paper walk (measured on this branch: pelvis drift 4 mm, yaw 3 mrad,
 #: COM 2.5 mm rms, touchdown 5 mm; the bounds leave room for other seeds and machines,
@@ -53,6 +53,32 @@ def test_kinematics_match_the_leg_fk_and_the_com_derivative():
     numeric = (com(q + h * qd) - com(q - h * qd)) / (2 * h)
     assert np.allclose(result.com, com(q), atol=1e-12)
     assert np.allclose(result.com_rate, numeric, atol=1e-8)
+
+
+def test_kinematics_with_the_trunk_moved_match_pinocchio():
+    """The QP tilts the trunk (up to 0.2 rad): the COM and its rate must follow (Pinocchio)."""
+    pytest.importorskip('pinocchio')
+    from types import SimpleNamespace
+
+    from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
+    rng = np.random.default_rng(1)
+    kinematics = EstimatorKinematics()
+    dynamics = WholeBodyDynamics()
+    for _ in range(3):
+        q = nominal_joint_positions() + rng.normal(0.0, 0.2, 16)
+        qd = rng.normal(0.0, 1.0, 16)
+        result = kinematics.evaluate(q, qd)
+        # the pelvis at the origin, still: the COM and its velocity are the pelvis-frame ones
+        dynamics.update(SimpleNamespace(
+            pelvis_position=np.zeros(3), pelvis_rotation=np.eye(3), pelvis_velocity=np.zeros(3),
+            pelvis_angular_velocity=np.zeros(3), q=q, qd=qd))
+        # 2e-5 m: Pinocchio also counts the 1 g sole frames
+        assert np.allclose(result.com, dynamics.com, atol=2e-5)
+        assert np.allclose(result.com_rate, dynamics.com_velocity, atol=2e-5)
+        trunk_still = q.copy()
+        trunk_still[:4] = 0.0
+        # not a check that cannot fail: the trunk angles move the COM by cm here
+        assert np.linalg.norm(kinematics.evaluate(trunk_still, qd).com - result.com) > 0.005
 
 
 def _readings(t, q, rot, accel=(0.0, 0.0, 9.81), fz=(800.0, 800.0)):
@@ -125,40 +151,6 @@ def test_a_non_finite_sample_is_refused_and_the_last_estimate_kept():
 def test_invalid_estimator_parameters_are_rejected(field, value):
     with pytest.raises(ValueError, match=field):
         EstimatorParameters(**{field: value})
-
-
-class SampledPlan:
-    """A core plan behind the query methods the backend samples (tabulated once)."""
-
-    def __init__(self, plan):
-        self._sampler = PlanSampler(plan)
-        self.t_start = float(plan.breaks[0])
-        self.K1, self.S1 = self._sampler.K1, self._sampler.S1
-        self.zmp_final = self._sampler.zmp_final
-        self._t, self._sample = None, None
-
-    def _at(self, t):
-        if t != self._t:
-            self._t, self._sample = t, self._sampler(t)
-        return self._sample
-
-    def com(self, t):
-        return self._at(t).com
-
-    def com_velocity(self, t):
-        return self._at(t).com_velocity
-
-    def com_acceleration(self, t):
-        return self._at(t).com_acceleration
-
-    def zmp(self, t):
-        return self._at(t).zmp
-
-    def k2(self, t):
-        return self._at(t).k2
-
-    def s2(self, t):
-        return self._at(t).s2
 
 
 @pytest.fixture(scope='module')

@@ -2,16 +2,105 @@
 Kinematics the state estimator needs, in the pelvis frame: sole poses, COM and its rate.
 
 Built on :mod:`zmp_lqr_ros.robot.leg_ik` (the analytic leg chains read from
-the URDF). The upper body is rigid with the trunk joints at zero, as in
-``BodyKinematics.com_in_pelvis`` (the controller holds them there).
+the URDF) and, for the upper body, :class:`TrunkKinematics`: the links above
+the hips moved by the measured trunk joints (TRUNK_JOINTS). The J^T
+controller holds those at zero, but the QP tilts the trunk (hip strategy, up
+to 0.2 rad on back_bky over a 4-step walk), which moves the COM by several cm.
 """
 
-from typing import Dict, NamedTuple
+import math
+from typing import Dict, NamedTuple, Tuple
 
 import numpy as np
 
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics
-from zmp_lqr_ros.robot.model import LEG_SLICE, SIDES
+from zmp_lqr_ros.robot.model import LEG_SLICE, RobotModel, SIDE_PREFIX, SIDES, TRUNK_JOINTS
+
+TRUNK_SLICE = slice(0, len(TRUNK_JOINTS))
+
+
+def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Return the rotation by ``angle`` about the unit vector ``axis`` (Rodrigues)."""
+    x, y, z = axis
+    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle) * skew + (1.0 - math.cos(angle)) * (skew @ skew)
+
+
+class TrunkKinematics:
+    """
+    The links above the hips on the trunk joints: their first mass moment in the pelvis frame.
+
+    Rigid bodies: the pelvis and the child link of each trunk joint, each with
+    the links welded to it by fixed joints (the arms to utorso). URDF joint
+    frames are parallel to their parent's at zero (no rpy), as
+    ``RobotModel.link_origin_zero`` assumes.
+    """
+
+    def __init__(self, model: RobotModel):
+        """Group the upper-body links into the bodies the trunk joints move."""
+        self.joints = [model.joint(name) for name in TRUNK_JOINTS]
+        body_of_link = {model.root: -1}
+        for index, joint in enumerate(self.joints):
+            body_of_link[joint.child] = index
+        leg_links = set()
+        for side in SIDES:
+            leg_links.update(model.subtree_links(f'{SIDE_PREFIX[side]}_uglut'))
+        parents = {j.child: j for j in model.joints.values()}
+        count = len(self.joints) + 1            # the pelvis is row 0, joint i's child row i + 1
+        self.masses = np.zeros(count)
+        self.moments = np.zeros((count, 3))     # sum m c in each body's own frame
+        for name, link in model.links.items():
+            if name in leg_links:
+                continue
+            offset, current = np.array(link.com, dtype=float), name
+            while current not in body_of_link:
+                joint = parents[current]
+                if joint.kind != 'fixed':
+                    raise ValueError(f'upper-body joint {joint.name} is neither fixed nor '
+                                     f'in TRUNK_JOINTS')
+                offset += joint.origin
+                current = joint.parent
+            row = body_of_link[current] + 1
+            self.masses[row] += link.mass
+            self.moments[row] += link.mass * offset
+        self.mass = float(self.masses.sum())
+        self._parent_row = [body_of_link[j.parent] + 1 for j in self.joints]
+        if any(parent > index for index, parent in enumerate(self._parent_row)):
+            raise ValueError('TRUNK_JOINTS must list each joint after its parent')
+        # the bodies below each joint (itself included): the rows whose chain passes through it
+        self._distal = []
+        for index in range(len(self.joints)):
+            rows = [index + 1]
+            for other in range(index + 1, len(self.joints)):
+                if self._parent_row[other] in rows:
+                    rows.append(other + 1)
+            self._distal.append(rows)
+
+    def evaluate(self, q: np.ndarray, qd: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """
+        Return the upper body's sum m c (3,) and its rate (3,) at trunk joints q, qd.
+
+        Rate: sum over the joints j of a_j x (sum_{l >= j} m_l c_l - m_{>= j} p_j) qd_j
+        (axis a_j through p_j, in the pelvis frame).
+        """
+        rotations = [np.eye(3)]
+        origins = [np.zeros(3)]
+        pivots, axes = [], []
+        for index, joint in enumerate(self.joints):
+            parent = self._parent_row[index]
+            rot, origin = rotations[parent], origins[parent]
+            pivots.append(origin + rot @ np.asarray(joint.origin, dtype=float))
+            axis = np.asarray(joint.axis, dtype=float)
+            axes.append(rot @ axis)
+            rotations.append(rot @ axis_rotation(axis, float(q[index])))
+            origins.append(pivots[-1])
+        moments = [self.masses[row] * origins[row] + rotations[row] @ self.moments[row]
+                   for row in range(len(rotations))]
+        rate = np.zeros(3)
+        for index, rows in enumerate(self._distal):
+            lever = sum(moments[row] - self.masses[row] * pivots[index] for row in rows)
+            rate += np.cross(axes[index], lever) * float(qd[index])
+        return sum(moments), rate
 
 
 class PelvisFrameKinematics(NamedTuple):
@@ -29,6 +118,7 @@ class EstimatorKinematics:
     def __init__(self, kinematics: BodyKinematics = None):
         """Use the given body kinematics (default: the package's URDF)."""
         self.body = kinematics or BodyKinematics()
+        self.trunk = TrunkKinematics(self.body.model)
         # the mass com_in_pelvis divides by (the massless-in-practice sole frames aside)
         self.total_mass = self.body.upper_mass + sum(leg.mass for leg in self.body.legs.values())
 
@@ -36,14 +126,16 @@ class EstimatorKinematics:
         """
         Return the pelvis-frame kinematics at joint positions q and velocities qd.
 
-        COM rate: dc/dt = sum over the leg joints j of (a_j x (sum_{l >= j}
+        The upper body on the measured trunk joints (TrunkKinematics). COM
+        rate: its rate plus, for the leg joints j, (a_j x (sum_{l >= j}
         m_l c_l - m_{>=j} p_j)) qd_j / M, the links l >= j being those distal
         to joint j (axis a_j through p_j).
         """
         body = self.body
         q_list, qd_list = q.tolist(), qd.tolist()
-        mx, my, mz = (body.upper_mass * body.upper_com).tolist()
-        rx = ry = rz = 0.0
+        upper, upper_rate = self.trunk.evaluate(q[TRUNK_SLICE], qd[TRUNK_SLICE])
+        mx, my, mz = upper.tolist()
+        rx, ry, rz = upper_rate.tolist()
         soles, rotations = {}, {}
         for side in SIDES:
             leg = body.legs[side]

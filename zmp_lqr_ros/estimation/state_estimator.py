@@ -26,10 +26,12 @@ horizontal position are unobservable and drift slowly; pitch and roll come
 from the IMU.
 
 Outputs a :class:`RobotState` like the simulator's: pelvis from the filter
-(orientation and rate from the IMU), soles by forward kinematics of the
-measured joints from the estimated pelvis, the COM from the same kinematics
-(c = p + R c_pelvis(q), dc/dt = v + w x R c_pelvis + R J_c qd) and the foot
-contacts from the measured wrenches.
+(orientation and rate from the IMU; pelvis_velocity is, as in the
+simulator's state, the pelvis link COM's: v + w x R c_link), soles by
+forward kinematics of the measured joints (trunk included) from the
+estimated pelvis, the COM from the same kinematics (c = p + R c_pelvis(q),
+dc/dt = v + w x R c_pelvis + R J_c qd) and the foot contacts from the
+measured wrenches.
 """
 
 from dataclasses import dataclass
@@ -88,6 +90,10 @@ class StateEstimator:
         self.params = params or EstimatorParameters()
         self.dt = float(dt)
         self.kinematics = kinematics or EstimatorKinematics()
+        model = self.kinematics.body.model
+        # RobotState.pelvis_velocity is that of the pelvis link's COM (the filter's v is the
+        # frame origin's, where the IMU sits)
+        self._pelvis_com = np.array(model.links[model.root].com, dtype=float)
         self.x = np.zeros(STATE_SIZE)
         self.covariance = np.eye(STATE_SIZE)
         self.in_contact = {side: True for side in SIDES}
@@ -227,6 +233,7 @@ class StateEstimator:
         pelvis, velocity = self.x[P].copy(), self.x[V].copy()
         omega = rot @ readings.imu_angular_velocity
         com_offset = rot @ local.com
+        pelvis_com_velocity = velocity + cross(omega, rot @ self._pelvis_com)
         soles = {s: pelvis + rot @ local.sole_positions[s] for s in SIDES}
         sole_rotations = {s: rot @ local.sole_rotations[s] for s in SIDES}
         contacts = {}
@@ -237,7 +244,8 @@ class StateEstimator:
                                          4 if self.in_contact[side] else 0)
         return RobotState(
             time=readings.time, q=readings.q, qd=readings.qd, pelvis_position=pelvis,
-            pelvis_rotation=rot, pelvis_velocity=velocity, pelvis_angular_velocity=omega,
+            pelvis_rotation=rot, pelvis_velocity=pelvis_com_velocity,
+            pelvis_angular_velocity=omega,
             com_position=pelvis + com_offset,
             com_velocity=velocity + cross(omega, com_offset) + rot @ local.com_rate,
             sole_positions=soles, sole_rotations=sole_rotations, contacts=contacts)
