@@ -5,7 +5,7 @@ atlas_bridge:
   ros__parameters:
     physics_rate: 1000              # Hz, fixed physics step (read-only)
     control_rate: 500               # Hz, whole-body controller (torques held between ticks)
-    controller: jacobian_transpose  # or qp (doc/qp_controller.md); read-only
+    controller: qp  # or jacobian_transpose (doc/qp_controller.md); read-only
     publish_rate: 250.0             # Hz, /clock and sensing topics
     joint_state_rate: 50.0          # Hz, joint_states (read-only)
     diagnostics_rate: 2.0           # Hz

@@ -432,10 +432,9 @@ def test_four_steps_on_the_estimated_state_through_the_backend(lqr):
 @pytest.mark.ros
 def test_four_steps_through_the_node_processes_with_the_qp(tmp_path):
     """
-    zmp-lqr-demo --controller qp: planner, bridge and footstep publisher processes.
+    zmp-lqr-demo with the bridge's defaults: the QP on the estimated state.
 
-    On the simulator's exact state (sensing:=ideal): on the estimated state the
-    QP falls after 3 of these 4 steps today (lockstep or not).
+    Planner, bridge and footstep publisher processes, free-running.
     """
     import json
 
@@ -447,12 +446,12 @@ def test_four_steps_through_the_node_processes_with_the_qp(tmp_path):
     save_plan(plan, tmp_path / 'four_steps.yaml')
     out = tmp_path / 'walk'
     code = demo.main(['--plan', str(tmp_path / 'four_steps.yaml'), '--output', str(out),
-                      '--controller', 'qp', '--bridge-param', 'sensing:=ideal', '--quiet',
-                      '--timeout', '600'])
+                      '--quiet', '--timeout', '600'])
     summary = json.loads((out / 'summary.json').read_text())
     assert code == 0, summary.get('error')
     assert summary['completed'] is True and summary['steps_completed'] == 4
     assert summary['final_position_error_m'] <= 0.10
+    assert summary['sensing'] == 'estimated'
     assert summary['controller'] == 'qp' and summary['controller_rate_hz'] == 500.0
     assert summary['qp_failures'] == 0
     assert 0.0 < summary['qp_solve_ms_median'] <= summary['controller_tick_ms_median']

@@ -160,7 +160,8 @@ def paper_walk():
     plan = load_plan(config_path('paper_walk.yaml'))
     left, right = plan.initial_left, plan.initial_right
     midline = (0.5 * (left.x + right.x), 0.5 * (left.y + right.y), left.yaw)
-    backend = PyBulletBackend(initial_pose=midline, sensor_parameters=SensorParameters(seed=1))
+    backend = PyBulletBackend(initial_pose=midline, sensor_parameters=SensorParameters(seed=1),
+                              controller='jacobian_transpose')
     try:
         dead_reckoning = StateEstimator(EstimatorParameters(leg_odometry=False),
                                         backend.estimator.dt)

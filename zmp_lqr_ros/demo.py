@@ -566,7 +566,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help='scale of the LQR feedback K1 in the bridge (0 = open loop replay)')
     p.add_argument('--controller', choices=CONTROLLERS, default=None,
                    help='whole-body controller of the bridge (default: the bridge\'s, '
-                        'jacobian_transpose); see doc/qp_controller.md')
+                        'qp); see doc/qp_controller.md')
     p.add_argument('--experiment', action='store_true',
                    help='run nominal, poor tracking with and without replanning; write '
                         'experiment.json and experiment.png')

@@ -119,7 +119,7 @@ PARAMETERS = {
     'physics_rate': (1000, 'physics steps per simulated second (Hz)', 100, 5000, True),
     'control_rate': (500, 'whole-body controller rate (Hz, torques held between ticks)', 50,
                      5000, True),
-    'controller': ('jacobian_transpose', 'whole-body controller: ' + ' or '.join(CONTROLLERS)
+    'controller': ('qp', 'whole-body controller: ' + ' or '.join(CONTROLLERS)
                    + ' (doc/qp_controller.md)', None, None, True),
     'publish_rate': (250.0, '/clock and sensing publication rate in sim time (Hz)',
                      10.0, 1000.0, False),

@@ -75,7 +75,7 @@ class PyBulletBackend:
                  foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0,
                  sensing: str = 'estimated', sensor_parameters: SensorParameters = None,
                  estimator_parameters: EstimatorParameters = None,
-                 controller: str = 'jacobian_transpose'):
+                 controller: str = 'qp'):
         """Create the simulator (robot standing at ``initial_pose``) and the controller."""
         import pybullet
         from zmp_lqr_ros.robot.simulator import Simulator   # imports pybullet
