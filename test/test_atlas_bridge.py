@@ -430,6 +430,35 @@ def test_pybullet_backend_stands_until_a_future_stamped_plan_starts():
 
 
 @pytest.mark.sim
+def test_a_controller_that_raises_gets_joint_damping_and_is_counted():
+    """
+    A tick whose controller raises (the leg IK of a fallen robot) does not stop the bridge.
+
+    The backend applies -FALLBACK_JOINT_DAMPING * qd for that tick (checked against the
+    torques it sent), counts the error and keeps its text for the diagnostics; a backend
+    that let the exception through fails at the first step.
+    """
+    from zmp_lqr_ros.robot import sim_backend
+    backend = sim_backend.PyBulletBackend()
+    try:
+        def no_leg_solution(state, sample, schedule):
+            raise ValueError('ankle too close to the hip axis: no leg solution')
+        backend.controller.update = no_leg_solution
+        t = 0.0
+        for _ in range(2 * backend.control_every):
+            backend.step(t, None, None)
+            t += backend.dt
+        qd = np.asarray(backend.sense().qd, float)      # the state of the last control tick
+        assert backend.controller_errors == 2
+        assert backend.last_controller_error.startswith('ValueError: ankle too close')
+        assert backend.controller_stats()['controller_errors'] == 2
+        expected = backend.sim.set_torques(-sim_backend.FALLBACK_JOINT_DAMPING * qd)
+        assert np.allclose(backend.torques, expected)
+    finally:
+        backend.close()
+
+
+@pytest.mark.sim
 def test_real_backend_publishes_noisy_sensing_the_estimate_and_the_ground_truth(
         harness_factory):
     """Standing PyBullet robot: imu/data, joint_states, estimate vs ground_truth topics."""

@@ -231,6 +231,7 @@ class AtlasBridge(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._lock = threading.Lock()
         self._errors = 0
+        self._controller_errors_reported = 0
         self._last_error = ''
         self._last_error_stamp = 0.0
         self._plan: Optional[MessagePlan] = None
@@ -353,6 +354,15 @@ class AtlasBridge(Node):
         return SetParametersResult(successful=True)
 
     # -- errors
+    def _report_controller_errors(self) -> None:
+        """Log (at most once a second) the ticks whose controller raised; the bridge goes on."""
+        count = getattr(self.backend, 'controller_errors', 0)
+        if count != self._controller_errors_reported:
+            self._controller_errors_reported = count
+            self.get_logger().error(
+                f'controller failed on {count} ticks so far (joint damping instead): '
+                f'{self.backend.last_controller_error}', throttle_duration_sec=1.0)
+
     def _reject(self, what: str, err: Exception) -> None:
         self._errors += 1
         self._last_error = f'{what}: {err}'
@@ -517,6 +527,7 @@ class AtlasBridge(Node):
             self.backend.step(self.sim_ns * 1e-9, self._active_plan, self._schedule)
             self.sim_ns += self._step_ns
             tick += 1
+            self._report_controller_errors()
             if tick % publish_every == 0:
                 sensing = self.backend.sense()
                 self._check_fall()

@@ -38,6 +38,10 @@ SENSING_MODES = ('estimated', 'ideal')
 CONTROLLERS = ('qp', 'jacobian_transpose')
 #: Control ticks kept for the tick-time statistics.
 TICK_HISTORY = 4096
+#: Joint damping (N m s/rad) applied for a tick whose controller raised (e.g. the leg IK of
+#: a fallen robot has no solution): the robot goes limp and damped instead of the bridge
+#: stopping; the errors are counted and reported (controller_errors).
+FALLBACK_JOINT_DAMPING = 20.0
 
 
 def make_controller(name: str, control_period: float, foot_tracking_gain_scale: float,
@@ -114,6 +118,8 @@ class PyBulletBackend:
                                           friction)
         self._tick_ms = np.zeros(TICK_HISTORY)
         self._tick_count = 0
+        self.controller_errors = 0
+        self.last_controller_error = ''
         self.controller.reset(state)
         feet = {s: Footstep(s, float(state.sole_positions[s][0]),
                             float(state.sole_positions[s][1]), yaw_of(state.sole_rotations[s]))
@@ -180,9 +186,15 @@ class PyBulletBackend:
                 plan = None
             sample = self._sample(t, plan)
             start = time.perf_counter()
-            tau = self.controller.update(self._estimate(), sample,
-                                         schedule if schedule is not None
-                                         else self._stand_schedule)
+            state = self._estimate()
+            try:
+                tau = self.controller.update(state, sample,
+                                             schedule if schedule is not None
+                                             else self._stand_schedule)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+                self.controller_errors += 1
+                self.last_controller_error = f'{type(err).__name__}: {err}'
+                tau = -FALLBACK_JOINT_DAMPING * np.asarray(state.qd, float)
             self._tick_ms[self._tick_count % TICK_HISTORY] = 1e3 * (time.perf_counter() - start)
             self._tick_count += 1
             self.torques = self.sim.set_torques(tau)
@@ -198,7 +210,8 @@ class PyBulletBackend:
                 'controller_tick_ms_p99': (float(np.percentile(ticks, 99)) if len(ticks)
                                            else math.nan),
                 'qp_solve_ms_median': solve() if solve is not None else math.nan,
-                'qp_failures': int(getattr(self.controller, 'qp_failures', 0))}
+                'qp_failures': int(getattr(self.controller, 'qp_failures', 0)),
+                'controller_errors': self.controller_errors}
 
     def push(self, force, duration: float) -> None:
         """Push the pelvis with a world-frame force for ``duration`` s."""
