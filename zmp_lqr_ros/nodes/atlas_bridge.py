@@ -88,7 +88,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
                                     MIN_CONTACT_HYSTERESIS)
@@ -98,7 +98,6 @@ from zmp_lqr_ros.robot.sim_backend import CONTROLLERS, PyBulletBackend, SENSING_
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
 NS = 1_000_000_000
-SIDES = ('left', 'right')
 
 
 # ----------------------------------------------------------------------------- helpers

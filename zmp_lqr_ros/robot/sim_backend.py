@@ -25,11 +25,10 @@ import numpy as np
 from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.robot.leg_ik import yaw_of
-from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
+from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, SIDES
 from zmp_lqr_ros.robot.sensors import RobotSensors, SensorParameters
 from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
 
-SIDES = ('left', 'right')
 #: Physics time the robot stands before the clock starts (s).
 SETTLE_TIME = 0.05
 SENSING_MODES = ('estimated', 'ideal')
