@@ -355,6 +355,30 @@ def test_fast_matches_reference(lqr, n, k, seed):
         assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
 
 
+@pytest.mark.parametrize('n, k, seed', [(1, 0, 0), (3, 4, 2), (40, 1, 3), (25, 3, 4)])
+def test_sample_points_matches_reference_path(lqr, n, k, seed):
+    """The one-pass sampling of the fast plan against the expm path's public methods."""
+    rng = np.random.default_rng(seed)
+    breaks, coefs = random_reference(rng, n, k)
+    x0 = rng.normal(size=4)
+    fast = lqr.solve(breaks, coefs, x0, method='fast')
+    ref = lqr.solve(breaks, coefs, x0, method='reference')
+    seg = np.sort(rng.integers(0, n, 300))
+    tau = rng.uniform(0.0, 1.0, seg.size) * np.diff(breaks)[seg]
+    seg = np.r_[seg, np.arange(n), np.arange(n)]        # both sides of every break
+    tau = np.r_[tau, np.zeros(n), np.diff(breaks)]
+    t = breaks[seg] + tau
+    left = np.arange(t.size) >= t.size - n               # the left limits at the breaks
+    for plan in (fast, ref):
+        p = plan.sample_points(t, seg)
+        want = (ref.com(t), ref.com_velocity(t), ref.com_acceleration(t), ref.zmp(t),
+                ref.zmp(t, 1), ref.zmp(t, 2), ref.s2(t), ref.k2(t))
+        for name, a, b in zip(p._fields, p, want):
+            if name not in ('com', 'com_velocity', 's2'):  # the others may jump at breaks
+                a, b = a[~left], b[~left]
+            assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
+
+
 def printed_beta(pm, cbar):
     """Return beta by the printed eq. 27 (beta_{j,0} = B2 c_0): a deliberately wrong input."""
     beta = np.zeros(cbar.shape[:2] + (4,))

@@ -31,9 +31,10 @@ from scipy.linalg import expm, solve_continuous_are, solve_sylvester
 
 from zmp_lqr_ros.polynomials import segment_values
 from zmp_lqr_ros.validation import finite_array, positive_float, spd_matrix
-from zmp_lqr_ros.zmp_plan import ArrayLike, PlanSamples, ZmpPlan
+from zmp_lqr_ros.zmp_plan import ArrayLike, PlanSamples, PointSamples, ZmpPlan
 
-__all__ = ['ZmpLqr', 'ZmpPlan', 'PlanSamples', 'CHUNK_EXPONENT', 'MAX_EIGENBASIS_CONDITION']
+__all__ = ['ZmpLqr', 'ZmpPlan', 'PlanSamples', 'PointSamples', 'CHUNK_EXPONENT',
+           'MAX_EIGENBASIS_CONDITION']
 
 #: Largest |Re(lam)| * (time span) inside one chunk of the fast path's recurrences, so
 #: every weight e^{lam (t - T_chunk)} lies in [e^-CHUNK_EXPONENT, 1] (no overflow).
@@ -208,6 +209,11 @@ class ZmpLqr:
         """Joint dynamics of z = [xbar; s2] (eq. 35)."""
         self.Bz = np.vstack([B @ self.K_y, self.B2])
         """Joint input matrix of z = [xbar; s2] (eq. 36)."""
+        self._policy_map = np.zeros((10, 4))
+        """[xbar, s2, ybar_d] @ _policy_map = [u, k2] (eqs. 20, 21): the sampling product."""
+        self._policy_map[:4, :2] = self.K1.T
+        self._policy_map[4:8, :2] = self._policy_map[4:8, 2:] = self.K_s2.T
+        self._policy_map[8:, :2] = self._policy_map[8:, 2:] = self.K_y.T
         self.M = solve_sylvester(self.A_cl, -self.A2, -B @ self.K_s2)
         """Coupling M: (A + B K1) M - M A2 = -B K_s2, so Az [M; I] = [M; I] A2 (eq. D1)."""
         self._expm_cl = _BatchedExpm(self.A_cl)

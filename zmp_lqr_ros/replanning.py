@@ -710,8 +710,8 @@ class WalkingSession:
         The grid of the full reference (from t0, a left-limit point before
         every interior break) depends on the timing only and is cached; a
         replan takes the points after now and puts one at now.  The ZMP and
-        its derivatives come from one Horner pass over the reference, the COM,
-        u, s2 and k2 from one closed-form pass (ZmpPlan.evaluate).
+        its derivatives, the COM, u, s2 and k2 come from one pass
+        (ZmpPlan.sample_points, on the grid's segments: no search).
         """
         key = (full.breaks.tobytes(), self.sample_period)
         if self._grid_cache is None or self._grid_cache[0] != key:
@@ -726,18 +726,21 @@ class WalkingSession:
         seg = np.empty(m, dtype=np.int64)
         seg[1:] = grid_seg[i:]
         t = (start_ns + offsets) * 1e-9
-        seg[0] = min(max(int(np.searchsorted(full.breaks, t[0], side='right')) - 1, 0),
-                     full.coefs.shape[0] - 1)
-        zmp, zmp_v, zmp_a = poly_eval(full.coefs, seg, t - full.breaks[seg])
-        com, com_v, com_a, _, s2, k2 = plan.evaluate(t)    # one closed-form pass
+        # the plan's segments are the full reference's from the one containing start on
+        # (truncated re-expands it about start): shift the grid's segment indices
+        seg -= full.coefs.shape[0] - plan.coefs.shape[0]
+        seg[0] = 0
+        np.maximum(seg, 0, out=seg)
+        p = plan.sample_points(t, seg)              # one pass: reference, COM, u, s2, k2
         gains = np.empty((m, 32))
-        gains[:, 0:2] = k2
-        gains[:, 2:6] = s2
+        gains[:, 0:2] = p.k2
+        gains[:, 2:6] = p.s2
         gains[:, 6:30] = self._constant_gains()
         gains[:, 30:32] = plan.zmp_final
         ground = self.ground_z()
-        return TrajectorySamples(start_ns, offsets, t, com, com_v, com_a, zmp, zmp_v, zmp_a,
-                                 s2, k2, gains, ground + self.lqr.com_height, ground)
+        return TrajectorySamples(start_ns, offsets, t, p.com, p.com_velocity,
+                                 p.com_acceleration, p.zmp, p.zmp_velocity, p.zmp_acceleration,
+                                 p.s2, p.k2, gains, ground + self.lqr.com_height, ground)
 
     def _constant_gains(self) -> np.ndarray:
         """Return K1 and S1 row-major (24,), the gain columns that only an LQR build changes."""

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, NamedTuple, Tuple, Union
 
 import numpy as np
 
-from zmp_lqr_ros.polynomials import segment_values
+from zmp_lqr_ros.polynomials import segment_derivatives, segment_values
 
 if TYPE_CHECKING:                                # only for annotations: no import cycle
     from zmp_lqr_ros.lqr import ZmpLqr
@@ -25,6 +25,19 @@ class PlanSamples(NamedTuple):
     com_velocity: np.ndarray
     com_acceleration: np.ndarray
     zmp: np.ndarray
+    s2: np.ndarray
+    k2: np.ndarray
+
+
+class PointSamples(NamedTuple):
+    """A plan and its reference at m points (ZmpPlan.sample_points), each field (m, d)."""
+
+    com: np.ndarray
+    com_velocity: np.ndarray
+    com_acceleration: np.ndarray
+    zmp: np.ndarray
+    zmp_velocity: np.ndarray
+    zmp_acceleration: np.ndarray
     s2: np.ndarray
     k2: np.ndarray
 
@@ -56,6 +69,7 @@ class ZmpPlan:
         self.method = method
         """'fast' (eigen-coordinates) or 'reference' (Algorithms 1, 2 with expm)."""
         self._data = data
+        self._point_data = None     # sample_points' stacked polynomial, built on first use
 
     # ---------------------------------------------------------------- evaluation
     def _locate(self, t: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -158,6 +172,55 @@ class ZmpPlan:
         u = xbar @ self.lqr.K1.T + k2
         out = [xbar[:, :2] + self.zmp_final, xbar[:, 2:], u, ybar + self.zmp_final, s2, k2]
         return PlanSamples(*(self._out(v, scalar) for v in out))
+
+    def sample_points(self, t: np.ndarray, segment: np.ndarray) -> PointSamples:
+        """
+        Plan and reference at m sorted times inside [breaks[0], t_final], in one pass.
+
+        A trusted internal path (no checks): ``segment`` (m,) is each time's
+        segment (0..n-1; a time at a break may name either side, both give the
+        same values to rounding).  On the fast path the reference and the
+        particular solution are one stacked piecewise polynomial (one Horner
+        pass with two derivatives), the eigen-modes one exponential, and
+        [u, k2] one product (eqs. 20, 21, F1); otherwise ``evaluate``.
+        """
+        tau = t - self.breaks[segment]
+        if self.method != 'fast':
+            zmp = segment_derivatives(self.coefs, segment, tau, 2)
+            com, com_v, u, _, s2, k2 = self.evaluate(t)
+            return PointSamples(com, com_v, u, zmp[0], zmp[1], zmp[2], s2, k2)
+        if self._point_data is None:
+            self._point_data = self._stack_point_data()
+        stacked, offset, modes, dt = self._point_data
+        lqr = self.lqr
+        nm = lqr._n_modes
+        poly = segment_derivatives(stacked, segment, tau, 2)      # (3, m, 10)
+        # stable modes referenced at t_j (tau), unstable ones at t_{j+1} (dt_j - tau)
+        local = np.empty((2, 1, tau.size))
+        local[0, 0] = tau
+        np.subtract(dt[segment], tau, out=local[1, 0])
+        np.maximum(local[1, 0], 0.0, out=local[1, 0])
+        weights = np.exp(lqr._lam_col * local).reshape(2 * nm, -1)
+        values = poly[0] - offset                                 # [xbar; s2; ybar] parts
+        values[:, :8] += (lqr._to_z @ (weights * modes[:, segment])).real.T
+        policy = values @ lqr._policy_map                         # [u, k2]
+        com = values[:, :2] + self.zmp_final
+        return PointSamples(com, values[:, 2:4], policy[:, :2], poly[0, :, 8:],
+                            poly[1, :, 8:], poly[2, :, 8:], values[:, 4:8], policy[:, 2:])
+
+    def _stack_point_data(self) -> tuple:
+        """[b | coefs] as one (n, k+1, 10) polynomial, its offsets, [q_j; r_j], dt."""
+        b, shift, q, r = self._data
+        n, k1 = self.coefs.shape[0], self.coefs.shape[1]
+        stacked = np.empty((n, k1, 10))
+        stacked[:, :, :8] = b.reshape(k1, 8, n).transpose(2, 0, 1)
+        stacked[:, :, 8:] = self.coefs
+        offset = np.concatenate((shift, self.zmp_final))
+        nm = q.shape[0]
+        modes = np.empty((2 * nm, n), dtype=complex)
+        modes[:nm] = q[:, :n]
+        modes[nm:] = r
+        return stacked, offset, modes, self.breaks[1:] - self.breaks[:-1]
 
     def s2(self, t: ArrayLike) -> np.ndarray:
         """Linear cost-to-go term s2 of eqs. 22 and 25, (m, 4)."""
