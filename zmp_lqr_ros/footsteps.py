@@ -52,8 +52,9 @@ sole geometry (overlap, support polygons, exact distances) in
 """
 
 from dataclasses import dataclass
+import functools
 import math
-from typing import List, NamedTuple, Optional, Sequence
+from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -81,9 +82,13 @@ def check_interpolation(interpolation) -> str:
     return interpolation
 
 
-def _binomials(order: int) -> np.ndarray:
-    """C(i, m) (order, order), zero for m > i."""
-    return np.array([[math.comb(i, m) for i in range(order)] for m in range(order)], float)
+@functools.lru_cache(maxsize=8)
+def _shift_tables(order: int) -> Tuple[np.ndarray, np.ndarray]:
+    """C(i, m) and max(i - m, 0), (order, order) each, read-only (C zero for m > i)."""
+    binomials = np.array([[math.comb(i, m) for i in range(order)] for m in range(order)], float)
+    powers = np.maximum(np.arange(order)[None, :] - np.arange(order)[:, None], 0)
+    binomials.flags.writeable = powers.flags.writeable = False
+    return binomials, powers
 
 
 def _taylor_shift(coefs: np.ndarray, delta) -> np.ndarray:
@@ -93,11 +98,9 @@ def _taylor_shift(coefs: np.ndarray, delta) -> np.ndarray:
     shifted[m] = sum_{i >= m} C(i, m) delta**(i - m) coefs[i].
     """
     coefs = np.asarray(coefs, dtype=float)
-    order = coefs.shape[-2]
+    binomials, powers = _shift_tables(coefs.shape[-2])
     delta = np.asarray(delta, dtype=float)[..., None, None]
-    power = np.arange(order)[None, :] - np.arange(order)[:, None]     # i - m
-    shift = _binomials(order) * delta ** np.maximum(power, 0)         # (..., m, i)
-    return np.einsum('...mi,...id->...md', shift, coefs)
+    return (binomials * delta ** powers) @ coefs                     # (..., m, i) @ (..., i, d)
 
 
 @dataclass(eq=False)
@@ -294,6 +297,63 @@ def _interpolate(times: np.ndarray, points: np.ndarray, interpolation: str) -> n
     return np.transpose(spline.c[::-1], (1, 0, 2)).copy()
 
 
+class _Layout(NamedTuple):
+    """What a reference's shape depends on: the sides, timing, t0, touchdowns (not placements)."""
+
+    times: np.ndarray           # knot times = breaks (2N+3,), or (2,) without steps
+    point_map: np.ndarray       # knot points = point_map @ xy of [initial L, initial R, *steps]
+    schedule: tuple             # ContactSchedule's arrays after (feet, poses)
+
+
+@functools.lru_cache(maxsize=32)
+def _layout(is_left: Tuple[bool, ...], timing: StepTiming, t0: float,
+            requested: Tuple[Tuple[int, float], ...]) -> _Layout:
+    """
+    The knot times, the map from placements to knot points, the schedule's arrays.
+
+    A replan after a touchdown moves a placement but keeps all of these
+    (cached, read-only): the rebuild is then one product and the
+    interpolation.  Raises ValueError on an infeasible timing.
+    """
+    count = len(is_left)
+    feet = count + 2
+    if count == 0:
+        times = np.array([t0, t0 + timing.final_settle])
+        point_map = np.zeros((2, feet))
+        point_map[:, :2] = 0.5
+        schedule = (times[:1].copy(), times[1:].copy(), np.array([[0, 1]]), np.array([-1]),
+                    np.array([-1]), (0, 1), np.empty(0), np.empty(0))
+    else:
+        left_after, right_after, stance, swing_start = placement_rows(np.array(is_left))
+        times = _knot_times(t0, timing, count, dict(requested))
+        final = (int(left_after[-1]), int(right_after[-1]))
+        point_map = np.zeros((2 * count + 3, feet))
+        point_map[0, :2] = 0.5                              # midpoint of the initial feet
+        knots = np.arange(1, 2 * count + 1)
+        point_map[knots, np.repeat(stance, 2)] = 1.0         # stance foot, twice per step
+        point_map[-2:, final[0]] += 0.5                       # midpoint of the final feet
+        point_map[-2:, final[1]] += 0.5
+        phases = 2 * count + 1      # initial double support, then single + double per step
+        support = np.empty((phases, 2), dtype=int)
+        support[0] = (0, 1)
+        support[1::2, 0], support[1::2, 1] = stance, -1
+        support[2::2, 0], support[2::2, 1] = left_after, right_after
+        swing = np.full(phases, -1)
+        swing[1::2] = swing_start
+        ends = times[1:phases + 1].copy()
+        ends[-1] = times[-1]
+        schedule = (times[:phases].copy(), ends, support, swing,
+                    np.r_[-1, np.repeat(np.arange(count), 2)], final,
+                    times[2:phases:2].copy(), times[1:phases:2].copy())
+    if np.any(np.diff(times) <= 0.0):
+        raise ValueError('knot times are not strictly increasing (durations too small for '
+                         'floating point at this t0)')
+    for arr in (times, point_map) + schedule:
+        if isinstance(arr, np.ndarray):
+            arr.flags.writeable = False
+    return _Layout(times, point_map, schedule)
+
+
 def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
                         steps: Sequence[Footstep], timing: StepTiming = StepTiming(),
                         t0: float = 0.0, interpolation: str = 'linear',
@@ -316,38 +376,13 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     feet = [initial_left, initial_right] + steps
     poses = np.array([(foot.x, foot.y, foot.yaw) for foot in feet])
     xy = poses[:, :2]
-    if count == 0:
-        times = np.array([t0, t0 + timing.final_settle])
-        points = np.repeat(0.5 * (xy[:1] + xy[1:2]), 2, axis=0)
-        schedule = ContactSchedule(feet, poses, times[:1].copy(), times[1:].copy(),
-                                   np.array([[0, 1]]), np.array([-1]), np.array([-1]),
-                                   (0, 1), np.empty(0), np.empty(0))
-    else:
-        is_left = np.array([step.side == 'left' for step in steps])
-        left_after, right_after, stance, swing_start = placement_rows(is_left)
-        times = _knot_times(t0, timing, count, requested)
-        final = (int(left_after[-1]), int(right_after[-1]))
-        points = np.empty((2 * count + 3, 2))
-        points[0] = 0.5 * (xy[0] + xy[1])
-        points[1:-2] = np.repeat(xy[stance], 2, axis=0)
-        points[-2:] = 0.5 * (xy[final[0]] + xy[final[1]])
-        phases = 2 * count + 1      # initial double support, then single + double per step
-        support = np.empty((phases, 2), dtype=int)
-        support[0] = (0, 1)
-        support[1::2, 0], support[1::2, 1] = stance, -1
-        support[2::2, 0], support[2::2, 1] = left_after, right_after
-        swing = np.full(phases, -1)
-        swing[1::2] = swing_start
-        ends = times[1:phases + 1].copy()
-        ends[-1] = times[-1]
-        schedule = ContactSchedule(feet, poses, times[:phases].copy(), ends, support, swing,
-                                   np.r_[-1, np.repeat(np.arange(count), 2)], final,
-                                   times[2:phases:2].copy(), times[1:phases:2].copy())
-    if np.any(np.diff(times) <= 0.0):
-        raise ValueError('knot times are not strictly increasing (durations too small for '
-                         'floating point at this t0)')
+    layout = _layout(tuple(step.side == 'left' for step in steps), timing, t0,
+                     tuple(sorted(requested.items())))
+    times = layout.times
+    points = layout.point_map @ xy          # exact: the weights are 1 and 0.5
     coefs = _interpolate(times, points, interpolation)
-    return ZmpReference(times.copy(), coefs, times, points, interpolation, schedule)
+    schedule = ContactSchedule(feet, poses, *layout.schedule)
+    return ZmpReference(times, coefs, times, points, interpolation, schedule)
 
 
 class SupportViolation(NamedTuple):
