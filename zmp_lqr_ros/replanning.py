@@ -329,6 +329,7 @@ class WalkingSession:
         self.sensed: Dict[str, Optional[Tuple[float, float, float, float]]] = {
             'left': None, 'right': None}
         self.sensed_time: Dict[str, Optional[float]] = {'left': None, 'right': None}
+        self._sensed_feet: Dict[str, Optional[Footstep]] = {'left': None, 'right': None}
         self.contact: Dict[str, Optional[bool]] = {'left': None, 'right': None}
         self._lifted: Dict[str, Optional[float]] = {'left': None, 'right': None}
         # (x0, z, time): one tuple, replaced whole, so that a reader on another thread
@@ -409,6 +410,7 @@ class WalkingSession:
         values = tuple(_finite(v, '%s foot pose' % side) for v in (x, y, z, yaw))
         self.sensed_time[side] = None if stamp is None else _finite(stamp, 'pose stamp')
         self.sensed[side] = values
+        self._sensed_feet[side] = Footstep(side, values[0], values[1], values[3])  # for replans
 
     def update_com_state(self, x0: Sequence[float], z: Optional[float] = None,
                          stamp: Optional[float] = None) -> None:
@@ -539,13 +541,13 @@ class WalkingSession:
         planned = self._planned_feet(now) if stale and self._steps else {}
         out = {}
         for side in SIDES:
-            s = self.sensed[side]
-            if s is not None and side not in stale:
-                out[side] = Footstep(side, s[0], s[1], s[3])
+            sensed = self._sensed_feet[side]
+            if sensed is not None and side not in stale:
+                out[side] = sensed
             elif side in planned:
                 out[side] = planned[side]
-            elif s is not None:
-                out[side] = Footstep(side, s[0], s[1], s[3])
+            elif sensed is not None:
+                out[side] = sensed
             else:
                 out[side] = self.default_feet[side]
         return out
@@ -647,7 +649,7 @@ class WalkingSession:
             pose = self.sensed[side]
             if not self.contact[side] or pose is None or side in stale:
                 continue  # a stale pose: the plan's own placement stays
-            sensed = Footstep(side, pose[0], pose[1], pose[3])
+            sensed = self._sensed_feet[side]
             j = next((i for i in range(taken - 1, -1, -1) if steps[i].side == side), None)
             if j is None:
                 initial[side] = sensed
@@ -701,7 +703,7 @@ class WalkingSession:
     def ground_z(self) -> float:
         """Mean sensed sole height (0 when no foot was sensed)."""
         zs = [s[2] for s in self.sensed.values() if s is not None]
-        return float(np.mean(zs)) if zs else 0.0
+        return math.fsum(zs) / len(zs) if zs else 0.0
 
     def _sample(self, plan, full: ZmpReference, start_ns: int) -> TrajectorySamples:
         """
