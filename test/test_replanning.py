@@ -6,8 +6,9 @@ import pytest
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
-                                    MIN_CONTACT_HYSTERESIS, PlanLimits, poly_eval, sample_grid,
+                                    MIN_CONTACT_HYSTERESIS, PlanLimits, sample_grid,
                                     WalkingSession)
 from zmp_lqr_ros.resources import config_path
 
@@ -125,7 +126,7 @@ def test_sample_grid_adds_left_limits_where_derivatives_jump():
     assert off.size == 5
     off, seg = sample_grid(breaks, 0.5, left_limits=True)  # at every interior break
     assert off.size == 6 and list(seg) == [0, 0, 0, 1, 1, 1]
-    p, v, a = poly_eval(kink, np.array([0, 1]), np.array([0.5, 0.5]))
+    p, v, a = segment_derivatives(kink, np.array([0, 1]), np.array([0.5, 0.5]), 2)
     np.testing.assert_allclose(p[:, 0], [0.5, 0.5])
     np.testing.assert_allclose(v[:, 0], [1.0, -1.0])
 

@@ -54,4 +54,5 @@ def test_polynomial_derivatives_against_numpy():
                       for s, t in zip(segment, tau)] for r in range(6)])
     assert np.max(np.abs(got - want)) < 1e-12 and np.max(np.abs(want[3])) > 1.0
     assert np.all(got[4:] == 0.0)                      # above the degree
-    assert np.array_equal(segment_values(coefs, segment, tau, 2), got[2])
+    for r in range(6):                                 # the one-derivative Horner pass
+        assert np.max(np.abs(segment_values(coefs, segment, tau, r) - want[r])) < 1e-12

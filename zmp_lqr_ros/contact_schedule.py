@@ -11,29 +11,16 @@ over the phases with the ``ContactPhase`` objects made on first use.
 
 from bisect import bisect_right
 from dataclasses import dataclass, field, fields
-import math
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from zmp_lqr_ros.robot.model import SIDES, SOLE_LENGTH, SOLE_WIDTH
 from zmp_lqr_ros.sole_geometry import sole_corners
+from zmp_lqr_ros.validation import finite_float
 
 __all__ = ['SIDES', 'finite_float', 'other_side', 'SoleGeometry', 'Footstep', 'StepTiming',
            'ContactPhase', 'ContactSchedule', 'placement_rows']
-
-
-def finite_float(value, what: str) -> float:
-    """Return value as a float, or raise ValueError naming what is wrong (bools too)."""
-    if isinstance(value, (bool, np.bool_)):
-        raise ValueError(f'{what} must be a number, got {value!r}')
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f'{what} must be a number, got {value!r}') from None
-    if not math.isfinite(number):
-        raise ValueError(f'{what} must be finite, got {number}')
-    return number
 
 
 def other_side(side: str) -> str:

@@ -62,7 +62,9 @@ from scipy.interpolate import CubicSpline
 from zmp_lqr_ros.contact_schedule import (ContactPhase, ContactSchedule, finite_float,
                                           Footstep, other_side, placement_rows, SIDES,
                                           SoleGeometry, StepTiming)
+from zmp_lqr_ros.polynomials import segment_values
 from zmp_lqr_ros.sole_geometry import distance_to_hull, max_distance_outside, SupportPolygons
+from zmp_lqr_ros.validation import finite_array
 
 __all__ = ['SIDES', 'INTERPOLATIONS', 'INTERPOLATION_HELP', 'check_interpolation', 'finite_float',
            'other_side', 'SoleGeometry', 'Footstep', 'StepTiming', 'ContactPhase',
@@ -158,25 +160,15 @@ class ZmpReference:
         if isinstance(derivative, bool) or int(derivative) != derivative or derivative < 0:
             raise ValueError(f'derivative must be a non-negative integer, got {derivative!r}')
         derivative = int(derivative)
-        t = np.asarray(t, dtype=float)
-        if not np.all(np.isfinite(t)):
-            raise ValueError('times must be finite')
+        t = finite_array(t, 'times')
         shape = t.shape
         flat = t.ravel()
-        n, order = self.coefs.shape[0], self.coefs.shape[1]
+        n = self.coefs.shape[0]
         index = np.clip(np.searchsorted(self.breaks, flat, side='right') - 1, 0, n - 1)
         tau = np.clip(flat - self.breaks[index], 0.0, self.breaks[index + 1] - self.breaks[index])
-        out = np.zeros((flat.size, 2))
-        if derivative < order:
-            powers = np.arange(derivative, order)
-            factors = np.array([math.perm(int(p), derivative) for p in powers], dtype=float)
-            local = self.coefs[:, derivative:, :] * factors[None, :, None]
-            selected = local[index]  # (m, order - derivative, 2)
-            for i in range(selected.shape[1] - 1, -1, -1):  # Horner
-                out = out * tau[:, None] + selected[:, i, :]
-            if derivative > 0:
-                held = (flat < self.breaks[0]) | (flat >= self.breaks[-1])
-                out[held] = 0.0
+        out = segment_values(self.coefs, index, tau, derivative)
+        if derivative > 0:
+            out[(flat < self.breaks[0]) | (flat >= self.breaks[-1])] = 0.0
         return out.reshape(shape + (2,))
 
     def truncated(self, t_start: float) -> 'ZmpReference':
@@ -309,7 +301,7 @@ class _Layout(NamedTuple):
 def _layout(is_left: Tuple[bool, ...], timing: StepTiming, t0: float,
             requested: Tuple[Tuple[int, float], ...]) -> _Layout:
     """
-    The knot times, the map from placements to knot points, the schedule's arrays.
+    Return the knot times, the map from placements to knot points, the schedule arrays.
 
     A replan after a touchdown moves a placement but keeps all of these
     (cached, read-only): the rebuild is then one product and the
@@ -451,10 +443,7 @@ def support_polygon_violations(reference: ZmpReference, sole: SoleGeometry = Sol
         / np.repeat(counts - 1, counts)
     tau = np.concatenate([fraction * span[piece], worst_tau[outside]])
     piece = np.concatenate([piece, np.arange(outside.size)])
-    order = piece_coefs.shape[1]
-    values = np.zeros((tau.size, 2))
-    for i in range(order - 1, -1, -1):    # Horner
-        values = values * tau[:, None] + piece_coefs[outside[piece], i]
+    values = segment_values(piece_coefs, outside[piece], tau)
     distance = polygons.distance(values[:, None, :], outside[piece])[:, 0]
     times = low[outside[piece]] + tau
     flagged = distance > tolerance

@@ -5,6 +5,9 @@ A piecewise polynomial is stored as ``coefs`` (n, k+1, d) with segment j's value
 sum_i coefs[j, i] tau^i in local time tau = t - breaks[j].  Pure: numpy only.
 """
 
+import functools
+import math
+
 import numpy as np
 
 
@@ -31,7 +34,32 @@ def segment_derivatives(coefs: np.ndarray, segment: np.ndarray, tau: np.ndarray,
     return out
 
 
+@functools.lru_cache(maxsize=32)
+def _derivative_factors(order: int, derivative: int) -> tuple:
+    """i! / (i - derivative)! for i = derivative .. order - 1: the derivative's coefficients."""
+    return tuple(float(math.perm(i, derivative)) for i in range(derivative, order))
+
+
 def segment_values(coefs: np.ndarray, segment: np.ndarray, tau: np.ndarray,
                    derivative: int = 0) -> np.ndarray:
-    """Return the ``derivative``-th derivative of each query's segment at tau, (m, d)."""
-    return segment_derivatives(coefs, segment, tau, derivative)[derivative]
+    """
+    Return the ``derivative``-th derivative of each query's segment at tau, (m, d).
+
+    One Horner pass over that derivative's coefficients only (cheaper than
+    segment_derivatives when one derivative is wanted).
+    """
+    c = coefs[segment]                                   # (m, k+1, d)
+    order = c.shape[1]
+    if derivative >= order:
+        return np.zeros((c.shape[0], c.shape[2]))
+    tau = np.asarray(tau, dtype=float)[:, None]
+    if derivative == 0:
+        out = c[:, order - 1]
+        for i in range(order - 2, -1, -1):
+            out = out * tau + c[:, i]
+        return out
+    factors = _derivative_factors(order, derivative)
+    out = factors[-1] * c[:, order - 1]
+    for i in range(order - 2, derivative - 1, -1):
+        out = out * tau + factors[i - derivative] * c[:, i]
+    return out

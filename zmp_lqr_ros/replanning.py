@@ -46,6 +46,8 @@ from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_step
 from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep,
                                    StepTiming, ZmpReference)
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.polynomials import segment_derivatives
+from zmp_lqr_ros.validation import finite_float
 
 SIDES = ('left', 'right')
 NS_PER_S = 1_000_000_000
@@ -56,16 +58,6 @@ LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
 # any force sensor's noise on a 1.5 kN robot.
 MIN_CONTACT_DEBOUNCE = 0.0005
 MIN_CONTACT_HYSTERESIS = 1.0
-
-
-def _finite(value, what: str) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError('%s must be a number, got %r' % (what, value)) from None
-    if not math.isfinite(value):
-        raise ValueError('%s must be finite, got %r' % (what, value))
-    return value
 
 
 def _side(side: str) -> str:
@@ -99,9 +91,9 @@ class ContactDetector:
 
     def configure(self, threshold: float, hysteresis: float, debounce: float) -> None:
         """Change the thresholds (state kept)."""
-        threshold = _finite(threshold, 'contact force threshold')
-        hysteresis = _finite(hysteresis, 'contact force hysteresis')
-        debounce = _finite(debounce, 'contact debounce')
+        threshold = finite_float(threshold, 'contact force threshold')
+        hysteresis = finite_float(hysteresis, 'contact force hysteresis')
+        debounce = finite_float(debounce, 'contact debounce')
         if threshold <= 0.0:
             raise ValueError('contact force threshold must be positive, got %g' % threshold)
         if not MIN_CONTACT_HYSTERESIS <= hysteresis < threshold:
@@ -123,8 +115,8 @@ class ContactDetector:
 
         Returns (in_contact, event_time) when the state changes, else None.
         """
-        force = _finite(force, 'normal force')
-        t = _finite(t, 'sample time')
+        force = finite_float(force, 'normal force')
+        t = finite_float(t, 'sample time')
         self.last_force = force
         if self.in_contact is None:
             self.in_contact = force > self.threshold
@@ -208,7 +200,7 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
     left_limits=True that point is put before every interior break (the grid
     then depends on the breaks only).
     """
-    sample_period = _finite(sample_period, 'sample_period')
+    sample_period = finite_float(sample_period, 'sample_period')
     if sample_period <= 0.0:
         raise ValueError('sample_period must be positive, got %g' % sample_period)
     breaks = np.asarray(breaks, dtype=float)
@@ -233,7 +225,7 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
         seg = np.insert(seg, at, np.arange(n - 1))
     elif coefs is not None and n > 1:
         coefs = np.asarray(coefs, dtype=float)
-        left_v, left_a = _poly_derivatives(coefs[:-1], dt[:-1])
+        _, left_v, left_a = segment_derivatives(coefs, np.arange(n - 1), dt[:-1], 2)
         order = coefs.shape[1]
         right_v = coefs[1:, 1] if order > 1 else np.zeros_like(left_v)
         right_a = 2.0 * coefs[1:, 2] if order > 2 else np.zeros_like(left_v)
@@ -250,35 +242,6 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
     if not keep.all():
         ns, seg = ns[keep], seg[keep]
     return ns, seg
-
-
-def _poly_derivatives(coefs: np.ndarray, tau: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """First and second derivatives of each polynomial coefs[j] at tau[j]."""
-    tau = tau[:, None]
-    p = coefs[:, -1]
-    v = np.zeros_like(p)
-    a = np.zeros_like(p)
-    for i in range(coefs.shape[1] - 2, -1, -1):
-        a = a * tau + 2.0 * v
-        v = v * tau + p
-        p = p * tau + coefs[:, i]
-    return v, a
-
-
-def poly_eval(coefs: np.ndarray, seg: np.ndarray, tau: np.ndarray
-              ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Value, first and second derivative of sum_i coefs[seg, i] tau^i, each (m, d)."""
-    c = coefs[seg]  # (m, k+1, d)
-    tau = np.asarray(tau, dtype=float)[:, None]
-    order = c.shape[1]
-    p = np.zeros((c.shape[0], c.shape[2]))
-    v = np.zeros_like(p)
-    a = np.zeros_like(p)
-    for i in range(order - 1, -1, -1):  # Horner for p and its derivatives together
-        a = a * tau + 2.0 * v
-        v = v * tau + p
-        p = p * tau + c[:, i]
-    return p, v, a
 
 
 @dataclass(frozen=True)
@@ -360,7 +323,7 @@ class WalkingSession:
 
     def set_sample_period(self, sample_period: float) -> None:
         """Set the largest spacing of sampled points (s)."""
-        sample_period = _finite(sample_period, 'sample_period')
+        sample_period = finite_float(sample_period, 'sample_period')
         if sample_period <= 0.0:
             raise ValueError('sample_period must be positive, got %g' % sample_period)
         self.sample_period = sample_period
@@ -407,8 +370,8 @@ class WalkingSession:
                          stamp: Optional[float] = None) -> None:
         """Record the sensed sole-centre pose of a foot (world frame) measured at stamp."""
         side = _side(side)
-        values = tuple(_finite(v, '%s foot pose' % side) for v in (x, y, z, yaw))
-        self.sensed_time[side] = None if stamp is None else _finite(stamp, 'pose stamp')
+        values = tuple(finite_float(v, '%s foot pose' % side) for v in (x, y, z, yaw))
+        self.sensed_time[side] = None if stamp is None else finite_float(stamp, 'pose stamp')
         self.sensed[side] = values
         self._sensed_feet[side] = Footstep(side, values[0], values[1], values[3])  # for replans
 
@@ -422,9 +385,9 @@ class WalkingSession:
         if not np.all(np.isfinite(x0)):
             raise ValueError('COM state contains NaN or inf')
         if z is not None:
-            z = _finite(z, 'COM height')
+            z = finite_float(z, 'COM height')
         if stamp is not None:
-            stamp = _finite(stamp, 'COM state stamp')
+            stamp = finite_float(stamp, 'COM state stamp')
         self._com_record = (x0.copy(), z, stamp)
 
     @property
@@ -469,7 +432,7 @@ class WalkingSession:
         replan).
         """
         side = _side(side)
-        t = _finite(t, 'contact event time')
+        t = finite_float(t, 'contact event time')
         self.contact[side] = bool(in_contact)
         if not in_contact:
             self._lifted[side] = t
@@ -568,15 +531,15 @@ class WalkingSession:
         default placement).  ValueError (nothing changed) on any invalid plan,
         including one that has already ended at now.
         """
-        t0 = _finite(t0, 'plan start time t0')
-        now = _finite(now, 'now')
+        t0 = finite_float(t0, 'plan start time t0')
+        now = finite_float(now, 'now')
         steps = list(steps)
         for i, s in enumerate(steps):
             if not isinstance(s, Footstep):
                 raise ValueError('step %d must be a Footstep, got %s' % (i, type(s).__name__))
         if touchdown_times is None:
             touchdown_times = [None] * len(steps)
-        touchdown_times = [None if t is None else _finite(t, 'touchdown time of step %d' % i)
+        touchdown_times = [None if t is None else finite_float(t, 'touchdown time of step %d' % i)
                            for i, t in enumerate(touchdown_times)]
         if len(touchdown_times) != len(steps):
             raise ValueError('touchdown_times has %d entries for %d steps'
@@ -633,7 +596,7 @@ class WalkingSession:
         ValueError when there is no plan or it has ended at now (the last
         replan stays).
         """
-        now = _finite(now, 'now')
+        now = finite_float(now, 'now')
         if not self._steps:
             raise ValueError('no footstep plan to replan')
         if now >= self._t_final:

@@ -53,6 +53,9 @@ from typing import Tuple
 
 import numpy as np
 
+from zmp_lqr_ros.polynomials import segment_values
+from zmp_lqr_ros.validation import finite_array
+
 __all__ = [
     'QuinticHermite', 'quintic_hermite', 'linear_interpolate', 'interval_index',
     'quintic_error_bound', 'linear_error_bound', 'MessagePlan',
@@ -79,8 +82,7 @@ def _validate(times: np.ndarray, *arrays: np.ndarray) -> Tuple[np.ndarray, ...]:
     if times.ndim != 1 or times.size < 2:
         raise ValueError('times must be a 1-D array of at least 2 points, got shape %s'
                          % (times.shape,))
-    if not np.all(np.isfinite(times)):
-        raise ValueError('times contain NaN or inf')
+    finite_array(times, 'times')
     if np.any(np.diff(times) <= 0.0):
         raise ValueError('times must be strictly increasing')
     out = [times]
@@ -91,8 +93,7 @@ def _validate(times: np.ndarray, *arrays: np.ndarray) -> Tuple[np.ndarray, ...]:
         if a.ndim != 2 or a.shape[0] != times.size:
             raise ValueError('%s must have shape (%d, d), got %s'
                              % (name, times.size, a.shape))
-        if not np.all(np.isfinite(a)):
-            raise ValueError('%s contain NaN or inf' % name)
+        finite_array(a, name)
         out.append(a)
     if len(out) > 2 and any(a.shape != out[1].shape for a in out[2:]):
         raise ValueError('positions, velocities and accelerations must have the same shape')
@@ -132,20 +133,7 @@ class QuinticHermite:
             raise ValueError('derivative must be 0, 1 or 2, got %r' % (derivative,))
         scalar = np.ndim(t) == 0
         j, tau = interval_index(self.times, np.atleast_1d(t))
-        c = self.coefs[j]  # (q, 6, d)
-        tau = tau[:, None]
-        if derivative == 0:
-            factors = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-            first = 0
-        elif derivative == 1:
-            factors = (1.0, 2.0, 3.0, 4.0, 5.0)
-            first = 1
-        else:
-            factors = (2.0, 6.0, 12.0, 20.0)
-            first = 2
-        out = factors[-1] * c[:, 5]
-        for i in range(4, first - 1, -1):
-            out = out * tau + factors[i - first] * c[:, i]
+        out = segment_values(self.coefs, j, tau, derivative)
         if self._squeeze:
             out = out[:, 0]
         return out[0] if scalar else out
@@ -205,10 +193,8 @@ class MessagePlan:
                 raise ValueError(f'{name} time_from_start is not strictly increasing')
         for key in ('com', 'com_velocity', 'com_acceleration', 'zmp', 'zmp_velocity',
                     'zmp_acceleration'):
-            if not np.all(np.isfinite(ref[key])):
-                raise ValueError(f'com_reference {key} contains NaN or inf')
-        if not np.all(np.isfinite(gains['values'])):
-            raise ValueError('lqr_gains contains NaN or inf')
+            finite_array(ref[key], f'com_reference {key}')
+        finite_array(gains['values'], 'lqr_gains')
         self.stamp_ns = int(ref['stamp_ns'])
         self.t_start = self.stamp_ns * 1e-9
         self.times = self.t_start + t_ref
