@@ -154,12 +154,115 @@ def test_active_reference_switches_at_arrival():
     assert ref[2][1] == pytest.approx(0.01)
 
 
-def test_recording_round_trip(tmp_path):
+def _time(t):
+    ns = int(round(t * 1e9))
+    return {'sec': ns // 1_000_000_000, 'nanosec': ns % 1_000_000_000}
+
+
+def _header(t):
+    return {'stamp': _time(t), 'frame_id': 'world'}
+
+
+def _pose(x, y, z, yaw):
+    return {'position': {'x': x, 'y': y, 'z': z},
+            'orientation': {'x': 0.0, 'y': 0.0, 'z': math.sin(yaw / 2), 'w': math.cos(yaw / 2)}}
+
+
+def write_walk_mcap(rec, path, wall_offset_s=1.7e9):
+    """
+    Encode a synthetic recording as the demo's topics with mcap_ros2's own CDR encoder.
+
+    Independent of the recorder (which writes rclpy's bytes): log time = sim time
+    + ``wall_offset_s``, i.e. real time factor 1.
+    """
+    from mcap_ros2.writer import Writer
+    from zmp_lqr_ros.rosbag_mcap import message_definition
+    types = {'/clock': 'rosgraph_msgs/msg/Clock',
+             '/left_foot/pose': 'geometry_msgs/msg/PoseStamped',
+             '/right_foot/pose': 'geometry_msgs/msg/PoseStamped',
+             '/left_foot/wrench': 'geometry_msgs/msg/WrenchStamped',
+             '/right_foot/wrench': 'geometry_msgs/msg/WrenchStamped',
+             '/com_state': 'nav_msgs/msg/Odometry',
+             '/pelvis/pose': 'geometry_msgs/msg/PoseStamped',
+             '/fallen': 'std_msgs/msg/Bool', '/footsteps': 'nav_msgs/msg/Path',
+             '/com_reference': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+             '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+    with open(path, 'wb') as stream:
+        writer = Writer(stream)
+        schemas = {t: writer.register_msgdef(n, message_definition(n)) for t, n in types.items()}
+
+        def put(topic, msg, t):
+            ns = int(round((t + wall_offset_s) * 1e9))
+            writer.write_message(topic, schemas[topic], msg, log_time=ns, publish_time=ns)
+        t0 = rec.com_t[0]
+        frames = {'left': 'l_foot', 'right': 'r_foot'}
+        put('/footsteps', {'header': _header(t0), 'poses': [
+            {'header': {'stamp': _time(t0), 'frame_id': frames[side]},
+             'pose': _pose(rec.planned_xy[i, 0], rec.planned_xy[i, 1], 0.0, rec.planned_yaw[i])}
+            for i, side in enumerate(rec.planned_sides)]}, t0)
+        for plan in rec.plans:
+            put('/com_reference', {'header': _header(plan.stamp), 'joint_names': ['com', 'zmp'],
+                                   'points': [{'transforms': [
+                                       {'translation': {'x': c[0], 'y': c[1], 'z': 1.0},
+                                        'rotation': {'w': 1.0}},
+                                       {'translation': {'x': z[0], 'y': z[1], 'z': 0.0},
+                                        'rotation': {'w': 1.0}}],
+                                       'time_from_start': _time(t - plan.stamp)}
+                                       for t, c, z in zip(plan.t, plan.com, plan.zmp)]},
+                plan.received)
+        for k, t in enumerate(rec.com_t):
+            put('/clock', {'clock': _time(t)}, t)
+            for side in wa.SIDES:
+                x, y, z, yaw = rec.foot_pose[side][k]
+                put(f'/{side}_foot/pose', {'header': _header(t), 'pose': _pose(x, y, z, yaw)}, t)
+                w = rec.wrench[side][k]
+                put(f'/{side}_foot/wrench', {'header': _header(t), 'wrench': {
+                    'force': dict(zip('xyz', w[:3])), 'torque': dict(zip('xyz', w[3:]))}}, t)
+            c = rec.com[k]
+            put('/com_state', {'header': _header(t), 'child_frame_id': 'com',
+                               'pose': {'pose': _pose(c[0], c[1], c[2], 0.0)},
+                               'twist': {'twist': {'linear': dict(zip('xyz', c[3:]))}}}, t)
+            x, y, z, yaw = rec.pelvis[k]
+            put('/pelvis/pose', {'header': _header(t), 'pose': _pose(x, y, z, yaw)}, t)
+        if rec.fall_time is not None:
+            # received late (the recorder's clock queue lagging): the bridge's time counts
+            put('/fallen', {'data': True}, rec.fall_time + 0.5)
+        fall = 'nan' if rec.fall_time is None else f'{rec.fall_time:.3f}'
+        put('/diagnostics', {'header': _header(rec.com_t[-1]), 'status': [
+            {'name': 'zmp_planner', 'message': 'ok',
+             'values': [{'key': 'total_ms_median', 'value': '2.0'}]},
+            {'name': 'atlas_bridge', 'message': 'fallen',
+             'values': [{'key': 'fall_time_s', 'value': fall}]}]}, rec.com_t[-1])
+        writer.add_metadata('zmp_lqr_demo', {'wall_time_elapsed': repr(rec.wall_time_elapsed),
+                                             'push_time': 'none', 'push_duration': '0.0'})
+        writer.finish()
+
+
+def test_summary_from_the_mcap_file_equals_the_summary_of_the_arrays(tmp_path):
+    """The recording read back from MCAP gives the same metrics (a fall included)."""
     rec = synthetic_walk(fall_after=2)
-    rec.sim_wall_elapsed = 3.0
-    np.savez(tmp_path / 'rec.npz', **rec.to_arrays())
-    back = wa.WalkRecording.from_arrays(np.load(tmp_path / 'rec.npz'))
-    assert wa.summarize(back) == wa.summarize(rec)
+    rec.sim_time_elapsed = rec.com_t[-1] - rec.com_t[0]
+    # real time factor 1 in the file; the wall time counts from the clock's first advance
+    rec.sim_wall_elapsed = rec.sim_time_elapsed - DT
+    rec.replan_times_ms = [2.0]
+    write_walk_mcap(rec, tmp_path / 'walk.mcap')
+    back = wa.read_mcap(tmp_path / 'walk.mcap')
+    # the fall time is the bridge's, not the sim time the flag was received at
+    assert back.fall_time == pytest.approx(rec.fall_time, abs=1e-9)
+    expected, got = wa.summarize(rec), wa.summarize(back)
+    _assert_same_summary(got, expected)
+    assert got['steps_completed'] == 3 and got['fell'] is True
+
+
+def _assert_same_summary(got, expected):
+    """Two summaries agree (to 1e-6: the file holds ns times since the epoch)."""
+    assert set(got) == set(expected)
+    for key, value in expected.items():
+        if isinstance(value, float):
+            assert got[key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
+        elif key != 'steps':
+            assert got[key] == value, key
+    assert len(got['steps']) == len(expected['steps'])
 
 
 def test_plots_are_written(tmp_path):
@@ -173,17 +276,38 @@ def test_plots_are_written(tmp_path):
     wa.plot_walk(rec, summary, tmp_path / 'walk.png')
     wa.plot_foot_tracking(runs[1][1], runs[1][2], tmp_path / 'feet.png')
     wa.plot_experiment(runs, tmp_path / 'experiment.png')
-    for name in ('walk.png', 'feet.png', 'experiment.png'):
-        data = (tmp_path / name).read_bytes()
-        assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 10000
+    import imageio.v2 as imageio
+    dpi = 110       # walk_analysis figures
+    for name, inches in (('walk.png', (13, 6)), ('feet.png', (13, 6)),
+                         ('experiment.png', (5.2 * 3, 8.5))):
+        image = imageio.imread(tmp_path / name)
+        assert image.shape[:2] == (round(inches[1] * dpi), round(inches[0] * dpi)), name
+        # drawn on: a blank (all-white) canvas of the right size would fail here
+        ink = np.any(image[:, :, :3] < 200, axis=2)
+        assert ink.mean() > 0.02, name
 
 
-def test_push_metrics_present():
+def test_push_metrics_are_the_injected_com_error():
+    """
+    The COM is pushed 5 cm sideways off the plan for 1 s, then is 1 cm off.
+
+    Independent reference: the injected offsets. A metric taken on the wrong
+    window (e.g. 'after' = the peak window) or against the wrong reference
+    (the measured COM itself, error 0) breaks the equalities.
+    """
     rec = synthetic_walk()
-    rec.push_time, rec.push_duration = 3.0, 0.1
+    push = 3.0
+    rec.push_time, rec.push_duration = push, 0.1
+    t = rec.com_t
+    rec.com[(t >= push) & (t < push + 1.0), 1] += 0.05
+    rec.com[(t >= push + 1.0) & (t < push + 2.0), 1] += 0.01
     s = wa.summarize(rec)
-    assert s['push_com_error_peak_m'] is not None
-    assert s['push_com_error_after_m'] is not None
+    assert s['push_com_error_before_m'] == pytest.approx(0.0, abs=1e-12)
+    assert s['push_com_error_peak_m'] == pytest.approx(0.05)
+    assert s['push_com_error_after_m'] == pytest.approx(0.01)
+    # the second plan follows the first one's COM: the active reference gives the same
+    assert s['push_com_error_active_peak_m'] == pytest.approx(0.05)
+    assert s['push_com_error_active_after_m'] == pytest.approx(0.01)
 
 
 def test_sole_corners_rotate():
@@ -237,3 +361,75 @@ def test_a_bounce_at_touchdown_is_one_contact():
     fz = np.where((t > 0.3) & ~((t > 0.33) & (t < 0.36)), 800.0, 0.0)   # 30 ms bounce
     assert wa.contact_intervals(t, fz) == [(pytest.approx(0.31), math.inf)]
     assert len(wa.contact_intervals(t, fz, min_gap=0.0)) == 2
+
+
+def _touch(rec, side, t_on, duration, xy):
+    """Put ``side`` on the ground at ``xy`` carrying weight over [t_on, t_on + duration)."""
+    sel = (rec.wrench_t[side] >= t_on) & (rec.wrench_t[side] < t_on + duration)
+    rec.wrench[side][sel, 2] = WEIGHT / 2
+    rec.foot_pose[side][sel, :2] = xy
+    rec.foot_pose[side][sel, 2] = 0.0
+
+
+@pytest.mark.parametrize('contact', ['tap', 'bounce'])
+def test_a_tap_or_bounce_does_not_use_up_a_planned_step(contact):
+    """
+    Mid-swing, the right foot touches down 10 cm short for 60 ms and lifts again.
+
+    A tap is alone in the swing; a bounce is followed, 150 ms later (more than
+    the 0.1 s bounce merge), by the real landing. With the minimum stance time
+    set to zero (the deliberately wrong counter) each uses up a planned step
+    and the foot placement error shows it.
+    """
+    clean = wa.summarize(synthetic_walk())
+    rec = synthetic_walk()
+    lift, land = 1.0 + 1.0 + 1.2 * 1, 1.0 + 1.0 + 1.2 * 1 + 0.8     # step 1 (right) swing
+    t_on = lift + 0.3 if contact == 'tap' else land - 0.21
+    _touch(rec, 'right', t_on, 0.06, (0.4, -0.13))
+    s = wa.summarize(rec)
+    assert s['steps_completed'] == 4
+    assert s['foot_placement_error_max_m'] == pytest.approx(0.0, abs=1e-12)
+    assert [step['touchdown_time_s'] for step in s['steps']] == [
+        step['touchdown_time_s'] for step in clean['steps']]
+    tds = wa.sensed_touchdowns(rec, rec.plans[0].stamp, min_stance=0.0)
+    wrong = [td for td in tds if td.side == 'right']
+    assert len(wrong) == 3 and wrong[0].x == pytest.approx(0.4)   # the tap took step 1
+
+
+def test_min_stance_drops_short_contacts_only():
+    t = np.arange(0.0, 2.0, 0.01)
+    fz = np.zeros(len(t))
+    fz[(t >= 0.2) & (t < 0.35)] = 800.0     # 0.15 s: below the minimum
+    fz[(t >= 0.8) & (t < 1.05)] = 800.0     # 0.25 s: above it
+    fz[t >= 1.9] = 800.0                    # open at the end, 0.09 s long so far
+    intervals = wa.contact_intervals(t, fz, min_duration=wa.MIN_STANCE_DURATION_S)
+    assert intervals == [(pytest.approx(0.8), pytest.approx(1.05))]
+    assert len(wa.contact_intervals(t, fz)) == 3
+
+
+def test_final_errors_name_pelvis_and_com_and_gate_completed():
+    rec = synthetic_walk()
+    rec.com[-1, :2] = (0.75 + 0.03, 0.04)          # COM 5 cm off the final midpoint
+    s = wa.summarize(rec)
+    assert s['final_com_error_m'] == pytest.approx(0.05)
+    assert s['final_position_error_m'] == pytest.approx(0.01)   # the pelvis, 1 cm ahead
+    assert 'pelvis' in s['definitions']['final_position_error_m']
+    assert 'centre of mass' in s['definitions']['final_com_error_m']
+    assert s['completed'] is True
+    rec.com[-1, :2] = (0.75, wa.FINAL_ERROR_LIMIT_M + 0.001)     # just past the limit
+    s = wa.summarize(rec)
+    assert s['steps_completed'] == s['steps_planned'] and not s['fell']
+    assert s['completed'] is False
+    rec = synthetic_walk()
+    rec.pelvis[-1, 1] = 0.2                         # the pelvis past the limit
+    assert wa.summarize(rec)['completed'] is False
+
+
+def test_foot_placement_limit_is_half_the_sole_width():
+    limit = wa.SOLE_WIDTH / 2
+    inside = wa.summarize(synthetic_walk(offset=(0.0, limit - 0.001)))
+    outside = wa.summarize(synthetic_walk(offset=(0.0, limit + 0.001)))
+    assert inside['foot_placement_error_limit_m'] == pytest.approx(limit)
+    assert inside['foot_placement_within_limit'] is True
+    assert outside['foot_placement_within_limit'] is False
+    assert outside['completed'] is True         # reported, not a completion criterion
