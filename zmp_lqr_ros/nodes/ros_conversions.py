@@ -440,7 +440,9 @@ def _points_bytes(start: int, ops, fill, m: int) -> bytes:
 
     The first element may need other padding than the rest (its start
     residue mod 8 differs); from the second on the layout is periodic.
-    fill(structured_array, slice) writes the values of those points.
+    fill(structured_array, slice) writes the values of those points: it is
+    called once, for all m points in the periodic layout, and the first
+    point is then moved into its own layout (one assignment by field).
     """
     if m == 0:
         return b''
@@ -449,13 +451,13 @@ def _points_bytes(start: int, ops, fill, m: int) -> bytes:
     rest, size1 = _point_layout(rest_start, ops)
     if (rest_start + size1) % 8 != rest_start:  # pragma: no cover - both layouts here are
         raise RuntimeError('non-periodic CDR layout')  # periodic after one element
-    a0 = np.zeros(1, dtype=first)
-    fill(a0, slice(0, 1))
-    if m == 1:
-        return a0.tobytes()
-    a1 = np.zeros(m - 1, dtype=rest)
-    fill(a1, slice(1, m))
-    return a0.tobytes() + a1.tobytes()
+    points = np.zeros(m, dtype=rest)
+    fill(points, slice(0, m))
+    if rest_start == start % 8:
+        return points.tobytes()
+    head = np.zeros(1, dtype=first)     # zeros: the padding bytes stay zero
+    head[:] = points[:1]                # structured assignment is by field position
+    return head.tobytes() + points[1:].tobytes()
 
 
 def _sec_nsec(offsets_ns: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
