@@ -276,6 +276,9 @@ class ZmpLqr:
         L = np.empty((4, 2 * nm))
         L[:, 0::2], L[:, 1::2] = W_kept.real, -W_kept.imag
         self._s2_from_unstable = L
+        # ZmpPlan.sample_points: Re(_to_z zeta) = [Re zeta_0, Im zeta_0, ...] @ _modes_to_z
+        self._modes_to_z = np.empty((4 * nm, 8))
+        self._modes_to_z[0::2], self._modes_to_z[1::2] = self._to_z.T.real, -self._to_z.T.imag
         self._chunk_span = CHUNK_EXPONENT / float(np.max(np.abs(lam.real)))
 
     def _polynomial_maps(self, degree: int) -> dict:

@@ -193,23 +193,24 @@ class ZmpPlan:
             self._point_data = self._stack_point_data()
         stacked, offset, modes, dt = self._point_data
         lqr = self.lqr
-        nm = lqr._n_modes
         poly = segment_derivatives(stacked, segment, tau, 2)      # (3, m, 10)
         # stable modes referenced at t_j (tau), unstable ones at t_{j+1} (dt_j - tau)
-        local = np.empty((2, 1, tau.size))
-        local[0, 0] = tau
-        np.subtract(dt[segment], tau, out=local[1, 0])
-        np.maximum(local[1, 0], 0.0, out=local[1, 0])
-        weights = np.exp(lqr._lam_col * local).reshape(2 * nm, -1)
+        local = np.empty((tau.size, 2, 1))
+        local[:, 0, 0] = tau
+        np.subtract(dt[segment], tau, out=local[:, 1, 0])
+        np.maximum(local[:, 1], 0.0, out=local[:, 1])
+        # elementwise, not a product: a complex BLAS call here slows what follows it
+        zeta = np.exp((local * lqr._lam).reshape(tau.size, -1))    # (m, 2 modes)
+        zeta *= modes[segment]
         values = poly[0] - offset                                 # [xbar; s2; ybar] parts
-        values[:, :8] += (lqr._to_z @ (weights * modes[:, segment])).real.T
+        values[:, :8] += zeta.view(float) @ lqr._modes_to_z      # Re(Z zeta), real product
         policy = values @ lqr._policy_map                         # [u, k2]
         com = values[:, :2] + self.zmp_final
         return PointSamples(com, values[:, 2:4], policy[:, :2], poly[0, :, 8:],
                             poly[1, :, 8:], poly[2, :, 8:], values[:, 4:8], policy[:, 2:])
 
     def _stack_point_data(self) -> tuple:
-        """[b | coefs] as one (n, k+1, 10) polynomial, its offsets, [q_j; r_j], dt."""
+        """[b | coefs] as one (n, k+1, 10) polynomial, its offsets, rows [q_j, r_j], dt."""
         b, shift, q, r = self._data
         n, k1 = self.coefs.shape[0], self.coefs.shape[1]
         stacked = np.empty((n, k1, 10))
@@ -217,9 +218,9 @@ class ZmpPlan:
         stacked[:, :, 8:] = self.coefs
         offset = np.concatenate((shift, self.zmp_final))
         nm = q.shape[0]
-        modes = np.empty((2 * nm, n), dtype=complex)
-        modes[:nm] = q[:, :n]
-        modes[nm:] = r
+        modes = np.empty((n, 2 * nm), dtype=complex)      # row j: [q_j, r_j]
+        modes[:, :nm] = q[:, :n].T
+        modes[:, nm:] = r.T
         return stacked, offset, modes, self.breaks[1:] - self.breaks[:-1]
 
     def s2(self, t: ArrayLike) -> np.ndarray:
