@@ -350,6 +350,21 @@ class ZmpLqr:
         self._check_values(breaks, coefs, x0)
         return self._solve_reference(breaks, coefs, x0)
 
+    def solve_trusted(self, breaks: np.ndarray, coefs: np.ndarray,
+                      x0: np.ndarray) -> ZmpPlan:
+        """
+        Solve like ``solve`` (method 'auto') for inputs the caller hands over.
+
+        For internal callers whose arrays are float64, of the right shapes,
+        with finite, increasing breaks (a ZmpReference from footsteps) and
+        never written again: no copies, no shape checks (the plan makes them
+        read-only).  A non-finite solution still raises ValueError.
+        """
+        if self.fast_path_available:
+            return self._solve_fast(breaks, coefs, x0)
+        self._check_values(breaks, coefs, x0)
+        return self._solve_reference(breaks, coefs, x0)
+
     @staticmethod
     def _copy_inputs(breaks: ArrayLike, coefs: ArrayLike,
                      x0: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -635,7 +635,9 @@ class WalkingSession:
         reference = full.truncated(start) if start > full.t_start else full
         c1 = time.perf_counter()
         x0, source = self._initial_state(start, initial, steps, taken, stale)
-        plan = self.lqr.solve(reference.breaks, reference.coefs, x0)
+        # the reference's arrays are this replan's own (or the cached full reference's,
+        # never written): no copies (validated where they were built)
+        plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, x0)
         c2 = time.perf_counter()
         samples = self._sample(plan, full, start_ns)
         c3 = time.perf_counter()
