@@ -22,13 +22,20 @@ def segment_derivatives(coefs: np.ndarray, segment: np.ndarray, tau: np.ndarray,
     """
     c = coefs[segment]                                   # (m, k+1, d)
     tau = np.asarray(tau, dtype=float)[:, None]
+    top = c.shape[1] - 1
     out = np.zeros((order + 1,) + (c.shape[0], c.shape[2]))
-    for i in range(c.shape[1] - 1, -1, -1):
-        for r in range(min(order, c.shape[1] - 1 - i), 0, -1):
-            out[r] = out[r] * tau + out[r - 1]
-        out[0] = out[0] * tau + c[:, i]
+    out[0] = c[:, top]
+    for i in range(top - 1, -1, -1):
+        for r in range(min(order, top - i), 0, -1):
+            if r == top - i:             # first reached: it was 0, so 0 * tau + out[r - 1]
+                out[r] = out[r - 1]
+            else:
+                out[r] *= tau
+                out[r] += out[r - 1]
+        out[0] *= tau
+        out[0] += c[:, i]
     factorial = 1.0
-    for r in range(2, order + 1):
+    for r in range(2, min(order, top) + 1):  # above the degree the rows stay 0
         factorial *= r
         out[r] *= factorial
     return out
