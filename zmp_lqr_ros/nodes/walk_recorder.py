@@ -4,14 +4,15 @@ The walk recorder: an in-process ROS 2 node that records a closed-loop walk as r
 It subscribes with ``raw=True`` to every topic of the walk (:data:`TOPICS`:
 the bridge's clock, joint states and sensing, the fall flag, the footstep
 plan, the planner's ``com_reference`` and ``lqr_gains``, both nodes'
-diagnostics) and writes each message's CDR bytes, unchanged, with its ROS 2
-type and receive time to ``walk.mcap`` (:mod:`zmp_lqr_ros.rosbag_mcap`), as
-``ros2 bag record`` would. Log time = publish time = the wall-clock receive
-time in ns since the epoch (rclpy's events executor does not hand out the
-publisher's source timestamp). The few messages the demo's live loop needs
-(clock, wrenches, fall flag, footsteps, plans, diagnostics) are also
-deserialized for the progress line and the end-of-walk decision; the analysis
-reads everything back from the file (:func:`zmp_lqr_ros.walk_analysis.read_mcap`).
+diagnostics, the simulator's truth on ``ground_truth/*``) and writes each
+message's CDR bytes, unchanged, with its ROS 2 type and receive time to
+``walk.mcap`` (:mod:`zmp_lqr_ros.rosbag_mcap`), as ``ros2 bag record`` would.
+Log time = publish time = the wall-clock receive time in ns since the epoch
+(rclpy's events executor does not hand out the publisher's source timestamp).
+The few messages the demo's live loop needs (clock, wrenches, fall flag,
+footsteps, plans, diagnostics) are also deserialized for the progress line
+and the end-of-walk decision; the analysis reads everything back from the
+file (:func:`zmp_lqr_ros.walk_analysis.read_mcap`).
 """
 
 import importlib
@@ -45,10 +46,16 @@ TOPICS = (      # topic, ROS 2 type, QoS kind
     ('com_reference', 'trajectory_msgs/msg/MultiDOFJointTrajectory', 'plans'),
     ('lqr_gains', 'trajectory_msgs/msg/JointTrajectory', 'plans'),
     ('diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'diagnostics'),
+    # the simulator's truth, for the estimator's errors (analysis only)
+    ('ground_truth/pelvis', 'nav_msgs/msg/Odometry', 'sensing'),
+    ('ground_truth/com', 'nav_msgs/msg/Odometry', 'sensing'),
+    ('ground_truth/left_foot/pose', 'geometry_msgs/msg/PoseStamped', 'sensing'),
+    ('ground_truth/right_foot/pose', 'geometry_msgs/msg/PoseStamped', 'sensing'),
 )
 METADATA_NAME = 'zmp_lqr_demo'
 STAMPED = ('joint_states', 'left_foot/pose', 'right_foot/pose', 'left_foot/wrench',
-           'right_foot/wrench', 'com_state', 'pelvis/pose')
+           'right_foot/wrench', 'com_state', 'pelvis/pose', 'ground_truth/pelvis',
+           'ground_truth/com', 'ground_truth/left_foot/pose', 'ground_truth/right_foot/pose')
 # CDR: a 4-byte encapsulation header, then std_msgs/Header's stamp (int32 sec, uint32 ns)
 _CDR_STAMP = struct.Struct('<iI')
 

@@ -10,88 +10,29 @@ joint states, pelvis pose and twist, whole-body COM position and velocity,
 sole centre poses, per-foot contact wrenches with their centres of
 pressure, and a fall detector. A lateral push is an external force on the
 pelvis applied for a given duration.
+
+Self-collision is on (a swing foot cannot pass through the stance leg), with
+every link excluded against its own ancestors (URDF_USE_SELF_COLLISION_EXCLUDE_
+ALL_PARENTS): the hip, knee and ankle links of one chain overlap by design,
+while the two legs, the feet, the arms and the torso collide with each other.
+At the nominal posture no two links touch. :meth:`Simulator.leg_clearance`
+measures the distance between the two legs.
 """
 
-from dataclasses import dataclass, field
 import math
-from typing import Dict, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 import pybullet
 
 from zmp_lqr_ros.resources import urdf_path
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics, quat_to_matrix, matrix_to_quat, rot_z
+from zmp_lqr_ros.robot.robot_state import cop_from_wrench, FootContact, RobotState  # noqa: F401
 from zmp_lqr_ros.robot.model import (
-    ACTUATED_JOINTS, FOOT_LINKS, load_model, nominal_joint_positions, SIDES, SOLE_LINKS,
-    WALK_PELVIS_HEIGHT)
+    ACTUATED_JOINTS, FOOT_LINKS, load_model, nominal_joint_positions, SIDE_PREFIX, SIDES,
+    SOLE_LINKS, WALK_PELVIS_HEIGHT)
 
 GRAVITY = 9.81
-
-
-@dataclass
-class FootContact:
-    """Sum of the ground contact forces on one foot, in the world frame."""
-
-    force: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    torque: np.ndarray = field(default_factory=lambda: np.zeros(3))  # about the sole centre
-    cop: Optional[np.ndarray] = None     # centre of pressure on the ground, None if no load
-    points: int = 0
-
-    @property
-    def normal_force(self) -> float:
-        """Return the vertical (ground-normal) force component (N)."""
-        return float(self.force[2])
-
-
-@dataclass
-class RobotState:
-    """Everything the simulator senses at one instant (world frame, SI units)."""
-
-    time: float
-    q: np.ndarray                   # (16,) ACTUATED_JOINTS order
-    qd: np.ndarray                  # (16,)
-    pelvis_position: np.ndarray     # (3,) URDF pelvis frame origin
-    pelvis_rotation: np.ndarray     # (3, 3)
-    pelvis_velocity: np.ndarray     # (3,) linear velocity of the pelvis COM
-    pelvis_angular_velocity: np.ndarray
-    com_position: np.ndarray        # (3,) whole-body COM
-    com_velocity: np.ndarray        # (3,)
-    sole_positions: Dict[str, np.ndarray]
-    sole_rotations: Dict[str, np.ndarray]
-    contacts: Dict[str, FootContact]
-
-    @property
-    def pelvis_quaternion(self) -> Tuple[float, float, float, float]:
-        """Return the pelvis orientation as (x, y, z, w)."""
-        return matrix_to_quat(self.pelvis_rotation)
-
-    def zmp(self, min_force: float = 20.0) -> Optional[np.ndarray]:
-        """Return the whole-robot centre of pressure (2,) from both feet, None if airborne."""
-        total, moment = 0.0, np.zeros(2)
-        for contact in self.contacts.values():
-            if contact.cop is not None and contact.normal_force > 0.0:
-                total += contact.normal_force
-                moment += contact.normal_force * contact.cop[:2]
-        if total < min_force:
-            return None
-        return moment / total
-
-
-def cop_from_wrench(force: np.ndarray, torque: np.ndarray, origin: np.ndarray,
-                    ground_z: float = 0.0) -> Optional[np.ndarray]:
-    """
-    Return the centre of pressure on the plane z = ground_z of a wrench.
-
-    The wrench (force, torque about ``origin``) acts on the foot; the COP is
-    the point of that plane about which the horizontal moment vanishes.
-    """
-    fx, fy, fz = (float(v) for v in force)
-    if fz <= 1e-6:
-        return None
-    ox, oy, oz = (float(v) for v in origin)
-    dz = ground_z - oz
-    return np.array([ox + (-float(torque[1]) + dz * fx) / fz,
-                     oy + (float(torque[0]) + dz * fy) / fz, ground_z])
 
 
 class Simulator:
@@ -100,7 +41,8 @@ class Simulator:
     def __init__(self, gui: bool = False, time_step: float = 0.001,
                  urdf: Optional[str] = None, ground_friction: float = 1.0,
                  solver_iterations: int = 10,
-                 fall_pelvis_height: float = 0.55, fall_tilt: float = math.radians(40.0)):
+                 fall_pelvis_height: float = 0.55, fall_tilt: float = math.radians(40.0),
+                 self_collision: bool = True):
         """Start a PyBullet client, load the ground and the robot (torques off)."""
         if time_step <= 0.0 or not math.isfinite(time_step):
             raise ValueError(f'time_step must be positive, got {time_step}')
@@ -123,8 +65,11 @@ class Simulator:
         self.urdf = str(urdf or urdf_path())
         self.model = load_model(self.urdf) if urdf else load_model()
         self.kinematics = BodyKinematics(self.model)
-        self.robot = pybullet.loadURDF(self.urdf, [0, 0, 1.0], useFixedBase=False,
-                                       flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+        flags = pybullet.URDF_USE_INERTIA_FROM_FILE
+        if self_collision:
+            flags |= (pybullet.URDF_USE_SELF_COLLISION
+                      | pybullet.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS)
+        self.robot = pybullet.loadURDF(self.urdf, [0, 0, 1.0], useFixedBase=False, flags=flags,
                                        physicsClientId=c)
         joint_index, link_index = {}, {}
         for i in range(pybullet.getNumJoints(self.robot, physicsClientId=c)):
@@ -143,6 +88,8 @@ class Simulator:
             pybullet.getDynamicsInfo(self.robot, -1, physicsClientId=c)[3])
         self.efforts = self.model.efforts()
         self.foot_link_ids = {side: link_index[FOOT_LINKS[side]] for side in SIDES}
+        self.leg_link_ids = {side: [link_index[name] for name in self.model.subtree_links(
+            f'{SIDE_PREFIX[side]}_uglut') if name in link_index] for side in SIDES}
         self.sole_link_ids = {side: link_index[SOLE_LINKS[side]] for side in SIDES}
         self._foot_side = {v: k for k, v in self.foot_link_ids.items()}
         # torque control: switch off the default velocity motors
@@ -320,6 +267,24 @@ class Simulator:
             com_position=com, com_velocity=com_vel, sole_positions=sole_pos,
             sole_rotations=sole_rot, contacts=contacts)
         return self._state
+
+    def leg_clearance(self, max_distance: float = 0.3) -> Tuple[float, str, str]:
+        """
+        Return the smallest distance between a left-leg and a right-leg link (m).
+
+        With the two link names; (max_distance, '', '') when nothing is that
+        close. Negative = penetration (a self-collision being resolved).
+        """
+        c, body = self.client, self.robot
+        best = (float(max_distance), '', '')
+        names = {i: n for n, i in self.link_index.items()}
+        for left in self.leg_link_ids['left']:
+            for right in self.leg_link_ids['right']:
+                for point in pybullet.getClosestPoints(body, body, max_distance, left, right,
+                                                       physicsClientId=c):
+                    if point[8] < best[0]:
+                        best = (float(point[8]), names[left], names[right])
+        return best
 
     def fall_reason(self) -> Optional[str]:
         """Return why the robot counts as fallen (None while it stands or walks)."""
