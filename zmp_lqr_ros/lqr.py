@@ -31,9 +31,10 @@ from scipy.linalg import expm, solve_continuous_are, solve_sylvester
 
 from zmp_lqr_ros.polynomials import segment_values
 from zmp_lqr_ros.validation import finite_array, positive_float, spd_matrix
-from zmp_lqr_ros.zmp_plan import ArrayLike, PlanSamples, ZmpPlan
+from zmp_lqr_ros.zmp_plan import ArrayLike, PlanSamples, PointSamples, ZmpPlan
 
-__all__ = ['ZmpLqr', 'ZmpPlan', 'PlanSamples', 'CHUNK_EXPONENT', 'MAX_EIGENBASIS_CONDITION']
+__all__ = ['ZmpLqr', 'ZmpPlan', 'PlanSamples', 'PointSamples', 'CHUNK_EXPONENT',
+           'MAX_EIGENBASIS_CONDITION']
 
 #: Largest |Re(lam)| * (time span) inside one chunk of the fast path's recurrences, so
 #: every weight e^{lam (t - T_chunk)} lies in [e^-CHUNK_EXPONENT, 1] (no overflow).
@@ -208,6 +209,11 @@ class ZmpLqr:
         """Joint dynamics of z = [xbar; s2] (eq. 35)."""
         self.Bz = np.vstack([B @ self.K_y, self.B2])
         """Joint input matrix of z = [xbar; s2] (eq. 36)."""
+        self._policy_map = np.zeros((10, 4))
+        """[xbar, s2, ybar_d] @ _policy_map = [u, k2] (eqs. 20, 21): the sampling product."""
+        self._policy_map[:4, :2] = self.K1.T
+        self._policy_map[4:8, :2] = self._policy_map[4:8, 2:] = self.K_s2.T
+        self._policy_map[8:, :2] = self._policy_map[8:, 2:] = self.K_y.T
         self.M = solve_sylvester(self.A_cl, -self.A2, -B @ self.K_s2)
         """Coupling M: (A + B K1) M - M A2 = -B K_s2, so Az [M; I] = [M; I] A2 (eq. D1)."""
         self._expm_cl = _BatchedExpm(self.A_cl)
@@ -270,6 +276,9 @@ class ZmpLqr:
         L = np.empty((4, 2 * nm))
         L[:, 0::2], L[:, 1::2] = W_kept.real, -W_kept.imag
         self._s2_from_unstable = L
+        # ZmpPlan.sample_points: Re(_to_z zeta) = [Re zeta_0, Im zeta_0, ...] @ _modes_to_z
+        self._modes_to_z = np.empty((4 * nm, 8))
+        self._modes_to_z[0::2], self._modes_to_z[1::2] = self._to_z.T.real, -self._to_z.T.imag
         self._chunk_span = CHUNK_EXPONENT / float(np.max(np.abs(lam.real)))
 
     def _polynomial_maps(self, degree: int) -> dict:
@@ -337,6 +346,21 @@ class ZmpLqr:
             if not self.fast_path_available:
                 raise ValueError('fast path unavailable: eigenbasis condition %.3g'
                                  % self.eigenbasis_condition)
+            return self._solve_fast(breaks, coefs, x0)
+        self._check_values(breaks, coefs, x0)
+        return self._solve_reference(breaks, coefs, x0)
+
+    def solve_trusted(self, breaks: np.ndarray, coefs: np.ndarray,
+                      x0: np.ndarray) -> ZmpPlan:
+        """
+        Solve like ``solve`` (method 'auto') for inputs the caller hands over.
+
+        For internal callers whose arrays are float64, of the right shapes,
+        with finite, increasing breaks (a ZmpReference from footsteps) and
+        never written again: no copies, no shape checks (the plan makes them
+        read-only).  A non-finite solution still raises ValueError.
+        """
+        if self.fast_path_available:
             return self._solve_fast(breaks, coefs, x0)
         self._check_values(breaks, coefs, x0)
         return self._solve_reference(breaks, coefs, x0)
