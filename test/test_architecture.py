@@ -129,12 +129,16 @@ def test_no_planning_or_control_code_reads_ground_truth():
 
 def test_the_controller_and_estimator_import_no_simulator():
     package = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros'
-    paths = [package / 'robot' / 'walking_controller.py', *sorted(
-        (package / 'estimation').glob('*.py'))]
+    paths = [package / 'robot' / f'{name}.py' for name in (
+        'walking_controller', 'qp_controller', 'qp_problem', 'contact_model', 'dynamics')]
+    paths += sorted((package / 'estimation').glob('*.py'))
     for path in paths:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
                 names = [getattr(node, 'module', None) or ''] + [a.name for a in node.names]
                 assert not any('simulator' in n or 'pybullet' in n for n in names), path.name
+    # the controller gets the state the estimator returned (the truth only when ideal)
     backend = (package / 'robot' / 'sim_backend.py').read_text()
-    assert 'self.controller.update(self._estimate()' in backend
+    step = backend[backend.index('    def step('):backend.index('    def controller_stats(')]
+    assert 'state = self._estimate()' in step
+    assert 'self.controller.update(state, ' in step

@@ -226,7 +226,9 @@ def walks(tmp_path_factory):
     plan = _four_step_plan(base)
     variants = {
         'nominal_push': ['--push', '150'],
-        'no_feedback_push': ['--push', '150', '--feedback-gain-scale', '0'],
+        # the feedback contrast in lockstep, so that both runs see the same timing
+        'feedback_push': ['--push', '150', '--lockstep'],
+        'no_feedback_push': ['--push', '150', '--feedback-gain-scale', '0', '--lockstep'],
         'big_push': ['--push', '3000'],
         # the poor-tracking contrast in lockstep: free-running at real-time pace on this
         # machine it completes only part of the time (doc/state_estimation.md, acceptance)
@@ -321,8 +323,9 @@ def _assert_recording_complete(path: Path, summary: dict):
 
 
 def test_the_push_needs_the_lqr_feedback(walks):
-    _, with_feedback, _ = walks('nominal_push')
+    _, with_feedback, _ = walks('feedback_push')
     _, without, out = walks('no_feedback_push')
+    assert with_feedback['lockstep'] is True and with_feedback['completed'] is True
     assert without['options']['feedback_gain_scale'] == 0.0
     peak = with_feedback['push_com_error_peak_m']
     assert without['fell'] or without['push_com_error_peak_m'] >= 2.0 * peak
@@ -345,26 +348,39 @@ def _assert_fall_in_recording(out: Path, fall_time: float, bridge: dict):
     """
     Check the fall time against the recorded pelvis: upright until then, past a limit at it.
 
-    Reference: the pelvis/pose samples in walk.mcap and the bridge's limits
-    (config/atlas_bridge.yaml). A fall time taken when the flag was received
-    (it lagged by 1.1 s under load) fails: the pelvis is long past the limit.
+    Reference: the simulator's true pelvis (ground_truth/pelvis in walk.mcap, which the
+    fall detector also reads; pelvis/pose is the state estimate) and the bridge's limits
+    (config/atlas_bridge.yaml). A fall time taken when the flag was received (it lagged
+    by 1.1 s under load) fails: the pelvis is long past the limit.
     """
     import numpy as np
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from scipy.spatial.transform import Rotation
-    from zmp_lqr_ros import walk_analysis as wa
-    rec = wa.read_mcap(out / 'walk.mcap')
+    rows = []
+    with open(out / 'walk.mcap', 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, _, _, msg in reader.iter_decoded_messages(
+                topics=['/ground_truth/pelvis']):
+            p, q = msg.pose.pose.position, msg.pose.pose.orientation
+            rows.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, p.z,
+                         q.x, q.y, q.z, q.w))
+    rows = np.array(rows)
+    assert len(rows) > 10
+    pelvis_t, z = rows[:, 0], rows[:, 1]
     params = demo._yaml_params('atlas_bridge')
     height_limit = float(params.get('fall_height', 0.55))
     tilt_limit = float(params.get('fall_tilt_deg', 40.0))
-    z = rec.pelvis[:, 2]
     tilt = np.degrees(np.arccos(np.clip(
-        Rotation.from_quat(rec.pelvis_orientation).as_matrix()[:, 2, 2], -1.0, 1.0)))
+        Rotation.from_quat(rows[:, 2:]).as_matrix()[:, 2, 2], -1.0, 1.0)))
     beyond = (z < height_limit) | (tilt > tilt_limit)
     assert fall_time > float(bridge['push_start_s'])
-    before = rec.pelvis_t < fall_time - 0.01
+    before = pelvis_t < fall_time - 0.01
     assert not np.any(beyond[before])
     if bridge['fall_reason'].startswith(('pelvis height', 'trunk tilt')):
-        near = (rec.pelvis_t >= fall_time - 0.005) & (rec.pelvis_t <= fall_time + 0.01)
+        # within one ground-truth sample period of the reported time
+        period = 1.0 / float(params.get('ground_truth_rate', 50.0))
+        near = (pelvis_t >= fall_time - 0.005) & (pelvis_t <= fall_time + period + 0.005)
         assert np.any(beyond[near]), (fall_time, bridge['fall_reason'])
 
 

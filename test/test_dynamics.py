@@ -23,7 +23,9 @@ TOL = 1e-6
 
 @pytest.fixture(scope='module')
 def sim():
-    simulator = Simulator()
+    # no self-collision: random configurations put the legs into each other, and the
+    # one-step forward dynamics test compares free-fall accelerations without contacts
+    simulator = Simulator(self_collision=False)
     yield simulator
     simulator.close()
 

@@ -83,6 +83,14 @@ def _publications():
                       for i, s in enumerate(stamp)],
         'pelvis/pose': [pose_msg(0.002 * i, 0.0, z=0.84, stamp_ns=s)
                         for i, s in enumerate(stamp)],
+        'ground_truth/pelvis': [odom_msg([0.003 * i, 0.0, 0.0, 0.0], z=0.84, stamp_ns=s)
+                                for i, s in enumerate(stamp)],
+        'ground_truth/com': [odom_msg([0.004 * i, 0.0, 0.0, 0.0], stamp_ns=s)
+                             for i, s in enumerate(stamp)],
+        'ground_truth/left_foot/pose': [pose_msg(0.005 * i, 0.13, stamp_ns=s)
+                                        for i, s in enumerate(stamp)],
+        'ground_truth/right_foot/pose': [pose_msg(0.006 * i, -0.13, stamp_ns=s)
+                                         for i, s in enumerate(stamp)],
         'fallen': [Bool(data=False)],
         'footsteps': [footsteps],
         'com_reference': [_plan(int(0.1 * k * NS), 10.0 * k) for k in range(PLANS)],

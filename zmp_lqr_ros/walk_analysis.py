@@ -35,9 +35,11 @@ FINAL_ERROR_LIMIT_M = 0.10
 FOOT_PLACEMENT_LIMIT_M = SOLE_WIDTH / 2
 DEFINITIONS = {
     'final_position_error_m': 'pelvis frame origin (x, y) at the end of the recording '
-                              'against the final stance midpoint',
+                              'against the final stance midpoint; the simulator\'s truth '
+                              '(ground_truth/pelvis) when recorded, else pelvis/pose',
     'final_com_error_m': 'whole-body centre of mass (x, y) at the end of the recording '
-                         'against the final stance midpoint',
+                         'against the final stance midpoint; the simulator\'s truth '
+                         '(ground_truth/com) when recorded, else com_state',
     'completed': 'every planned step taken, no fall, final_position_error_m and '
                  'final_com_error_m <= final_error_limit_m (the demo also needs a clean run)',
     'foot_placement_within_limit': 'foot_placement_error_max_m <= '
@@ -668,21 +670,32 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
 
 
 def _final_errors(rec: WalkRecording, t0: float) -> dict:
-    """Pelvis origin and COM at the end against the final stance midpoint; pelvis yaw."""
+    """
+    Pelvis origin and COM at the end against the final stance midpoint; pelvis yaw.
+
+    On the simulator's truth when the recording has it (the published pelvis and
+    COM are the state estimate, which drifts), else on the published state.
+    """
     out = {'final_position_error_m': None, 'final_com_error_m': None,
            'final_yaw_error_deg': None}
+    pelvis_t, pelvis = rec.pelvis_t, rec.pelvis
+    if len(rec.truth.get('pelvis_t', ())):
+        pelvis_t, pelvis = rec.truth['pelvis_t'], rec.truth['pelvis']
+    com_t, com = rec.com_t, rec.com
+    if len(rec.truth.get('com_t', ())):
+        com_t, com = rec.truth['com_t'], rec.truth['com']
     if not rec.planned_sides or not math.isfinite(t0):
         return out
     try:
         mid, heading = final_stance(rec, t0)
     except ValueError:
         return out
-    if len(rec.pelvis_t):
-        p = rec.pelvis[-1]
+    if len(pelvis_t):
+        p = pelvis[-1]
         out['final_position_error_m'] = float(math.hypot(p[0] - mid[0], p[1] - mid[1]))
         out['final_yaw_error_deg'] = float(math.degrees(abs(float(wrap_angle(p[3] - heading)))))
-    if len(rec.com_t):
-        c = rec.com[-1]
+    if len(com_t):
+        c = com[-1]
         out['final_com_error_m'] = float(math.hypot(c[0] - mid[0], c[1] - mid[1]))
     return out
 
@@ -782,23 +795,31 @@ def controller_summary(bridge_diagnostics: dict) -> dict:
 
 
 def _com_error_metrics(rec: WalkRecording, t0: float) -> dict:
-    """COM error against the first (un-replanned) plan, overall and around a push."""
+    """
+    COM error against the first (un-replanned) plan, overall and around a push.
+
+    On the simulator's true COM when recorded (com_state is the estimate, whose own
+    error would blur the comparison), else on com_state.
+    """
     out = {'com_error_vs_first_plan_max_m': None}
-    if not rec.plans or not len(rec.com_t):
+    com_t, com = rec.com_t, rec.com
+    if len(rec.truth.get('com_t', ())):
+        com_t, com = rec.truth['com_t'], rec.truth['com']
+    if not rec.plans or not len(com_t):
         return out
     first = rec.plans[0]
     end = rec.fall_time if rec.fall_time is not None else first.t_final
-    sel = (rec.com_t >= t0) & (rec.com_t <= end)
+    sel = (com_t >= t0) & (com_t <= end)
     if not np.any(sel):
         return out
-    t = rec.com_t[sel]
+    t = com_t[sel]
     ref = np.column_stack([np.interp(t, first.t, first.com[:, j]) for j in range(2)])
-    err = np.linalg.norm(rec.com[sel, :2] - ref, axis=1)
+    err = np.linalg.norm(com[sel, :2] - ref, axis=1)
     out['com_error_vs_first_plan_max_m'] = float(np.max(err))
     if rec.push_time is not None:
         # error relative to the reference in force (replans restart from the measured state)
         active = active_reference(rec.plans, t, key='com')
-        err_active = np.linalg.norm(rec.com[sel, :2] - active, axis=1)
+        err_active = np.linalg.norm(com[sel, :2] - active, axis=1)
         before = (t >= rec.push_time - 0.5) & (t < rec.push_time)
         peak = (t >= rec.push_time) & (t < rec.push_time + 1.0)
         after = (t >= rec.push_time + 1.5) & (t < rec.push_time + 2.0)
