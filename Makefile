@@ -17,7 +17,11 @@ all: test
 $(STAMP): setup.py setup.cfg package.xml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
-	$(BIN)/python -m pip install -e '.[ros,sim,test]'
+	$(BIN)/python -m pip install -e '.[ros,sim,test]' || { echo >&2; \
+	  echo "make: installing into $(VENV) failed (the pip output above says where)." >&2; \
+	  echo "On Python 3.12 and later PyPI has no PyBullet wheel and pip compiles it:" >&2; \
+	  echo "that needs g++ and the Python headers (Ubuntu: sudo apt install g++ python3-dev)," >&2; \
+	  echo "or use a Python 3.11 (make demo PYTHON=python3.11). See doc/demo.md." >&2; exit 1; }
 	touch $(STAMP)
 
 install: $(STAMP)

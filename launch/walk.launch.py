@@ -6,11 +6,17 @@ For a full ROS 2 Jazzy install (after ``colcon build``)::
     ros2 launch zmp_lqr_ros walk.launch.py
     ros2 launch zmp_lqr_ros walk.launch.py plan_file:=/path/plan.yaml gui:=true \
         foot_tracking_gain_scale:=0.1 replan_on_contact:=false push_force:=150.0
+    ros2 launch zmp_lqr_ros walk.launch.py rviz:=true
 
 The same three nodes with the same parameter files as ``zmp-lqr-demo``
 (which starts them as processes on machines without ``ros2 launch``); all
 nodes but the bridge run on the simulated time the bridge publishes on
 ``/clock``. Nothing is recorded here: use ``zmp-lqr-demo`` for the outputs.
+
+``rviz:=true`` adds RViz with ``rviz/walk.rviz``, robot_state_publisher (the
+link transforms from ``joint_states`` and the URDF) and pelvis_tf_broadcaster
+(world -> pelvis from ``pelvis/pose``; it needs tf2_ros and exits with an
+error without it).
 """
 
 import os
@@ -18,6 +24,7 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
@@ -38,6 +45,7 @@ def generate_launch_description():
         'replan_on_contact': 'true',
         'push_force': '0.0',
         'push_time': '-1.0',
+        'rviz': 'false',
     }
     declared = [DeclareLaunchArgument(name, default_value=value) for name, value in args.items()]
 
@@ -73,4 +81,19 @@ def generate_launch_description():
             'use_sim_time': True,
             'plan_file': LaunchConfiguration('plan_file'),
         }])
-    return LaunchDescription(declared + [bridge, planner, publisher])
+    with_rviz = IfCondition(LaunchConfiguration('rviz'))
+    with open(os.path.join(share, 'urdf', 'atlas_like.urdf')) as f:
+        urdf = f.read()
+    robot_state_publisher = Node(
+        package='robot_state_publisher', executable='robot_state_publisher',
+        name='robot_state_publisher', output='screen', condition=with_rviz,
+        parameters=[{'robot_description': urdf, 'use_sim_time': True}])
+    pelvis_tf = Node(
+        package=PACKAGE, executable='pelvis_tf_broadcaster', name='pelvis_tf_broadcaster',
+        output='screen', condition=with_rviz, parameters=[{'use_sim_time': True}])
+    rviz = Node(
+        package='rviz2', executable='rviz2', name='rviz2', output='screen',
+        condition=with_rviz, arguments=['-d', os.path.join(share, 'rviz', 'walk.rviz')],
+        parameters=[{'use_sim_time': True}])
+    return LaunchDescription(declared + [bridge, planner, publisher,
+                                         robot_state_publisher, pelvis_tf, rviz])

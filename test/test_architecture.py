@@ -24,6 +24,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.bench',
     'zmp_lqr_ros.resources',
     'zmp_lqr_ros.node_processes',
+    'zmp_lqr_ros.robot.pybullet_check',
 ]
 
 ROS_MODULE_PREFIXES = ('rclpy', 'geometry_msgs', 'nav_msgs', 'trajectory_msgs',
@@ -52,6 +53,7 @@ PARAMETER_PAGES = {
     'zmp_planner': 'doc/planner_node.md',
     'footstep_publisher': 'doc/planner_node.md',
     'atlas_bridge': 'doc/bridge.md',
+    'pelvis_tf_broadcaster': 'doc/demo.md',
 }
 
 

@@ -39,7 +39,7 @@ def test_launch_file_compiles_and_names_existing_nodes_and_configs(tmp_path):
     strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
                and isinstance(n.value, str)}
     setup = (ROOT / 'setup.py').read_text()
-    for exe in ('atlas_bridge', 'zmp_planner', 'footstep_publisher'):
+    for exe in ('atlas_bridge', 'zmp_planner', 'footstep_publisher', 'pelvis_tf_broadcaster'):
         assert exe in strings
         assert f"'{exe} = zmp_lqr_ros.nodes." in setup
     for config in ('atlas_bridge.yaml', 'planner.yaml', 'footstep_publisher.yaml',
@@ -49,23 +49,31 @@ def test_launch_file_compiles_and_names_existing_nodes_and_configs(tmp_path):
     # the launch file and the demo start the same nodes with the same parameter files
     assert set(node_processes.NODE_CONFIGS.values()) <= strings
     assert "('share/' + package_name + '/launch', glob('launch/*.py'))" in setup
+    assert "('share/' + package_name + '/rviz', glob('rviz/*.rviz'))" in setup
+    assert 'walk.rviz' in strings and (ROOT / 'rviz' / 'walk.rviz').is_file()
 
 
-def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypatch):
+def _run_launch_file(monkeypatch, tmp_path):
     """Run generate_launch_description against stand-ins of launch / launch_ros."""
     import types
-
-    from zmp_lqr_ros.nodes import atlas_bridge, footstep_publisher, zmp_planner
 
     class Recorded:
         def __init__(self, *args, **kwargs):
             self.args, self.kwargs = args, kwargs
 
+    # the installed share layout (setup.py data_files) built from the source tree
+    share = tmp_path / 'share'
+    share.mkdir()
+    for name in ('config', 'rviz'):
+        (share / name).symlink_to(ROOT / name)
+    (share / 'urdf').mkdir()
+    (share / 'urdf' / 'atlas_like.urdf').symlink_to(resources.urdf_path())
     stubs = {
         'ament_index_python.packages': {'get_package_share_directory':
-                                        lambda name: str(ROOT)},
+                                        lambda name: str(share)},
         'launch': {'LaunchDescription': Recorded},
         'launch.actions': {'DeclareLaunchArgument': Recorded},
+        'launch.conditions': {'IfCondition': Recorded},
         'launch.substitutions': {'LaunchConfiguration': Recorded},
         'launch_ros.actions': {'Node': Recorded},
         'launch_ros.parameter_descriptions': {'ParameterValue': Recorded},
@@ -76,14 +84,22 @@ def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypat
         monkeypatch.setitem(sys.modules, name, module)
     scope = {'__name__': 'walk_launch'}
     exec(compile(LAUNCH.read_text(), str(LAUNCH), 'exec'), scope)
-    description = scope['generate_launch_description']()
-    actions = description.args[0]
-    declared_args = {a.args[0] for a in actions if 'default_value' in a.kwargs}
+    actions = scope['generate_launch_description']().args[0]
+    declared = {a.args[0]: a.kwargs['default_value'] for a in actions
+                if 'default_value' in a.kwargs}
     nodes = {a.kwargs['executable']: a.kwargs for a in actions if 'executable' in a.kwargs}
+    return Recorded, share, declared, nodes
+
+
+def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypatch, tmp_path):
+    from zmp_lqr_ros.nodes import atlas_bridge, footstep_publisher, zmp_planner
+
+    Recorded, share, declared_args, nodes = _run_launch_file(monkeypatch, tmp_path)
     known = {'atlas_bridge': atlas_bridge.PARAMETERS, 'zmp_planner': zmp_planner.PARAMETERS,
              'footstep_publisher': footstep_publisher.PARAMETERS}
-    assert set(nodes) == set(known)
-    for exe, kwargs in nodes.items():
+    walk = {exe: kwargs for exe, kwargs in nodes.items() if 'condition' not in kwargs}
+    assert set(walk) == set(known)
+    for exe, kwargs in walk.items():
         assert kwargs['package'] == 'zmp_lqr_ros' and kwargs['name'] == exe
         files, overrides = kwargs['parameters']
         assert Path(files).is_file() and Path(files).name == node_processes.NODE_CONFIGS[exe]
@@ -93,6 +109,29 @@ def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypat
                 inner = value.args[0]                # ParameterValue(LaunchConfiguration)
                 name = inner.args[0] if isinstance(inner, Recorded) else inner
                 assert name in declared_args, key
+
+
+def test_launch_file_rviz_argument_starts_rviz_and_the_transforms(monkeypatch, tmp_path):
+    from zmp_lqr_ros.nodes import pelvis_tf_broadcaster
+
+    Recorded, share, declared_args, nodes = _run_launch_file(monkeypatch, tmp_path)
+    assert declared_args['rviz'] == 'false'             # off unless asked for
+    optional = {exe: kwargs for exe, kwargs in nodes.items() if 'condition' in kwargs}
+    assert set(optional) == {'rviz2', 'robot_state_publisher', 'pelvis_tf_broadcaster'}
+    for exe, kwargs in optional.items():
+        condition = kwargs['condition']                 # IfCondition(LaunchConfiguration)
+        assert isinstance(condition, Recorded)
+        assert condition.args[0].args == ('rviz',), exe
+        assert kwargs['parameters'][0]['use_sim_time'] is True, exe   # the bridge's /clock
+    rviz = optional['rviz2']
+    assert rviz['package'] == 'rviz2'
+    assert rviz['arguments'] == ['-d', str(share / 'rviz' / 'walk.rviz')]
+    assert (share / 'rviz' / 'walk.rviz').is_file()
+    state_publisher = optional['robot_state_publisher']['parameters'][0]
+    assert state_publisher['robot_description'] == resources.urdf_path().read_text()
+    tf = optional['pelvis_tf_broadcaster']
+    assert tf['package'] == 'zmp_lqr_ros'
+    assert set(tf['parameters'][0]) - {'use_sim_time'} <= set(pelvis_tf_broadcaster.PARAMETERS)
 
 
 def test_stop_kills_the_whole_process_group(tmp_path):

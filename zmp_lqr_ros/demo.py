@@ -31,6 +31,7 @@ import numpy as np
 from zmp_lqr_ros import resources
 from zmp_lqr_ros import walk_analysis as wa
 from zmp_lqr_ros.node_processes import NODE_CONFIGS, private_environment, ProcessSet, RunError
+from zmp_lqr_ros.robot.pybullet_check import pybullet_problem
 
 PAPER_PLAN = 'paper_walk.yaml'
 EXPERIMENT_RUNS = (
@@ -336,7 +337,8 @@ class _Loop:
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
-                raise RunError(f'timed out after {timeout:.0f} s waiting for {what}')
+                raise RunError(f'timed out after {timeout:.0f} s waiting for {what}; '
+                               f'{self.procs.explain()}')
             self.spin()
 
     def walk(self) -> None:
@@ -358,7 +360,8 @@ class _Loop:
             if now >= t_end + 5.0:       # plan over but steps missing: give up waiting
                 break
             if time.monotonic() > deadline:
-                raise RunError(f'walk timed out after {self.opts.timeout:.0f} s wall')
+                raise RunError(f'walk timed out after {self.opts.timeout:.0f} s wall; '
+                               f'{self.procs.explain()}')
         self.progress(final=True)
 
     def progress(self, final: bool = False) -> None:
@@ -562,6 +565,10 @@ def main(argv=None) -> int:
         plan_result = None
     if args.plan_only:
         return 0 if plan_result else 2
+    missing = pybullet_problem()    # the bridge would die on it: say so before starting nodes
+    if missing:
+        print(f'zmp-lqr-demo: {missing}', file=sys.stderr)
+        return 2
     rtf = args.real_time_factor
     if rtf is None:
         rtf = 1.0 if args.gui else 0.0

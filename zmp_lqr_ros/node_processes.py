@@ -5,24 +5,52 @@ Used by the main job (:mod:`zmp_lqr_ros.demo`): a node is started from its
 console script with its parameter file from config/ plus ``-p`` overrides,
 on a private ROS domain with localhost-only discovery; stopping sends SIGINT,
 then SIGTERM, then SIGKILL to the whole group, so nothing is left behind.
+When a node dies or a run times out, the error names the log file and the
+line that gives the reason (the last ERROR, FATAL or exception line).
 """
 
 import json
 import os
 from pathlib import Path
 import random
+import re
 import shutil
 import signal
 import subprocess
 import sys
 import time
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 from zmp_lqr_ros import resources
 
 
 class RunError(RuntimeError):
     """The run itself failed (process died, no plan, timeout)."""
+
+
+# an rclpy log line at ERROR or FATAL, or the start of a Python traceback
+_REASON = re.compile(r'\[(ERROR|FATAL)\]|^Traceback \(most recent call last\):')
+
+
+def reason_in_log(text: str) -> Optional[Tuple[int, str]]:
+    """
+    Return (line number from 1, line) of the last line of a node log that says what went wrong.
+
+    That is the last ERROR or FATAL log line, or for a traceback that comes
+    later, its exception line (the first unindented line after the frames).
+    None when the log has neither.
+    """
+    lines = text.splitlines()
+    found = None
+    for i, line in enumerate(lines):
+        if _REASON.search(line):
+            found = i
+    if found is None:
+        return None
+    if lines[found].startswith('Traceback'):
+        found = next((j for j in range(found + 1, len(lines))
+                      if lines[j] and not lines[j][0].isspace()), found)
+    return found + 1, lines[found].strip()
 
 
 #: The parameter file in config/ of each node.
@@ -99,6 +127,14 @@ class ManagedProcess:
         except OSError:
             return ''
 
+    def reason(self) -> Optional[str]:
+        """Return 'log <path>, line <n>: <line>' for the line saying why it failed, or None."""
+        try:
+            found = reason_in_log(self.log_path.read_text(errors='replace'))
+        except OSError:
+            return None
+        return None if found is None else f'log {self.log_path}, line {found[0]}: {found[1]}'
+
     def _signal_group(self, sig) -> None:
         try:
             os.killpg(self.proc.pid, sig)
@@ -161,8 +197,21 @@ class ProcessSet:
         for proc in self.procs:
             code = proc.poll()
             if code is not None:
-                raise RunError(f'{proc.name} exited with code {code}; log {proc.log_path}:\n'
-                               f'{proc.log_tail()}')
+                reason = proc.reason()
+                if reason is None:
+                    raise RunError(f'{proc.name} exited with code {code}; no ERROR, FATAL or '
+                                   f'Traceback line in log {proc.log_path}, whose end is:\n'
+                                   f'{proc.log_tail()}')
+                raise RunError(f'{proc.name} exited with code {code}; {reason}')
+
+    def explain(self) -> str:
+        """Say, for a run that timed out, which node logs hold an error and on which line."""
+        found = [f'{p.name}: {p.reason()}' for p in self.procs if p.reason() is not None]
+        if not found:
+            names = ', '.join(p.name for p in self.procs) or 'none started'
+            return (f'no ERROR, FATAL or Traceback line in the node logs ({names}) '
+                    f'in {self.log_dir}')
+        return 'the last errors the nodes logged: ' + '; '.join(found)
 
     def stop_all(self) -> dict:
         """Stop every process; return their exit codes."""

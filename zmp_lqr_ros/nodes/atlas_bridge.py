@@ -60,13 +60,15 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
+from zmp_lqr_ros import resources
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.replanning import ContactDetector
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
+from zmp_lqr_ros.robot.pybullet_check import PyBulletMissing, require_pybullet
 from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
@@ -219,6 +221,9 @@ class AtlasBridge(Node):
         self.create_subscription(JointTrajectory, 'lqr_gains', self._on_gains, latched)
         self.create_subscription(Path, 'footsteps', self._on_footsteps, latched)
         self.pub_fallen.publish(Bool(data=False))
+        # the URDF the simulator loads, latched, for RViz's RobotModel and robot_state_publisher
+        self.pub_description = self.create_publisher(String, 'robot_description', latched)
+        self.pub_description.publish(String(data=resources.urdf_path().read_text()))
         self._joint_msg = JointState()
         self._joint_msg.name = list(self.backend.joint_names)
         self._make_messages()
@@ -239,6 +244,7 @@ class AtlasBridge(Node):
                                self._p('contact_force_hysteresis'), self._p('contact_debounce'))
 
     def _make_backend(self):
+        require_pybullet()      # PyBulletMissing says what to install instead of a traceback
         return PyBulletBackend(gui=self._p('gui'), rate=self._p('physics_rate'),
                                initial_pose=list(self._p('initial_pose')),
                                stance_width=self._p('stance_width'),
@@ -655,7 +661,7 @@ def main(args=None) -> int:
         node.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as err:     # invalid parameters (file or -p)
+    except (ValueError, ParameterException, PyBulletMissing) as err:  # bad parameters, no sim
         rclpy.logging.get_logger('atlas_bridge').error(f'cannot start: {err}')
         code = 1
     finally:
