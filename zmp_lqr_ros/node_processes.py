@@ -206,7 +206,8 @@ class ProcessSet:
 
     def explain(self) -> str:
         """Say, for a run that timed out, which node logs hold an error and on which line."""
-        found = [f'{p.name}: {p.reason()}' for p in self.procs if p.reason() is not None]
+        reasons = [(p.name, p.reason()) for p in self.procs]
+        found = [f'{name}: {reason}' for name, reason in reasons if reason is not None]
         if not found:
             names = ', '.join(p.name for p in self.procs) or 'none started'
             return (f'no ERROR, FATAL or Traceback line in the node logs ({names}) '
