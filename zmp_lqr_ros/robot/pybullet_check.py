@@ -27,7 +27,7 @@ def missing_message(reason: str) -> str:
         text += (f' PyPI has no PyBullet wheel for Python {version}, so pip compiles it from'
                  ' its 80 MB source archive: that needs a C++ compiler and the Python'
                  f' headers (Debian/Ubuntu: sudo apt install g++ python{version}-dev) and'
-                 ' takes several minutes (doc/demo.md, "Python 3.12").')
+                 ' takes about 10 CPU-minutes (doc/demo.md, "Python 3.12 and PyBullet").')
     return text + ' Without PyBullet, zmp-lqr-demo --plan-only still works.'
 
 
