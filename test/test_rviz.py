@@ -66,8 +66,9 @@ def test_config_has_the_rviz2_structure():
     robot = next(d for d in manager['Displays'] if d['Class'].endswith('/RobotModel'))
     assert robot['Description Source'] == 'Topic'
     topics = {t[1] for t in _displayed_topics()}
-    assert {'/robot_description', '/footstep_markers', '/com_state', '/pelvis/pose',
-            '/left_foot/pose', '/right_foot/pose'} <= topics
+    assert {'/robot_description', '/footstep_markers', '/com_reference_path',
+            '/zmp_reference_path', '/com_state', '/pelvis/pose', '/left_foot/pose',
+            '/right_foot/pose'} <= topics
 
 
 @pytest.fixture(scope='module')
