@@ -53,3 +53,14 @@ def test_readme_is_a_front_page_that_links_every_doc_page():
     assert len(readme.splitlines()) <= 300
     unlinked = [p.name for p in PAGES[1:] if f'](doc/{p.name}' not in readme]
     assert unlinked == [], f'doc pages not linked from README.md: {unlinked}'
+
+
+def test_nothing_points_outside_the_project():
+    # the reference notes outside the repository are not shipped: doc/ carries what is needed
+    files = [*PAGES, *sorted((ROOT / 'zmp_lqr_ros').rglob('*.py')),
+             *sorted((ROOT / 'test').glob('*.py')), *sorted((ROOT / 'launch').glob('*.py')),
+             *sorted((ROOT / 'config').glob('*.yaml')), ROOT / 'setup.py', ROOT / 'Makefile']
+    this = Path(__file__).resolve()
+    offenders = [str(p.relative_to(ROOT)) for p in files
+                 if p != this and '../shared' in p.read_text()]
+    assert offenders == []
