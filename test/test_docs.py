@@ -64,3 +64,15 @@ def test_nothing_points_outside_the_project():
     offenders = [str(p.relative_to(ROOT)) for p in files
                  if p != this and '../shared' in p.read_text()]
     assert offenders == []
+
+
+def test_readme_layout_names_every_module():
+    readme = (ROOT / 'README.md').read_text()
+    layout = readme[readme.index('## Layout'):readme.index('## Where to read on')]
+    package = ROOT / 'zmp_lqr_ros'
+    modules = [p for p in [*package.glob('*.py'), *(package / 'nodes').glob('*.py')]
+               if p.name != '__init__.py']
+    missing = [str(p.relative_to(ROOT)) for p in sorted(modules)
+               if f'`{p.relative_to(ROOT)}`' not in layout]
+    assert '`zmp_lqr_ros/robot/`' in layout                 # one row for the robot package
+    assert missing == [], f'modules missing from the README layout table: {missing}'
