@@ -5,17 +5,18 @@ atlas_bridge:
   ros__parameters:
     physics_rate: 1000              # Hz, fixed physics step (read-only)
     control_rate: 500               # Hz, whole-body controller (torques held between ticks)
+    controller: jacobian_transpose  # or qp (doc/qp_controller.md); read-only
     publish_rate: 250.0             # Hz, /clock and sensing topics
     joint_state_rate: 50.0          # Hz, joint_states (read-only)
     diagnostics_rate: 2.0           # Hz
-    real_time_factor: 0.0           # speed limit, multiple of real time; 0 = as fast as possible
+    real_time_factor: 1.0           # speed limit, multiple of real time; 0 = as fast as possible
     gui: false                      # PyBullet window (read-only)
     foot_tracking_gain_scale: 1.0   # swing-foot position gains scale; 0.1 = paper Fig. 4
     feedback_gain_scale: 1.0        # scale of K1 (x - x_nom); 0 = open-loop nominal replay
     push_force: 0.0                 # N along world +y (negative = -y)
     push_time: -1.0                 # s after the plan start; negative = no push
     push_duration: 0.1              # s
-    wait_for_replan: true           # lockstep: hold sim time after a contact change until
+    wait_for_replan: false          # lockstep: hold sim time after a contact change until
                                     # the planner's replan arrives
     replan_wait_timeout: 0.5        # wall s, longest lockstep wait
     wait_for_plan: false            # hold sim time at its start until the first plan arrives
@@ -38,3 +39,24 @@ atlas_bridge:
     left_foot_frame: l_foot
     right_foot_frame: r_foot
     max_steps: 1000
+    # sensing: sensor models + state estimator (doc/state_estimation.md); read-only
+    sensing: estimated              # estimated | ideal (the simulator's exact state)
+    ground_truth_rate: 50.0         # Hz, ground_truth/* (analysis only)
+    imu_frame: pelvis               # frame id of imu/data
+    sensor_seed: 0
+    joint_position_resolution: 0.0002   # encoder quantization step (rad)
+    joint_position_noise: 0.0001        # encoder white noise std (rad)
+    joint_velocity_cutoff_hz: 50.0      # Hz, low-pass on the differentiated encoder positions
+    joint_effort_noise: 2.0             # joint torque white noise std (N m)
+    imu_orientation_noise: 0.001        # roll/pitch noise std of the IMU attitude filter (rad)
+    imu_yaw_drift_rate: 0.0001          # yaw drift of the IMU attitude filter (rad/s)
+    imu_yaw_random_walk: 0.0001         # yaw random walk of the IMU attitude filter (rad/sqrt(s))
+    gyro_noise: 0.001                   # gyro white noise std (rad/s)
+    gyro_bias: 0.0001                   # gyro bias std per axis, drawn once (rad/s)
+    accelerometer_noise: 0.03           # accelerometer white noise std (m/s^2)
+    accelerometer_bias: 0.01            # accelerometer bias std per axis, drawn once (m/s^2)
+    force_noise: 3.0                    # foot F/T force white noise std per axis (N)
+    torque_noise: 0.3                   # foot F/T torque white noise std per axis (N m)
+    joint_delay: 0.0                    # encoder to controller delay (s, whole control periods)
+    imu_delay: 0.0                      # IMU to controller delay (s, whole control periods)
+    force_torque_delay: 0.002           # foot F/T to controller delay (s, whole control periods)

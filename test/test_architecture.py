@@ -1,5 +1,6 @@
 """The pure core never imports rclpy or ROS messages; the docs document every parameter."""
 
+import ast
 import importlib
 import importlib.util
 from pathlib import Path
@@ -26,8 +27,16 @@ PURE_MODULES = [
     'zmp_lqr_ros.robot.model',
     'zmp_lqr_ros.robot.leg_ik',
     'zmp_lqr_ros.robot.walking_controller',
+    'zmp_lqr_ros.robot.dynamics',
+    'zmp_lqr_ros.robot.contact_model',
+    'zmp_lqr_ros.robot.qp_problem',
+    'zmp_lqr_ros.robot.qp_controller',
     'zmp_lqr_ros.robot.simulator',
     'zmp_lqr_ros.robot.sim_backend',
+    'zmp_lqr_ros.robot.sensors',
+    'zmp_lqr_ros.robot.robot_state',
+    'zmp_lqr_ros.estimation.kinematics',
+    'zmp_lqr_ros.estimation.state_estimator',
     'zmp_lqr_ros.bench',
     'zmp_lqr_ros.resources',
     'zmp_lqr_ros.node_processes',
@@ -80,3 +89,63 @@ def test_every_node_with_parameters_has_a_doc_page():
     with_parameters = sorted(p.stem for p in nodes.glob('*.py')
                              if '\nPARAMETERS = ' in p.read_text())
     assert [n for n in with_parameters if n not in PARAMETER_PAGES] == []
+
+
+#: The only modules that may name the simulator's truth: the bridge publishes it, the
+#: backend provides it, the recorder and the analysis read it back after the fact.
+GROUND_TRUTH_READERS = {'nodes/atlas_bridge.py', 'nodes/walk_recorder.py', 'walk_analysis.py',
+                        'robot/sim_backend.py'}
+
+
+def _ground_truth_uses(tree):
+    """Return the code (not docstring) uses of ground_truth: names, attributes, topics."""
+    docstrings = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                docstrings.add(id(first.value))
+    uses = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and 'ground_truth' in node.attr:
+            uses.append(f'line {node.lineno}: .{node.attr}')
+        elif isinstance(node, ast.Name) and 'ground_truth' in node.id:
+            uses.append(f'line {node.lineno}: {node.id}')
+        elif (isinstance(node, ast.Constant) and isinstance(node.value, str)
+              and 'ground_truth' in node.value and id(node) not in docstrings):
+            uses.append(f'line {node.lineno}: {node.value!r}')
+    return uses
+
+
+def test_no_planning_or_control_code_reads_ground_truth():
+    package = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros'
+    offenders = []
+    for path in sorted(package.rglob('*.py')):
+        name = path.relative_to(package).as_posix()
+        if name in GROUND_TRUTH_READERS - {'robot/sim_backend.py'}:
+            continue
+        # sim_backend defines ground_truth() (a FunctionDef, not a use) and never calls it
+        offenders += [f'{name} {use}' for use in _ground_truth_uses(ast.parse(path.read_text()))]
+    assert offenders == []
+
+
+def test_the_controller_and_estimator_import_no_simulator():
+    package = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros'
+    paths = [package / 'robot' / 'walking_controller.py', *sorted(
+        (package / 'estimation').glob('*.py'))]
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [getattr(node, 'module', None) or ''] + [a.name for a in node.names]
+                assert not any('simulator' in n or 'pybullet' in n for n in names), path.name
+    # the controller is fed the estimate: self._estimate() or a name assigned from it
+    backend = ast.parse((package / 'robot' / 'sim_backend.py').read_text())
+    estimates = {target.id for node in ast.walk(backend) if isinstance(node, ast.Assign)
+                 and ast.unparse(node.value) == 'self._estimate()'
+                 for target in node.targets if isinstance(target, ast.Name)}
+    calls = [node for node in ast.walk(backend) if isinstance(node, ast.Call)
+             and ast.unparse(node.func) == 'self.controller.update']
+    assert calls
+    for call in calls:
+        state = ast.unparse(call.args[0])
+        assert state == 'self._estimate()' or state in estimates, state

@@ -11,6 +11,12 @@ then SIGTERM, then SIGKILL), and writes summary.json, the recording
 ``--output``. The analysis itself lives in
 :mod:`zmp_lqr_ros.walk_analysis` (pure).
 
+Free-running by default: the bridge steps the simulation at real-time pace
+(``--real-time-factor F`` changes it) and the planner's replans arrive when
+they are ready; ``--lockstep`` gives the deterministic reproduction instead
+(the bridge holds simulated time after each contact change until the replan
+arrives, and runs as fast as possible).
+
 Exit status: 0 = walk completed without a fall (experiment: all three outcomes
 as the paper reports), 1 = fell or incomplete, 2 = the run itself failed
 (a process died, no plan arrived, timeout, bad arguments).
@@ -33,6 +39,7 @@ from zmp_lqr_ros import resources
 from zmp_lqr_ros import walk_analysis as wa
 from zmp_lqr_ros.node_processes import NODE_CONFIGS, private_environment, ProcessSet, RunError
 from zmp_lqr_ros.robot.pybullet_check import pybullet_problem
+from zmp_lqr_ros.robot.sim_backend import CONTROLLERS
 
 PAPER_PLAN = 'paper_walk.yaml'
 EXPERIMENT_RUNS = (
@@ -58,8 +65,10 @@ class WalkOptions:
     timeout: float = 600.0           # wall seconds for the whole walk
     plan_timeout: float = 120.0      # wall seconds until the first plan arrives
     settle: float = 1.0              # sim seconds after the plan's end
-    real_time_factor: float = 0.0    # bridge limit, 0 = as fast as possible
+    real_time_factor: float = 1.0    # bridge limit, 0 = as fast as possible
+    lockstep: bool = False           # hold sim time after a contact change until the replan
     feedback_gain_scale: float = 1.0
+    controller: Optional[str] = None    # bridge default when None
     domain_id: Optional[int] = None
     bridge_params: dict = field(default_factory=dict)
     planner_params: dict = field(default_factory=dict)
@@ -188,8 +197,10 @@ def run_walk(opts: WalkOptions) -> dict:
               'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking
               else 1.0,
               'feedback_gain_scale': float(opts.feedback_gain_scale),
-              'wait_for_replan': bool(opts.replan),
+              'wait_for_replan': bool(opts.replan and opts.lockstep),
               'wait_for_plan': True, 'wait_for_subscribers': 2}   # planner + recorder
+    if opts.controller is not None:
+        bridge['controller'] = opts.controller
     if opts.push:
         bridge.update(push_force=float(opts.push), push_time=push_time, push_duration=0.1)
     planner_cfg = _yaml_params('zmp_planner')
@@ -442,8 +453,11 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
         'push_newtons': opts.push, 'poor_foot_tracking': opts.poor_foot_tracking,
         'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking else 1.0,
         'replan_on_contact': opts.replan, 'feedback_gain_scale': opts.feedback_gain_scale,
-        'real_time_factor_limit': opts.real_time_factor}
+        'real_time_factor_limit': opts.real_time_factor, 'controller': opts.controller}
+    summary['sensing'] = str(opts.bridge_params.get('sensing', 'estimated'))
+    summary['lockstep'] = bool(opts.replan and opts.lockstep)
     summary['completed'] = bool(summary['completed'] and error is None)
+    summary.update(wa.controller_summary(recorder.bridge_diag))
     summary['bridge_diagnostics'] = recorder.bridge_diag
     summary['planner_diagnostics'] = recorder.planner_diag
     summary['exit_codes'] = codes
@@ -479,7 +493,11 @@ def print_summary(summary: dict) -> None:
     keys = ('steps_planned', 'steps_completed', 'fell', 'final_position_error_m',
             'final_com_error_m', 'final_yaw_error_deg', 'foot_placement_error_mean_m',
             'foot_placement_error_max_m', 'foot_placement_within_limit',
-            'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor')
+            'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor',
+            'sensing', 'lockstep', 'replan_lag_ms_median', 'replan_lag_ms_max',
+            'estimated_foot_error_mean_m', 'estimated_foot_error_max_m',
+            'estimated_com_error_rms_m', 'estimator_drift_final_m',
+            'controller', 'controller_tick_ms_median', 'qp_failures')
     for key in keys:
         value = summary.get(key)
         if isinstance(value, float):
@@ -549,14 +567,20 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help='planner does not replan on contact changes')
     p.add_argument('--feedback-gain-scale', type=float, default=1.0,
                    help='scale of the LQR feedback K1 in the bridge (0 = open loop replay)')
+    p.add_argument('--controller', choices=CONTROLLERS, default=None,
+                   help='whole-body controller of the bridge (default: the bridge\'s, '
+                        'jacobian_transpose); see doc/qp_controller.md')
     p.add_argument('--experiment', action='store_true',
                    help='run nominal, poor tracking with and without replanning; write '
                         'experiment.json and experiment.png')
     p.add_argument('--plan-only', action='store_true',
                    help='plan with the core only (no simulation): solve time and plan.png')
     p.add_argument('--real-time-factor', type=float, default=None,
-                   help='bridge real-time limit (0 = as fast as possible; default 0, '
-                        'or 1 with --gui)')
+                   help='bridge real-time limit (0 = as fast as possible; default 1, '
+                        'or 0 with --lockstep)')
+    p.add_argument('--lockstep', action='store_true',
+                   help='deterministic reproduction: hold sim time after each contact change '
+                        'until the replan arrives (default: free-running)')
     p.add_argument('--bridge-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='extra atlas_bridge parameter (repeatable), e.g. publish_rate:=100.0')
     p.add_argument('--planner-param', action='append', default=[], metavar='NAME:=VALUE',
@@ -618,12 +642,13 @@ def main(argv=None) -> int:
         return 2
     rtf = args.real_time_factor
     if rtf is None:
-        rtf = 1.0 if args.gui else 0.0
+        rtf = 0.0 if args.lockstep and not args.gui else 1.0
     opts = WalkOptions(output=out, plan=args.plan, gui=args.gui, push=args.push,
                        poor_foot_tracking=args.poor_foot_tracking, replan=not args.no_replan,
-                       timeout=args.timeout, real_time_factor=rtf,
+                       timeout=args.timeout, real_time_factor=rtf, lockstep=args.lockstep,
                        feedback_gain_scale=args.feedback_gain_scale,
-                       domain_id=args.domain_id, quiet=args.quiet, video=args.video,
+                       controller=args.controller, domain_id=args.domain_id,
+                       quiet=args.quiet, video=args.video,
                        bridge_params=args.bridge_param, planner_params=args.planner_param)
     try:
         if args.experiment:

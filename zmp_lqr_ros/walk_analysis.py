@@ -91,6 +91,10 @@ class WalkRecording:
     joint_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     joint_names: list = field(default_factory=list)
     joint_position: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))   # (m, n)
+    # the simulator's truth (ground_truth/* topics), see estimation_metrics: 'pelvis_t',
+    # 'pelvis' (m, 4) [x, y, z, yaw], 'com_t', 'com' (m, 6), '<side>_foot_t',
+    # '<side>_foot_pose' (m, 4)
+    truth: dict = field(default_factory=dict)
 
 
 def _stamp(msg) -> float:
@@ -129,6 +133,7 @@ def read_mcap(path) -> WalkRecording:
     feet = {s: [] for s in SIDES}
     wrenches = {s: [] for s in SIDES}
     com, pelvis, joints = [], [], []
+    truth = {key: [] for key in ('pelvis', 'com', 'left_foot', 'right_foot')}
     sim_time = None
     first_clock = last_clock = None
     advance_ns = last_clock_ns = None
@@ -143,6 +148,8 @@ def read_mcap(path) -> WalkRecording:
             elif advance_ns is None and t > first_clock:
                 advance_ns = log_ns
             sim_time, last_clock, last_clock_ns = t, t, log_ns
+        elif topic.startswith('ground_truth/'):
+            _read_truth(truth, topic, msg)
         elif topic.endswith('_foot/pose'):
             p, q = msg.pose.position, msg.pose.orientation
             feet[topic.split('_')[0]].append(
@@ -191,6 +198,10 @@ def read_mcap(path) -> WalkRecording:
     rec.pelvis_t, rec.pelvis, rec.pelvis_orientation = p[:, 0], p[:, 1:5], p[:, 5:]
     j = _rows(joints, 1 + len(rec.joint_names))
     rec.joint_t, rec.joint_position = j[:, 0], j[:, 1:]
+    for key, rows in truth.items():
+        a = _rows(rows, 7 if key == 'com' else 5)
+        rec.truth[f'{key}_t'] = a[:, 0]
+        rec.truth[key if key in ('pelvis', 'com') else f'{key}_pose'] = a[:, 1:]
     if rec.fall_time is not None and math.isfinite(bridge_fall):
         rec.fall_time = bridge_fall
     if first_clock is not None:
@@ -204,6 +215,21 @@ def read_mcap(path) -> WalkRecording:
     median = _float(planner_diag.get('total_ms_median'))
     rec.replan_times_ms = [median] if math.isfinite(median) else []
     return rec
+
+
+def _read_truth(truth: dict, topic: str, msg) -> None:
+    """Append a ground_truth/* message to its rows (t, x, y, z, yaw) or (t, pos, vel)."""
+    if topic == 'ground_truth/com':
+        p, v = msg.pose.pose.position, msg.twist.twist.linear
+        truth['com'].append((_stamp(msg), p.x, p.y, p.z, v.x, v.y, v.z))
+        return
+    key = {'ground_truth/pelvis': 'pelvis', 'ground_truth/left_foot/pose': 'left_foot',
+           'ground_truth/right_foot/pose': 'right_foot'}.get(topic)
+    if key is None:
+        return
+    pose = msg.pose.pose if key == 'pelvis' else msg.pose
+    p, q = pose.position, pose.orientation
+    truth[key].append((_stamp(msg), p.x, p.y, p.z, yaw_from_quaternion(q.x, q.y, q.z, q.w)))
 
 
 def _float(text: Optional[str]) -> float:
@@ -629,6 +655,8 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
         rms = float(np.sqrt(np.mean(d ** 2))) if len(d) else None
     summary['zmp_tracking_error_rms_m'] = rms
     summary.update(_com_error_metrics(rec, t0))
+    summary.update(estimation_metrics(rec, tds))
+    summary.update(contact_change_lag_metrics(rec, t0, contact_threshold))
     for name, plans in (('after_replanning', None), ('before_replanning', rec.plans[:1])):
         _, dist = desired_zmp_outside_support(rec, contact_threshold, plans=plans)
         dist = dist[np.isfinite(dist)]
@@ -656,6 +684,100 @@ def _final_errors(rec: WalkRecording, t0: float) -> dict:
     if len(rec.com_t):
         c = rec.com[-1]
         out['final_com_error_m'] = float(math.hypot(c[0] - mid[0], c[1] - mid[1]))
+    return out
+
+
+def estimation_metrics(rec: WalkRecording, touchdowns: Sequence[Touchdown],
+                       settle: float = 0.05, window: float = 0.1) -> dict:
+    """
+    Return the state estimator's errors against the simulator's truth (m).
+
+    estimated_foot_error_mean_m / _max_m: at each touchdown, the published
+    (estimated) foothold (as sensed_touchdowns takes it) against the truth's
+    median sole position over the same window; estimated_com_error_rms_m: the
+    horizontal COM of com_state against ground_truth/com, at the truth's
+    samples; estimator_drift_final_m: the horizontal pelvis estimate against
+    ground_truth/pelvis at the last truth sample. None without the truth.
+    """
+    out = {'estimated_foot_error_mean_m': None, 'estimated_foot_error_max_m': None,
+           'estimated_com_error_rms_m': None, 'estimator_drift_final_m': None}
+    errors = []
+    for td in touchdowns:
+        times = rec.truth.get(f'{td.side}_foot_t')
+        if times is None or not len(times):
+            continue
+        sel = (times >= td.time + settle) & (times <= td.time + settle + window)
+        if not np.any(sel):
+            continue
+        truth = rec.truth[f'{td.side}_foot_pose'][sel]
+        errors.append(math.hypot(td.x - float(np.median(truth[:, 0])),
+                                 td.y - float(np.median(truth[:, 1]))))
+    mean, mx, _ = _finite_stats(errors)
+    out['estimated_foot_error_mean_m'], out['estimated_foot_error_max_m'] = mean, mx
+    t_truth = rec.truth.get('com_t')
+    if t_truth is not None and len(t_truth) and len(rec.com_t) >= 2:
+        inside = (t_truth >= rec.com_t[0]) & (t_truth <= rec.com_t[-1])
+        estimate = np.column_stack([np.interp(t_truth[inside], rec.com_t, rec.com[:, j])
+                                    for j in range(2)])
+        error = np.linalg.norm(estimate - rec.truth['com'][inside, :2], axis=1)
+        if len(error):
+            out['estimated_com_error_rms_m'] = float(np.sqrt(np.mean(error ** 2)))
+    t_pelvis = rec.truth.get('pelvis_t')
+    if t_pelvis is not None and len(t_pelvis) and len(rec.pelvis_t):
+        t_end = float(t_pelvis[-1])
+        estimate = [np.interp(t_end, rec.pelvis_t, rec.pelvis[:, j]) for j in range(2)]
+        truth = rec.truth['pelvis'][-1]
+        out['estimator_drift_final_m'] = float(math.hypot(estimate[0] - truth[0],
+                                                          estimate[1] - truth[1]))
+    return out
+
+
+def contact_change_lag_metrics(rec: WalkRecording, t0: float, contact_threshold: float = 50.0,
+                               tolerance: float = 0.05) -> dict:
+    """
+    Return replan_lag_ms_median / _max: sim time from each contact change to its replan.
+
+    Contact changes (lift-offs and touchdowns) from the recorded wrenches after
+    the plan start; a change's replan is the first plan stamped within
+    ``tolerance`` s after it, and its lag ends when that plan was received
+    (the bridge takes a plan over at its next physics step, so this is when
+    it is in force in the controller). Zero in lockstep, up to the debounce.
+    """
+    changes = []
+    end = rec.fall_time if rec.fall_time is not None else math.inf
+    for side in SIDES:
+        times = np.asarray(rec.wrench_t.get(side, np.zeros(0)), float)
+        if not len(times):
+            continue
+        fz = np.asarray(rec.wrench[side], float)[:, 2]
+        for t_on, t_off in contact_intervals(times, fz, contact_threshold):
+            changes += [t for t in (t_on, t_off) if t0 < t < end and math.isfinite(t)]
+    lags = []
+    for t in sorted(changes):
+        for plan in rec.plans:
+            if t - 1e-9 <= plan.stamp <= t + tolerance:
+                lags.append(1e3 * (plan.received - t))
+                break
+    _, mx, median = _finite_stats(lags)
+    return {'replan_lag_ms_median': median, 'replan_lag_ms_max': mx}
+
+
+#: The bridge's controller diagnostics copied into the summary (name: type).
+CONTROLLER_FIELDS = {'controller': str, 'controller_rate_hz': float,
+                     'controller_tick_ms_median': float, 'controller_tick_ms_p99': float,
+                     'qp_solve_ms_median': float, 'qp_failures': int}
+
+
+def controller_summary(bridge_diagnostics: dict) -> dict:
+    """Return the controller fields of the summary from the bridge's last diagnostics."""
+    out = {}
+    for name, kind in CONTROLLER_FIELDS.items():
+        text = bridge_diagnostics.get(name)
+        try:
+            value = kind(float(text)) if kind is int else kind(text)
+        except (TypeError, ValueError):
+            value = None
+        out[name] = None if isinstance(value, float) and not math.isfinite(value) else value
     return out
 
 

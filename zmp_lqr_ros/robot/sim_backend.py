@@ -7,20 +7,59 @@ period with the plan it is given (anything with the query methods of
 ``trajectory_interpolation.MessagePlan`` or the core's plan) and the
 contact schedule, and reports the sensed state. The ``atlas_bridge`` node
 owns one and feeds it what its topics carry.
+
+Sensing (``sensing='estimated'``, the default): every control tick the
+sensors (robot.sensors) sample the simulator's true state and the state
+estimator (estimation.state_estimator) turns the readings into the
+RobotState the controller and :meth:`PyBulletBackend.sense` use; the truth
+is only available from :meth:`PyBulletBackend.ground_truth`, for analysis.
+``sensing='ideal'`` gives the controller the simulator's state itself (and
+exact readings, for the bridge's joint_states and imu/data).
 """
 
 import math
+import time
 
 import numpy as np
 
+from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.robot.leg_ik import yaw_of
-from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
+from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, SIDES
+from zmp_lqr_ros.robot.sensors import RobotSensors, SensorParameters
 from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
 
-SIDES = ('left', 'right')
 #: Physics time the robot stands before the clock starts (s).
 SETTLE_TIME = 0.05
+SENSING_MODES = ('estimated', 'ideal')
+#: The whole-body controllers: the QP of robot.qp_controller (pin and proxsuite, imported
+#: only when chosen) and the quasi-static J^T controller of robot.walking_controller.
+CONTROLLERS = ('qp', 'jacobian_transpose')
+#: Control ticks kept for the tick-time statistics.
+TICK_HISTORY = 4096
+#: Joint damping (N m s/rad) applied for a tick whose controller raised (e.g. the leg IK of
+#: a fallen robot has no solution): the robot goes limp and damped instead of the bridge
+#: stopping; the errors are counted and reported (controller_errors).
+FALLBACK_JOINT_DAMPING = 20.0
+
+
+def make_controller(name: str, control_period: float, foot_tracking_gain_scale: float,
+                    feedback_gain_scale: float, friction: float):
+    """Return a whole-body controller by name (see CONTROLLERS)."""
+    if name == 'qp':
+        try:
+            from zmp_lqr_ros.robot.qp_controller import QpController   # pin, proxsuite
+        except ImportError as err:
+            raise ValueError(f"controller 'qp' needs pin and proxsuite (the sim extra): "
+                             f'{err}') from None
+        return QpController(control_period=control_period, friction=friction,
+                            foot_tracking_gain_scale=foot_tracking_gain_scale,
+                            feedback_gain_scale=feedback_gain_scale)
+    if name == 'jacobian_transpose':
+        return WalkingController(control_period=control_period,
+                                 foot_tracking_gain_scale=foot_tracking_gain_scale,
+                                 feedback_gain_scale=feedback_gain_scale)
+    raise ValueError(f'controller must be one of {CONTROLLERS}, got {name!r}')
 
 
 class PyBulletBackend:
@@ -36,9 +75,18 @@ class PyBulletBackend:
     def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
                  stance_width: float = 0.26, fall_height: float = 0.55,
                  fall_tilt: float = math.radians(40.0), control_period: float = 0.002,
-                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0):
+                 foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0,
+                 sensing: str = 'estimated', sensor_parameters: SensorParameters = None,
+                 estimator_parameters: EstimatorParameters = None,
+                 controller: str = 'jacobian_transpose'):
         """Create the simulator (robot standing at ``initial_pose``) and the controller."""
+        import pybullet
         from zmp_lqr_ros.robot.simulator import Simulator   # imports pybullet
+        if sensing not in SENSING_MODES:
+            raise ValueError(f'sensing must be one of {SENSING_MODES}, got {sensing!r}')
+        self.sensing = sensing
+        if controller not in CONTROLLERS:
+            raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
         self.dt = 1.0 / float(rate)
         self.sim = Simulator(gui=gui, time_step=self.dt, fall_pelvis_height=fall_height,
                              fall_tilt=fall_tilt)
@@ -50,9 +98,27 @@ class PyBulletBackend:
         self.joint_names = list(ACTUATED_JOINTS)
         self.torques = np.zeros(len(self.joint_names))
         self.control_every = max(1, int(round(control_period / self.dt)))
-        self.controller = WalkingController(control_period=self.control_every * self.dt,
-                                            foot_tracking_gain_scale=foot_tracking_gain_scale,
-                                            feedback_gain_scale=feedback_gain_scale)
+        period = self.control_every * self.dt
+        if sensing == 'ideal':
+            sensor_parameters = SensorParameters.ideal()     # exact readings, no delay
+        self.sensors = RobotSensors(sensor_parameters, period)
+        self.estimator = StateEstimator(estimator_parameters, period)
+        self.readings = None
+        self._initial_feet = {'left': left, 'right': right}
+        state = self._estimate(reset=True)
+        self.controller_name = controller
+        self.controller_rate = 1.0 / (self.control_every * self.dt)
+        # the ground's and the soles' friction combine by product in PyBullet
+        friction = (pybullet.getDynamicsInfo(self.sim.ground, -1, self.sim.client)[1]
+                    * pybullet.getDynamicsInfo(self.sim.robot, self.sim.foot_link_ids['left'],
+                                               self.sim.client)[1])
+        self.controller = make_controller(controller, self.control_every * self.dt,
+                                          foot_tracking_gain_scale, feedback_gain_scale,
+                                          friction)
+        self._tick_ms = np.zeros(TICK_HISTORY)
+        self._tick_count = 0
+        self.controller_errors = 0
+        self.last_controller_error = ''
         self.controller.reset(state)
         feet = {s: Footstep(s, float(state.sole_positions[s][0]),
                             float(state.sole_positions[s][1]), yaw_of(state.sole_rotations[s]))
@@ -68,7 +134,8 @@ class PyBulletBackend:
             self.step(0.0, None, None)
         self.sim.time = 0.0
         self._ticks = 0
-        self.controller.reset(self.sim.state())
+        self._tick_count = 0
+        self.controller.reset(self._estimated)
 
     def set_gains(self, foot_tracking_gain_scale: float) -> None:
         """Scale the swing-foot position tracking gains (from the next swing on)."""
@@ -78,8 +145,25 @@ class PyBulletBackend:
         """Scale the LQR feedback about the nominal COM state."""
         self.controller.feedback_gain_scale = float(scale)
 
+    def _estimate(self, reset: bool = False):
+        """Sample the sensors and run the estimator (or pass the truth through, if ideal)."""
+        truth = self.sim.state()
+        self.readings = self.sensors.sample(truth, self.torques)
+        if self.sensing == 'ideal':
+            self._estimated = truth
+            return truth
+        if reset:
+            self._estimated = self.estimator.reset(self.readings, self._initial_feet)
+        else:
+            self._estimated = self.estimator.update(self.readings)
+        return self._estimated
+
     def sense(self):
-        """Return the sensed RobotState."""
+        """Return the RobotState the controller works on (estimated, or the truth if ideal)."""
+        return self._estimated
+
+    def ground_truth(self):
+        """Return the simulator's true RobotState (for analysis and ground_truth topics)."""
         return self.sim.state()
 
     def _sample(self, t: float, plan):
@@ -100,12 +184,33 @@ class PyBulletBackend:
             if schedule is None:
                 plan = None
             sample = self._sample(t, plan)
-            tau = self.controller.update(self.sim.state(), sample,
-                                         schedule if schedule is not None
-                                         else self._stand_schedule)
+            start = time.perf_counter()
+            state = self._estimate()
+            try:
+                tau = self.controller.update(state, sample,
+                                             schedule if schedule is not None
+                                             else self._stand_schedule)
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+                self.controller_errors += 1
+                self.last_controller_error = f'{type(err).__name__}: {err}'
+                tau = -FALLBACK_JOINT_DAMPING * np.asarray(state.qd, float)
+            self._tick_ms[self._tick_count % TICK_HISTORY] = 1e3 * (time.perf_counter() - start)
+            self._tick_count += 1
             self.torques = self.sim.set_torques(tau)
         self._ticks += 1
         self.sim.step()
+
+    def controller_stats(self) -> dict:
+        """Return the controller name, rate (Hz), tick ms (median, p99), QP solve ms, failures."""
+        ticks = self._tick_ms[:min(self._tick_count, TICK_HISTORY)]
+        solve = getattr(self.controller, 'solve_ms_median', None)
+        return {'controller': self.controller_name, 'controller_rate_hz': self.controller_rate,
+                'controller_tick_ms_median': float(np.median(ticks)) if len(ticks) else math.nan,
+                'controller_tick_ms_p99': (float(np.percentile(ticks, 99)) if len(ticks)
+                                           else math.nan),
+                'qp_solve_ms_median': solve() if solve is not None else math.nan,
+                'qp_failures': int(getattr(self.controller, 'qp_failures', 0)),
+                'controller_errors': self.controller_errors}
 
     def push(self, force, duration: float) -> None:
         """Push the pelvis with a world-frame force for ``duration`` s."""
