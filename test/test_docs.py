@@ -53,3 +53,26 @@ def test_readme_is_a_front_page_that_links_every_doc_page():
     assert len(readme.splitlines()) <= 300
     unlinked = [p.name for p in PAGES[1:] if f'](doc/{p.name}' not in readme]
     assert unlinked == [], f'doc pages not linked from README.md: {unlinked}'
+
+
+def test_nothing_points_outside_the_project():
+    # the reference notes outside the repository are not shipped: doc/ carries what is needed
+    files = [*PAGES, *sorted((ROOT / 'zmp_lqr_ros').rglob('*.py')),
+             *sorted((ROOT / 'test').glob('*.py')), *sorted((ROOT / 'launch').glob('*.py')),
+             *sorted((ROOT / 'config').glob('*.yaml')), ROOT / 'setup.py', ROOT / 'Makefile']
+    this = Path(__file__).resolve()
+    offenders = [str(p.relative_to(ROOT)) for p in files
+                 if p != this and '../shared' in p.read_text()]
+    assert offenders == []
+
+
+def test_readme_layout_names_every_module():
+    readme = (ROOT / 'README.md').read_text()
+    layout = readme[readme.index('## Layout'):readme.index('## Where to read on')]
+    package = ROOT / 'zmp_lqr_ros'
+    modules = [p for p in [*package.glob('*.py'), *(package / 'nodes').glob('*.py')]
+               if p.name != '__init__.py']
+    missing = [str(p.relative_to(ROOT)) for p in sorted(modules)
+               if f'`{p.relative_to(ROOT)}`' not in layout]
+    assert '`zmp_lqr_ros/robot/`' in layout                 # one row for the robot package
+    assert missing == [], f'modules missing from the README layout table: {missing}'
