@@ -40,6 +40,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.bench',
     'zmp_lqr_ros.resources',
     'zmp_lqr_ros.node_processes',
+    'zmp_lqr_ros.robot.pybullet_check',
 ]
 
 ROS_MODULE_PREFIXES = ('rclpy', 'geometry_msgs', 'nav_msgs', 'trajectory_msgs',
@@ -68,6 +69,7 @@ PARAMETER_PAGES = {
     'zmp_planner': 'doc/planner_node.md',
     'footstep_publisher': 'doc/planner_node.md',
     'atlas_bridge': 'doc/bridge.md',
+    'pelvis_tf_broadcaster': 'doc/demo.md',
 }
 
 
@@ -129,12 +131,22 @@ def test_no_planning_or_control_code_reads_ground_truth():
 
 def test_the_controller_and_estimator_import_no_simulator():
     package = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros'
-    paths = [package / 'robot' / 'walking_controller.py', *sorted(
-        (package / 'estimation').glob('*.py'))]
+    paths = [package / 'robot' / f'{name}.py' for name in (
+        'walking_controller', 'qp_controller', 'qp_problem', 'contact_model', 'dynamics')]
+    paths += sorted((package / 'estimation').glob('*.py'))
     for path in paths:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
                 names = [getattr(node, 'module', None) or ''] + [a.name for a in node.names]
                 assert not any('simulator' in n or 'pybullet' in n for n in names), path.name
-    backend = (package / 'robot' / 'sim_backend.py').read_text()
-    assert 'self.controller.update(self._estimate()' in backend
+    # the controller is fed the estimate: self._estimate() or a name assigned from it
+    backend = ast.parse((package / 'robot' / 'sim_backend.py').read_text())
+    estimates = {target.id for node in ast.walk(backend) if isinstance(node, ast.Assign)
+                 and ast.unparse(node.value) == 'self._estimate()'
+                 for target in node.targets if isinstance(target, ast.Name)}
+    calls = [node for node in ast.walk(backend) if isinstance(node, ast.Call)
+             and ast.unparse(node.func) == 'self.controller.update']
+    assert calls
+    for call in calls:
+        state = ast.unparse(call.args[0])
+        assert state == 'self._estimate()' or state in estimates, state

@@ -39,7 +39,7 @@ def test_launch_file_compiles_and_names_existing_nodes_and_configs(tmp_path):
     strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
                and isinstance(n.value, str)}
     setup = (ROOT / 'setup.py').read_text()
-    for exe in ('atlas_bridge', 'zmp_planner', 'footstep_publisher'):
+    for exe in ('atlas_bridge', 'zmp_planner', 'footstep_publisher', 'pelvis_tf_broadcaster'):
         assert exe in strings
         assert f"'{exe} = zmp_lqr_ros.nodes." in setup
     for config in ('atlas_bridge.yaml', 'planner.yaml', 'footstep_publisher.yaml',
@@ -49,23 +49,31 @@ def test_launch_file_compiles_and_names_existing_nodes_and_configs(tmp_path):
     # the launch file and the demo start the same nodes with the same parameter files
     assert set(node_processes.NODE_CONFIGS.values()) <= strings
     assert "('share/' + package_name + '/launch', glob('launch/*.py'))" in setup
+    assert "('share/' + package_name + '/rviz', glob('rviz/*.rviz'))" in setup
+    assert 'walk.rviz' in strings and (ROOT / 'rviz' / 'walk.rviz').is_file()
 
 
-def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypatch):
+def _run_launch_file(monkeypatch, tmp_path):
     """Run generate_launch_description against stand-ins of launch / launch_ros."""
     import types
-
-    from zmp_lqr_ros.nodes import atlas_bridge, footstep_publisher, zmp_planner
 
     class Recorded:
         def __init__(self, *args, **kwargs):
             self.args, self.kwargs = args, kwargs
 
+    # the installed share layout (setup.py data_files) built from the source tree
+    share = tmp_path / 'share'
+    share.mkdir()
+    for name in ('config', 'rviz'):
+        (share / name).symlink_to(ROOT / name)
+    (share / 'urdf').mkdir()
+    (share / 'urdf' / 'atlas_like.urdf').symlink_to(resources.urdf_path())
     stubs = {
         'ament_index_python.packages': {'get_package_share_directory':
-                                        lambda name: str(ROOT)},
+                                        lambda name: str(share)},
         'launch': {'LaunchDescription': Recorded},
         'launch.actions': {'DeclareLaunchArgument': Recorded},
+        'launch.conditions': {'IfCondition': Recorded},
         'launch.substitutions': {'LaunchConfiguration': Recorded},
         'launch_ros.actions': {'Node': Recorded},
         'launch_ros.parameter_descriptions': {'ParameterValue': Recorded},
@@ -76,14 +84,22 @@ def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypat
         monkeypatch.setitem(sys.modules, name, module)
     scope = {'__name__': 'walk_launch'}
     exec(compile(LAUNCH.read_text(), str(LAUNCH), 'exec'), scope)
-    description = scope['generate_launch_description']()
-    actions = description.args[0]
-    declared_args = {a.args[0] for a in actions if 'default_value' in a.kwargs}
+    actions = scope['generate_launch_description']().args[0]
+    declared = {a.args[0]: a.kwargs['default_value'] for a in actions
+                if 'default_value' in a.kwargs}
     nodes = {a.kwargs['executable']: a.kwargs for a in actions if 'executable' in a.kwargs}
+    return Recorded, share, declared, nodes
+
+
+def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypatch, tmp_path):
+    from zmp_lqr_ros.nodes import atlas_bridge, footstep_publisher, zmp_planner
+
+    Recorded, share, declared_args, nodes = _run_launch_file(monkeypatch, tmp_path)
     known = {'atlas_bridge': atlas_bridge.PARAMETERS, 'zmp_planner': zmp_planner.PARAMETERS,
              'footstep_publisher': footstep_publisher.PARAMETERS}
-    assert set(nodes) == set(known)
-    for exe, kwargs in nodes.items():
+    walk = {exe: kwargs for exe, kwargs in nodes.items() if 'condition' not in kwargs}
+    assert set(walk) == set(known)
+    for exe, kwargs in walk.items():
         assert kwargs['package'] == 'zmp_lqr_ros' and kwargs['name'] == exe
         files, overrides = kwargs['parameters']
         assert Path(files).is_file() and Path(files).name == node_processes.NODE_CONFIGS[exe]
@@ -93,6 +109,29 @@ def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypat
                 inner = value.args[0]                # ParameterValue(LaunchConfiguration)
                 name = inner.args[0] if isinstance(inner, Recorded) else inner
                 assert name in declared_args, key
+
+
+def test_launch_file_rviz_argument_starts_rviz_and_the_transforms(monkeypatch, tmp_path):
+    from zmp_lqr_ros.nodes import pelvis_tf_broadcaster
+
+    Recorded, share, declared_args, nodes = _run_launch_file(monkeypatch, tmp_path)
+    assert declared_args['rviz'] == 'false'             # off unless asked for
+    optional = {exe: kwargs for exe, kwargs in nodes.items() if 'condition' in kwargs}
+    assert set(optional) == {'rviz2', 'robot_state_publisher', 'pelvis_tf_broadcaster'}
+    for exe, kwargs in optional.items():
+        condition = kwargs['condition']                 # IfCondition(LaunchConfiguration)
+        assert isinstance(condition, Recorded)
+        assert condition.args[0].args == ('rviz',), exe
+        assert kwargs['parameters'][0]['use_sim_time'] is True, exe   # the bridge's /clock
+    rviz = optional['rviz2']
+    assert rviz['package'] == 'rviz2'
+    assert rviz['arguments'] == ['-d', str(share / 'rviz' / 'walk.rviz')]
+    assert (share / 'rviz' / 'walk.rviz').is_file()
+    state_publisher = optional['robot_state_publisher']['parameters'][0]
+    assert state_publisher['robot_description'] == resources.urdf_path().read_text()
+    tf = optional['pelvis_tf_broadcaster']
+    assert tf['package'] == 'zmp_lqr_ros'
+    assert set(tf['parameters'][0]) - {'use_sim_time'} <= set(pelvis_tf_broadcaster.PARAMETERS)
 
 
 def test_stop_kills_the_whole_process_group(tmp_path):
@@ -226,7 +265,9 @@ def walks(tmp_path_factory):
     plan = _four_step_plan(base)
     variants = {
         'nominal_push': ['--push', '150'],
-        'no_feedback_push': ['--push', '150', '--feedback-gain-scale', '0'],
+        # the feedback contrast in lockstep, so that both runs see the same timing
+        'feedback_push': ['--push', '150', '--lockstep'],
+        'no_feedback_push': ['--push', '150', '--feedback-gain-scale', '0', '--lockstep'],
         'big_push': ['--push', '3000'],
         # the poor-tracking contrast in lockstep: free-running at real-time pace on this
         # machine it completes only part of the time (doc/state_estimation.md, acceptance)
@@ -321,8 +362,9 @@ def _assert_recording_complete(path: Path, summary: dict):
 
 
 def test_the_push_needs_the_lqr_feedback(walks):
-    _, with_feedback, _ = walks('nominal_push')
+    _, with_feedback, _ = walks('feedback_push')
     _, without, out = walks('no_feedback_push')
+    assert with_feedback['lockstep'] is True and with_feedback['completed'] is True
     assert without['options']['feedback_gain_scale'] == 0.0
     peak = with_feedback['push_com_error_peak_m']
     assert without['fell'] or without['push_com_error_peak_m'] >= 2.0 * peak
@@ -345,26 +387,39 @@ def _assert_fall_in_recording(out: Path, fall_time: float, bridge: dict):
     """
     Check the fall time against the recorded pelvis: upright until then, past a limit at it.
 
-    Reference: the pelvis/pose samples in walk.mcap and the bridge's limits
-    (config/atlas_bridge.yaml). A fall time taken when the flag was received
-    (it lagged by 1.1 s under load) fails: the pelvis is long past the limit.
+    Reference: the simulator's true pelvis (ground_truth/pelvis in walk.mcap, which the
+    fall detector also reads; pelvis/pose is the state estimate) and the bridge's limits
+    (config/atlas_bridge.yaml). A fall time taken when the flag was received (it lagged
+    by 1.1 s under load) fails: the pelvis is long past the limit.
     """
     import numpy as np
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     from scipy.spatial.transform import Rotation
-    from zmp_lqr_ros import walk_analysis as wa
-    rec = wa.read_mcap(out / 'walk.mcap')
+    rows = []
+    with open(out / 'walk.mcap', 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, _, _, msg in reader.iter_decoded_messages(
+                topics=['/ground_truth/pelvis']):
+            p, q = msg.pose.pose.position, msg.pose.pose.orientation
+            rows.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, p.z,
+                         q.x, q.y, q.z, q.w))
+    rows = np.array(rows)
+    assert len(rows) > 10
+    pelvis_t, z = rows[:, 0], rows[:, 1]
     params = demo._yaml_params('atlas_bridge')
     height_limit = float(params.get('fall_height', 0.55))
     tilt_limit = float(params.get('fall_tilt_deg', 40.0))
-    z = rec.pelvis[:, 2]
     tilt = np.degrees(np.arccos(np.clip(
-        Rotation.from_quat(rec.pelvis_orientation).as_matrix()[:, 2, 2], -1.0, 1.0)))
+        Rotation.from_quat(rows[:, 2:]).as_matrix()[:, 2, 2], -1.0, 1.0)))
     beyond = (z < height_limit) | (tilt > tilt_limit)
     assert fall_time > float(bridge['push_start_s'])
-    before = rec.pelvis_t < fall_time - 0.01
+    before = pelvis_t < fall_time - 0.01
     assert not np.any(beyond[before])
     if bridge['fall_reason'].startswith(('pelvis height', 'trunk tilt')):
-        near = (rec.pelvis_t >= fall_time - 0.005) & (rec.pelvis_t <= fall_time + 0.01)
+        # within one ground-truth sample period of the reported time
+        period = 1.0 / float(params.get('ground_truth_rate', 50.0))
+        near = (pelvis_t >= fall_time - 0.005) & (pelvis_t <= fall_time + period + 0.005)
         assert np.any(beyond[near]), (fall_time, bridge['fall_reason'])
 
 
