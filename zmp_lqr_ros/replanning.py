@@ -43,13 +43,12 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_steps
-from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep,
+from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep, SIDES,
                                    StepTiming, ZmpReference)
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.validation import finite_float
 
-SIDES = ('left', 'right')
 NS_PER_S = 1_000_000_000
 LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
 # Smallest contact debounce (s) and hysteresis (N): with 0 a force chattering across the

@@ -31,6 +31,8 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
                                  MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint)
 from visualization_msgs.msg import Marker, MarkerArray
 
+from zmp_lqr_ros.robot.model import SOLE_LENGTH, SOLE_WIDTH
+
 COM_JOINT_NAMES = ['com', 'zmp']
 GAIN_JOINT_NAMES = (
     ['k2_x', 'k2_y']
@@ -640,7 +642,7 @@ def _color(r: float, g: float, b: float, a: float = 1.0):
 def footstep_markers(frame_id: str, stamp_ns: int, planned: np.ndarray,
                      planned_sides: Sequence[str], sensed: np.ndarray,
                      zmp_path: np.ndarray, com_path: np.ndarray,
-                     sole: Tuple[float, float] = (0.2604, 0.1286),
+                     sole: Tuple[float, float] = (SOLE_LENGTH, SOLE_WIDTH),
                      ground_z: float = 0.0, com_z: float = 1.0) -> MarkerArray:
     """
     Build RViz markers: planned (left green, right red), sensed (grey) soles, ZMP, COM.
