@@ -41,6 +41,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from zmp_lqr_ros.robot.contact_model import Touchdown
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_z, wrap_angle, yaw_of
 from zmp_lqr_ros.robot.model import (
     ACTUATED_JOINTS, LEG_SLICE, load_model, RobotModel, SIDES, SOLE_X_RANGE,
@@ -193,22 +194,6 @@ class ControllerGains:
     # swing foot task-space tracker on x, y (1/s^2, 1/s)
     foot_kp: float = 400.0
     foot_kd: float = 40.0
-
-
-@dataclass
-class Touchdown:
-    """A landed step: planned foothold vs the sole pose sensed at touchdown."""
-
-    step_index: int
-    side: str
-    time: float
-    planned: np.ndarray    # (x, y, yaw)
-    sensed: np.ndarray     # (x, y, yaw)
-
-    @property
-    def position_error(self) -> float:
-        """Return the horizontal distance planned -> sensed (m)."""
-        return float(np.hypot(*(self.sensed[:2] - self.planned[:2])))
 
 
 @dataclass
