@@ -25,7 +25,7 @@ from zmp_lqr_ros.robot.walking_controller import PlanSampler, WalkingController
 pytestmark = pytest.mark.sim
 
 PHYSICS_STEPS_PER_TICK = 2      # 500 Hz control on 1 kHz physics
-LQR_R = 1e-3                    # see /work/notes/walking_defaults.md
+LQR_R = 1e-3                    # the planner default (config/planner.yaml input_weight)
 
 
 def _com_state(state):

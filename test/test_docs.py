@@ -62,7 +62,8 @@ def test_nothing_points_outside_the_project():
              *sorted((ROOT / 'config').glob('*.yaml')), ROOT / 'setup.py', ROOT / 'Makefile']
     this = Path(__file__).resolve()
     offenders = [str(p.relative_to(ROOT)) for p in files
-                 if p != this and '../shared' in p.read_text()]
+                 if p != this and any(outside in p.read_text()
+                                      for outside in ('../shared', '/work/'))]
     assert offenders == []
 
 
