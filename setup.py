@@ -59,6 +59,7 @@ setup(
             'zmp-lqr-bench = zmp_lqr_ros.bench:main',
             'zmp-lqr-node-bench = zmp_lqr_ros.nodes.latency_bench:main',
             'zmp-lqr-demo = zmp_lqr_ros.demo:main',
+            'zmp-lqr-walk-bench = zmp_lqr_ros.walk_bench:main',
         ],
     },
 )

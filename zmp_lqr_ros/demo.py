@@ -23,7 +23,7 @@ as the paper reports), 1 = fell or incomplete, 2 = the run itself failed
 """
 
 import argparse
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import json
 import math
 import os
@@ -90,6 +90,19 @@ def push_time_for(plan) -> float:
     i = max(0, len(plan.steps) // 2 - 1)
     return float(timing.initial_shift + i * (timing.single_support + timing.double_support)
                  + 0.5 * timing.single_support)
+
+
+def plan_timing_params(plan) -> dict:
+    """
+    Return the plan's timing as the planner's and the bridge's ``*_duration`` parameters.
+
+    The footstep Path carries only the touchdown times; the lift-offs (touchdown
+    + double support), the initial shift and the final settle come from these
+    parameters, so without them a plan file's own timing (e.g. 0.1 s double
+    support) would be walked with the nodes' defaults.
+    """
+    return {f'{f.name}_duration': float(getattr(plan.timing, f.name))
+            for f in fields(plan.timing)}
 
 
 def _yaml_params(name: str) -> dict:
@@ -204,14 +217,15 @@ def run_walk(opts: WalkOptions) -> dict:
     if opts.push:
         bridge.update(push_force=float(opts.push), push_time=push_time, push_duration=0.1)
     planner_cfg = _yaml_params('zmp_planner')
-    for key in ('single_support_duration', 'double_support_duration', 'initial_shift_duration',
-                'final_settle_duration', 'contact_force_threshold', 'contact_force_hysteresis',
+    for key in ('contact_force_threshold', 'contact_force_hysteresis',
                 'contact_debounce', 'world_frame', 'left_foot_frame', 'right_foot_frame'):
         if key in planner_cfg:
             bridge[key] = planner_cfg[key]
-    bridge.update(opts.bridge_params)
-    planner = {'use_sim_time': True, 'replan_on_contact': bool(opts.replan)}
+    planner = {'use_sim_time': True, 'replan_on_contact': bool(opts.replan),
+               **plan_timing_params(plan)}
     planner.update(opts.planner_params)
+    bridge.update({key: planner[key] for key in plan_timing_params(plan)})
+    bridge.update(opts.bridge_params)
     publisher = {'use_sim_time': True,
                  'plan_file': str(opts.plan or resources.config_path(PAPER_PLAN))}
 
