@@ -15,8 +15,9 @@ from zmp_lqr_ros.node_processes import RunError
 from zmp_lqr_ros.walk_bench_plans import (ACCEPTANCE_RANGE, bench_plans, plan_row,
                                           range_violations, step_measures, stepping_plan,
                                           turns_while_walking, write_plans)
-from zmp_lqr_ros.walk_bench_results import (aggregate, make_record, push_table,
-                                            results_table, search_push_threshold)
+from zmp_lqr_ros.walk_bench_results import (aggregate, controller_totals, make_record,
+                                            push_table, results_table, search_push_threshold,
+                                            totals_table)
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config'
 LIMITS = ACCEPTANCE_RANGE
@@ -164,6 +165,13 @@ def test_aggregate_and_table_on_fabricated_summaries():
     assert table[3] == ('| p | jacobian_transpose | 0 | 1.0 | 1/1 | 7/7 | 2.0 / 0.5 | 30.0 | - '
                         '| 0.80 | 2.00 | 0.50 |')
     assert table[4].startswith('| - | qp | 450 | 0.0 | 0/1 (1 run errors) | - | - / - |')
+    totals = controller_totals(rows)
+    assert [(t['controller'], t['plans'], t['plans_completed'], t['runs'], t['completed'])
+            for t in totals] == [('qp', 2, 0, 4, 2), ('jacobian_transpose', 1, 1, 1, 1)]
+    assert totals[0]['final_position_error_max_m'] == 0.03     # of the completed runs only
+    assert totals_table(totals).splitlines()[2:] == [
+        '| qp | 0/2 | 2/4 | 1 | 3.0 | 3 | 0.70-0.90 | 1.20 |',
+        '| jacobian_transpose | 1/1 | 1/1 | 0 | 2.0 | - | 0.80 | 0.50 |']
 
 
 def test_push_search_finds_a_monotone_threshold():
@@ -250,7 +258,7 @@ def test_bench_runs_through_a_walk_function_and_writes_its_report(tmp_path, caps
 
 def test_command_line_rejects_bad_arguments(tmp_path, capsys):
     for argv in (['--plans', 'nope'], ['--runs', '0'], ['--plan-file', str(tmp_path / 'x')],
-                 ['--controller', 'pid']):
+                 ['--controller', 'pid'], ['--push-start', '1', '2']):
         with pytest.raises(SystemExit):
             walk_bench.parse_args(argv)
     assert walk_bench.main(['--list']) == 0

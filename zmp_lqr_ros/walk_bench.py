@@ -39,8 +39,9 @@ from zmp_lqr_ros import walk_bench_plans as bp
 from zmp_lqr_ros.node_processes import RunError
 from zmp_lqr_ros.robot.pybullet_check import pybullet_problem
 from zmp_lqr_ros.robot.sim_backend import CONTROLLERS
-from zmp_lqr_ros.walk_bench_results import (aggregate, fmt, make_record, plan_table,
-                                            push_table, results_table, search_push_threshold)
+from zmp_lqr_ros.walk_bench_results import (aggregate, controller_totals, fmt, make_record,
+                                            plan_table, push_table, results_table,
+                                            search_push_threshold, totals_table)
 
 PAPER_NAME = Path(demo.PAPER_PLAN).stem   # the demo's default plan
 
@@ -127,6 +128,8 @@ class Bench:
             parts.append(plan_table(self.plans))
         if rows:
             parts.append(results_table(rows))
+            if not self.searches:
+                parts.append(totals_table(controller_totals(rows)))
         if self.searches:
             parts.append(push_table(self.searches))
         (self.out / 'walk_bench.md').write_text('\n\n'.join(parts) + '\n')
@@ -145,8 +148,6 @@ class Bench:
         """Search the push threshold of each controller and feedback scale."""
         combos = [(c, s) for c in self.args.controller for s in self.args.feedback_gain_scale]
         starts = self.args.push_start
-        if len(starts) not in (1, len(combos)):
-            raise ValueError(f'--push-start needs 1 or {len(combos)} values, got {len(starts)}')
         for i, (controller, scale) in enumerate(combos):
             trials = min(self.args.push_max_trials, self.args.max_runs - len(self.records))
             if trials < 1:
@@ -209,6 +210,10 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
         p.error('--runs and --max-runs must be >= 1')
     if args.push_search and len(args.plan_file) > 1:
         p.error('--push-search pushes one plan: give at most one --plan-file')
+    combos = len(args.controller) * len(args.feedback_gain_scale)
+    if len(args.push_start) not in (1, combos):
+        p.error(f'--push-start needs 1 or {combos} values (one per controller and '
+                f'feedback scale), got {len(args.push_start)}')
     return args
 
 
@@ -221,12 +226,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.list:
         print(plan_table(rows))
         return 0
-    files = bp.write_plans(plans, args.output / 'plans')
+    files = []
+    if args.write_plans or not args.push_search:
+        files = bp.write_plans(plans, args.output / 'plans')
     if args.write_plans:
         print('\n'.join(str(f) for f in files))
         return 0
     try:
-        for path in list(files) + list(args.plan_file):
+        extra = [demo.check_plan(path) for path in args.plan_file]
+        for path in files:
             demo.check_plan(path)     # the demo's validation: the planner's limits
     except (ValueError, OSError) as err:
         print(f'zmp-lqr-walk-bench: bad plan: {err}', file=sys.stderr)
@@ -241,7 +249,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             bench.push_search(args.plan_file[0] if args.plan_file else None)
             ok = all(s['search'].confirmed for s in bench.searches)
         else:
-            bench.plans = rows + [bp.plan_row(demo.check_plan(f)) for f in args.plan_file]
+            bench.plans = rows + [bp.plan_row(plan) for plan in extra]
             bench.sweep(list(files) + list(args.plan_file))
             ok = all(r['completed'] for r in bench.records)
     except KeyboardInterrupt:

@@ -79,6 +79,8 @@ def aggregate(records: Sequence[dict]) -> List[dict]:
             'steps_planned': max((s[1] for s in steps), default=None),
             'final_position_error_max_m': max(_known(runs, 'final_position_error_m'),
                                               default=None),
+            'completed_final_error_max_m': max(_known([r for r in runs if r['completed']],
+                                                      'final_position_error_m'), default=None),
             'final_com_error_max_m': max(_known(runs, 'final_com_error_m'), default=None),
             'foot_placement_error_max_m': max(_known(runs, 'foot_placement_error_max_m'),
                                               default=None),
@@ -127,6 +129,43 @@ def results_table(rows: Sequence[dict]) -> str:
             f"{'-' if r['qp_failures'] is None else r['qp_failures']} | "
             f"{_span(r['real_time_factor'])} | {fmt(r['replan_time_ms_median'], digits=2)} | "
             f"{fmt(r['controller_tick_ms_median'], digits=2)} |")
+    return '\n'.join(lines)
+
+
+def controller_totals(rows: Sequence[dict]) -> List[dict]:
+    """Sum ``aggregate`` rows per controller: plans and runs completed, worst errors, spans."""
+    totals: Dict[str, dict] = {}
+    for r in rows:
+        t = totals.setdefault(r['controller'], {
+            'controller': r['controller'], 'plans': 0, 'plans_completed': 0, 'runs': 0,
+            'completed': 0, 'fell': 0, 'final_position_error_max_m': None,
+            'qp_failures': None, 'real_time_factor': [], 'tick_ms_medians': []})
+        t['plans'] += 1
+        t['plans_completed'] += int(r['completed'] == r['runs'])
+        for key in ('runs', 'completed', 'fell'):
+            t[key] += r[key]
+        if r['completed_final_error_max_m'] is not None:
+            t['final_position_error_max_m'] = max(t['final_position_error_max_m'] or 0.0,
+                                                  r['completed_final_error_max_m'])
+        if r['qp_failures'] is not None:
+            t['qp_failures'] = (t['qp_failures'] or 0) + r['qp_failures']
+        t['real_time_factor'] += r['real_time_factor']
+        if r['controller_tick_ms_median'] is not None:
+            t['tick_ms_medians'].append(r['controller_tick_ms_median'])
+    return list(totals.values())
+
+
+def totals_table(totals: Sequence[dict]) -> str:
+    """Markdown table of ``controller_totals``."""
+    lines = ['| controller | plans completed in every run | runs completed | fell | '
+             'worst final pelvis error of the completed runs (cm) | QP failures | '
+             'real-time factor | tick median (ms) |', '|---|---|---|---|---|---|---|---|']
+    for t in totals:
+        lines.append(f"| {t['controller']} | {t['plans_completed']}/{t['plans']} | "
+                     f"{t['completed']}/{t['runs']} | {t['fell']} | "
+                     f"{fmt(t['final_position_error_max_m'], 100)} | "
+                     f"{'-' if t['qp_failures'] is None else t['qp_failures']} | "
+                     f"{_span(t['real_time_factor'])} | {_span(t['tick_ms_medians'])} |")
     return '\n'.join(lines)
 
 
