@@ -1,6 +1,7 @@
 """Test helper: a core plan behind the query methods PyBulletBackend samples."""
 
 from zmp_lqr_ros.robot.walking_controller import PlanSampler
+from zmp_lqr_ros.trajectory_interpolation import PlanPoint
 
 
 class SampledPlan:
@@ -17,6 +18,11 @@ class SampledPlan:
         if t != self._t:
             self._t, self._sample = t, self._sampler(t)
         return self._sample
+
+    def at(self, t):
+        sample = self._at(t)
+        return PlanPoint(sample.com, sample.com_velocity, sample.com_acceleration, sample.zmp,
+                         sample.k2, sample.s2)
 
     def com(self, t):
         return self._at(t).com

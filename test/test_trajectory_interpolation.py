@@ -127,6 +127,19 @@ def test_published_reference_reconstructs_the_exact_plan_at_1khz(interpolation):
     }
     for name, bound in ACCURACY.items():
         assert errors[name] <= bound, (name, errors[name])
+    # the per-tick one-pass query, against the exact plan too (and clamped outside the span)
+    queries = np.concatenate([t[::37], [t[0] - 1.0, s.times[-1] + 5.0]])
+    exact_at = replan.plan.evaluate(np.clip(queries, s.times[0], s.times[-1]))
+    points = [rebuilt.at(ti) for ti in queries]
+    s2_scale = np.abs(exact.s2).max()
+    for name, field, bound in (('com', 'com', ACCURACY['com']),
+                               ('com_velocity', 'com_velocity', ACCURACY['com_velocity']),
+                               ('u', 'com_acceleration', ACCURACY['u']),
+                               ('k2', 'k2', ACCURACY['k2']), ('zmp', 'zmp', ACCURACY['zmp'])):
+        got = np.array([getattr(p, field) for p in points])
+        assert np.abs(got - getattr(exact_at, field)).max() <= bound, name
+    got_s2 = np.array([p.s2 for p in points])
+    assert np.abs(got_s2 - exact_at.s2).max() / s2_scale <= ACCURACY['s2']
     # the control law of the rebuilt plan is eq. 20 of the exact one
     x = np.array([0.31, 0.02, 0.2, -0.05])
     for ti in t[::997]:

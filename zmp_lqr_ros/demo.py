@@ -497,7 +497,7 @@ def print_summary(summary: dict) -> None:
             'sensing', 'lockstep', 'replan_lag_ms_median', 'replan_lag_ms_max',
             'estimated_foot_error_mean_m', 'estimated_foot_error_max_m',
             'estimated_com_error_rms_m', 'estimator_drift_final_m',
-            'controller', 'controller_tick_ms_median', 'qp_failures')
+            'controller', 'controller_tick_ms_median', 'qp_failures', 'loop_cpu_per_sim_second')
     for key in keys:
         value = summary.get(key)
         if isinstance(value, float):

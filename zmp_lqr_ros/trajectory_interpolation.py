@@ -49,7 +49,8 @@ point (no extrapolation).
 methods of the core's plan, which is all a whole-body controller needs.
 """
 
-from typing import Tuple
+import bisect
+from typing import NamedTuple, Tuple
 
 import numpy as np
 
@@ -58,7 +59,7 @@ from zmp_lqr_ros.validation import finite_array
 
 __all__ = [
     'QuinticHermite', 'quintic_hermite', 'linear_interpolate', 'interval_index',
-    'quintic_error_bound', 'linear_error_bound', 'MessagePlan',
+    'quintic_error_bound', 'linear_error_bound', 'MessagePlan', 'PlanPoint',
 ]
 
 
@@ -126,6 +127,7 @@ class QuinticHermite:
         c[:, 4] = (-15.0 * delta + 7.0 * dv - da) / h ** 4
         c[:, 5] = (6.0 * delta - 3.0 * dv + 0.5 * da) / h ** 5
         self.coefs = c  # (m - 1, 6, d): f = sum_i c[j, i] tau^i
+        self._time_list = self.times.tolist()
 
     def __call__(self, t, derivative: int = 0) -> np.ndarray:
         """Evaluate (derivative 0, 1 or 2) at scalar or array t: shape (q, d) or (d,)."""
@@ -137,6 +139,23 @@ class QuinticHermite:
         if self._squeeze:
             out = out[:, 0]
         return out[0] if scalar else out
+
+    def values_at(self, t: float) -> np.ndarray:
+        """
+        Return position, velocity and acceleration at one time t as rows of a (3, d) array.
+
+        The per-tick path: one bisection and one (3, 6) x (6, d) product instead of
+        three vectorized evaluations (same clamping as ``__call__``).
+        """
+        times = self._time_list
+        t = min(max(float(t), times[0]), times[-1])
+        j = min(max(bisect.bisect_right(times, t) - 1, 0), len(times) - 2)
+        tau = t - times[j]
+        t2, t3 = tau * tau, tau * tau * tau
+        basis = np.array([[1.0, tau, t2, t3, t3 * tau, t3 * t2],
+                          [0.0, 1.0, 2.0 * tau, 3.0 * t2, 4.0 * t3, 5.0 * t3 * tau],
+                          [0.0, 0.0, 2.0, 6.0 * tau, 12.0 * t2, 20.0 * t3]])
+        return basis @ self.coefs[j]
 
 
 def quintic_hermite(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
@@ -172,6 +191,17 @@ def linear_error_bound(h: float, max_second_derivative: float) -> float:
     return h * h / 8.0 * max_second_derivative
 
 
+class PlanPoint(NamedTuple):
+    """Every reference value a control tick needs at one time (each (2,), s2 (4,))."""
+
+    com: np.ndarray
+    com_velocity: np.ndarray
+    com_acceleration: np.ndarray
+    zmp: np.ndarray
+    k2: np.ndarray
+    s2: np.ndarray
+
+
 class MessagePlan:
     """
     A plan rebuilt from one ``com_reference`` + ``lqr_gains`` pair (only their content).
@@ -205,6 +235,7 @@ class MessagePlan:
         self._zmp = QuinticHermite(self.times, ref['zmp'][:, :2], ref['zmp_velocity'][:, :2],
                                    ref['zmp_acceleration'][:, :2])
         self._gain_t = self.t_start + t_gain
+        self._gain_time_list = self._gain_t.tolist()
         self._s2 = np.asarray(gains['s2'], float)
         self.K1 = np.asarray(gains['K1'], float)
         self.S1 = np.asarray(gains['S1'], float)
@@ -236,6 +267,23 @@ class MessagePlan:
     def s2(self, t):
         """Return s2 at t (eq. 22), linearly interpolated."""
         return linear_interpolate(self._gain_t, self._s2, t)
+
+    def at(self, t: float) -> PlanPoint:
+        """
+        Return com, com_velocity, com_acceleration, zmp, k2 and s2 at one time t in one pass.
+
+        Equal to the separate query methods (the test checks), at a fraction of
+        their cost: this is what a controller calls every tick.
+        """
+        com = self._com.values_at(t)
+        xbar = np.concatenate([com[0] - self.zmp_final, com[1]])
+        times = self._gain_time_list
+        tc = min(max(float(t), times[0]), times[-1])
+        j = min(max(bisect.bisect_right(times, tc) - 1, 0), len(times) - 2)
+        w = (tc - times[j]) / (times[j + 1] - times[j])
+        s2 = self._s2[j] * (1.0 - w) + self._s2[j + 1] * w
+        return PlanPoint(com[0], com[1], com[2], self._zmp.values_at(t)[0],
+                         com[2] - self.K1 @ xbar, s2)
 
     def control(self, t: float, x) -> np.ndarray:
         """

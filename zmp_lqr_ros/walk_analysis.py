@@ -778,7 +778,8 @@ def contact_change_lag_metrics(rec: WalkRecording, t0: float, contact_threshold:
 #: The bridge's controller diagnostics copied into the summary (name: type).
 CONTROLLER_FIELDS = {'controller': str, 'controller_rate_hz': float,
                      'controller_tick_ms_median': float, 'controller_tick_ms_p99': float,
-                     'qp_solve_ms_median': float, 'qp_failures': int}
+                     'qp_solve_ms_median': float, 'qp_failures': int,
+                     'loop_cpu_per_sim_second': float}
 
 
 def controller_summary(bridge_diagnostics: dict) -> dict:

@@ -13,17 +13,10 @@ from typing import Dict, NamedTuple, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.robot.leg_ik import BodyKinematics
+from zmp_lqr_ros.robot.leg_ik import _add, _apply, _EYE9, _mul, BodyKinematics
 from zmp_lqr_ros.robot.model import LEG_SLICE, RobotModel, SIDE_PREFIX, SIDES, TRUNK_JOINTS
 
 TRUNK_SLICE = slice(0, len(TRUNK_JOINTS))
-
-
-def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Return the rotation by ``angle`` about the unit vector ``axis`` (Rodrigues)."""
-    x, y, z = axis
-    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + math.sin(angle) * skew + (1.0 - math.cos(angle)) * (skew @ skew)
 
 
 class TrunkKinematics:
@@ -75,32 +68,63 @@ class TrunkKinematics:
                 if self._parent_row[other] in rows:
                     rows.append(other + 1)
             self._distal.append(rows)
+        # the per-tick data as plain tuples (evaluate works on floats)
+        self._origins = [tuple(float(v) for v in j.origin) for j in self.joints]
+        self._axes = [tuple(float(v) for v in j.axis) for j in self.joints]
+        self._mass_list = self.masses.tolist()
+        self._moment_list = [tuple(m) for m in self.moments.tolist()]
 
     def evaluate(self, q: np.ndarray, qd: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """
         Return the upper body's sum m c (3,) and its rate (3,) at trunk joints q, qd.
 
         Rate: sum over the joints j of a_j x (sum_{l >= j} m_l c_l - m_{>= j} p_j) qd_j
-        (axis a_j through p_j, in the pelvis frame).
+        (axis a_j through p_j, in the pelvis frame). Plain-float arithmetic on
+        tuples: it runs every control tick, and numpy's per-call cost on 3-vectors
+        is most of the time here.
         """
-        rotations = [np.eye(3)]
-        origins = [np.zeros(3)]
+        rotations = [_EYE9]
+        origins = [(0.0, 0.0, 0.0)]
         pivots, axes = [], []
-        for index, joint in enumerate(self.joints):
+        for index, (origin, axis) in enumerate(zip(self._origins, self._axes)):
             parent = self._parent_row[index]
-            rot, origin = rotations[parent], origins[parent]
-            pivots.append(origin + rot @ np.asarray(joint.origin, dtype=float))
-            axis = np.asarray(joint.axis, dtype=float)
-            axes.append(rot @ axis)
-            rotations.append(rot @ axis_rotation(axis, float(q[index])))
+            rot = rotations[parent]
+            pivots.append(_add(origins[parent], _apply(rot, origin)))
+            axes.append(_apply(rot, axis))
+            rotations.append(_mul(rot, axis_rotation(axis, float(q[index]))))
             origins.append(pivots[-1])
-        moments = [self.masses[row] * origins[row] + rotations[row] @ self.moments[row]
-                   for row in range(len(rotations))]
-        rate = np.zeros(3)
+        moments = [_add(_scale(mass, origin), _apply(rot, moment)) for mass, origin, rot, moment
+                   in zip(self._mass_list, origins, rotations, self._moment_list)]
+        rx = ry = rz = 0.0
         for index, rows in enumerate(self._distal):
-            lever = sum(moments[row] - self.masses[row] * pivots[index] for row in rows)
-            rate += np.cross(axes[index], lever) * float(qd[index])
-        return sum(moments), rate
+            px, py, pz = pivots[index]
+            lx = ly = lz = 0.0
+            for row in rows:
+                m, (cx, cy, cz) = self._mass_list[row], moments[row]
+                lx += cx - m * px
+                ly += cy - m * py
+                lz += cz - m * pz
+            (ax, ay, az), w = axes[index], float(qd[index])
+            rx += (ay * lz - az * ly) * w
+            ry += (az * lx - ax * lz) * w
+            rz += (ax * ly - ay * lx) * w
+        total = [sum(c) for c in zip(*moments)]
+        return np.array(total), np.array([rx, ry, rz])
+
+
+def _scale(factor: float, v):
+    """Return a 3-tuple times a scalar."""
+    return (factor * v[0], factor * v[1], factor * v[2])
+
+
+def axis_rotation(axis, angle: float):
+    """Return the rotation by ``angle`` about the unit 3-tuple ``axis`` as a row-major 9-tuple."""
+    x, y, z = axis
+    s, c = math.sin(angle), math.cos(angle)
+    t = 1.0 - c
+    return (c + t * x * x, t * x * y - s * z, t * x * z + s * y,
+            t * x * y + s * z, c + t * y * y, t * y * z - s * x,
+            t * x * z - s * y, t * y * z + s * x, c + t * z * z)
 
 
 class PelvisFrameKinematics(NamedTuple):

@@ -258,6 +258,8 @@ class AtlasBridge(Node):
         self._switch_du = []            # |change of u| at each plan switch (m/s^2)
         self._rejected_reported = 0
         self._stale_plans = 0
+        self._loop_start = None          # (thread CPU s, sim ns) when the clock starts
+        self._loop_cpu_s = 0.0
         self._contact_changes = 0
         self._push_done = False
         self._push_start = None
@@ -522,6 +524,7 @@ class AtlasBridge(Node):
         self._hold_at_start(sensing)
         wall0 = time.monotonic()
         sim0 = self.sim_ns
+        self._loop_start = (time.thread_time(), self.sim_ns)
         tick = 0
         while rclpy.ok(context=self.context) and not self._stop.is_set():
             if self._waiting_since is not None and not self._lockstep_done():
@@ -540,6 +543,7 @@ class AtlasBridge(Node):
                 if changed:
                     self._on_contact_change()
             if tick % diag_every == 0:
+                self._loop_cpu_s = time.thread_time() - self._loop_start[0]
                 self._publish_diagnostics()
             rtf = self._p('real_time_factor')
             if rtf > 0 and tick % 10 == 0:
@@ -792,8 +796,14 @@ class AtlasBridge(Node):
             'last_error': self._last_error,
             'estimator_rejected_samples': str(self._estimator_rejected()),
             'stale_plans_ignored': str(self._stale_plans),
+            'loop_cpu_per_sim_second': self._loop_cpu_per_sim_second(),
             **self._controller_values(),
         }
+
+    def _loop_cpu_per_sim_second(self) -> str:
+        """CPU seconds of the simulation loop's thread per simulated second (< 1 for real time)."""
+        sim_s = (self.sim_ns - self._loop_start[1]) * 1e-9 if self._loop_start else 0.0
+        return f'{self._loop_cpu_s / sim_s:.3f}' if sim_s > 0 else 'nan'
 
     def _estimator_rejected(self) -> int:
         estimator = getattr(self.backend, 'estimator', None)

@@ -3,10 +3,11 @@ The simulated robot as the bridge drives it: PyBullet physics plus the walking c
 
 Pure Python (no ROS): :class:`PyBulletBackend` steps the simulator at a fixed
 rate, runs the whole-body controller on the sensed state every control
-period with the plan it is given (anything with the query methods of
-``trajectory_interpolation.MessagePlan`` or the core's plan) and the
-contact schedule, and reports the sensed state. The ``atlas_bridge`` node
-owns one and feeds it what its topics carry.
+period with the plan it is given (anything with ``at(t)``, ``zmp(t)``,
+``t_start``, ``K1``, ``S1`` and ``zmp_final`` as
+``trajectory_interpolation.MessagePlan`` has them) and the contact
+schedule, and reports the sensed state. The ``atlas_bridge`` node owns one
+and feeds it what its topics carry.
 
 Sensing (``sensing='estimated'``, the default): every control tick the
 sensors (robot.sensors) sample the simulator's true state and the state
@@ -173,10 +174,9 @@ class PyBulletBackend:
             # a plan stamped in the future (footstep_publisher's start_delay): stand until
             # it starts, or the first k2 (which previews the first shift) moves the COM early
             return ReferenceSample.hold(t, plan.zmp(plan.t_start), plan.K1, plan.S1)
-        return ReferenceSample(t=t, com=plan.com(t), com_velocity=plan.com_velocity(t),
-                               com_acceleration=plan.com_acceleration(t), zmp=plan.zmp(t),
-                               k2=plan.k2(t), s2=plan.s2(t), K1=plan.K1, S1=plan.S1,
-                               zmp_final=plan.zmp_final)
+        point = plan.at(t)
+        return ReferenceSample(t, point.com, point.com_velocity, point.com_acceleration,
+                               point.zmp, point.k2, point.s2, plan.K1, plan.S1, plan.zmp_final)
 
     def step(self, t: float, plan, schedule) -> None:
         """Run the controller on the sensed state (every control period), then one step."""
