@@ -126,7 +126,7 @@ def test_the_demo_gives_the_nodes_the_plan_timing():
 # ----------------------------------------------------------------------------- results
 
 def summary(steps=7, planned=7, fell=False, final=0.02, com=0.005, placement=0.03,
-            failures=0, rtf=0.8, replan=2.0, tick=1.2, controller='qp'):
+            failures=0, rtf=0.8, replan=2.0, tick=1.2, controller='qp', loop_cpu=0.9):
     """Return a fabricated summary.json with the keys the benchmark reads."""
     completed = steps == planned and not fell and final <= 0.1 and com <= 0.1
     return {'plan': 'p', 'completed': completed, 'fell': fell, 'steps_completed': steps,
@@ -134,14 +134,16 @@ def summary(steps=7, planned=7, fell=False, final=0.02, com=0.005, placement=0.0
             'final_com_error_m': com, 'foot_placement_error_max_m': placement,
             'qp_failures': failures, 'real_time_factor': rtf,
             'replan_time_ms_median': replan, 'controller_tick_ms_median': tick,
-            'controller': controller, 'error': None, 'unused': 1}
+            'controller': controller, 'loop_cpu_per_sim_second': loop_cpu, 'error': None,
+            'unused': 1}
 
 
 def test_aggregate_and_table_on_fabricated_summaries():
     records = [make_record(summary(rtf=0.7, replan=1.0), 'qp', 0.0, 1.0),
                make_record(summary(steps=4, fell=True, final=1.9, com=2.1, placement=0.2,
                                    failures=3, rtf=0.9, replan=4.0), 'qp', 0.0, 1.0),
-               make_record(summary(final=0.03, replan=3.0, rtf=0.8), 'qp', 0.0, 1.0),
+               make_record(summary(final=0.03, replan=3.0, rtf=0.8, loop_cpu=1.1), 'qp', 0.0,
+                           1.0),
                make_record(summary(controller='jacobian_transpose', failures=None, tick=0.5),
                            'jacobian_transpose', 0.0, 1.0),
                make_record({}, 'qp', 450.0, 0.0, error='walk timed out')]
@@ -161,17 +163,17 @@ def test_aggregate_and_table_on_fabricated_summaries():
     table = results_table(rows).splitlines()
     assert len(table) == 2 + 3
     assert table[2] == ('| p | qp | 0 | 1.0 | 2/3 (1 fell) | 4-7/7 | 190.0 / 210.0 | 200.0 | 3 '
-                        '| 0.70-0.90 | 3.00 | 1.20 |')
+                        '| 0.70-0.90 | 0.90-1.10 | 3.00 | 1.20 |')
     assert table[3] == ('| p | jacobian_transpose | 0 | 1.0 | 1/1 | 7/7 | 2.0 / 0.5 | 30.0 | - '
-                        '| 0.80 | 2.00 | 0.50 |')
+                        '| 0.80 | 0.90 | 2.00 | 0.50 |')
     assert table[4].startswith('| - | qp | 450 | 0.0 | 0/1 (1 run errors) | - | - / - |')
     totals = controller_totals(rows)
     assert [(t['controller'], t['plans'], t['plans_completed'], t['runs'], t['completed'])
             for t in totals] == [('qp', 2, 0, 4, 2), ('jacobian_transpose', 1, 1, 1, 1)]
     assert totals[0]['final_position_error_max_m'] == 0.03     # of the completed runs only
     assert totals_table(totals).splitlines()[2:] == [
-        '| qp | 0/2 | 2/4 | 1 | 3.0 | 3 | 0.70-0.90 | 1.20 |',
-        '| jacobian_transpose | 1/1 | 1/1 | 0 | 2.0 | - | 0.80 | 0.50 |']
+        '| qp | 0/2 | 2/4 | 1 | 3.0 | 3 | 0.70-0.90 | 0.90-1.10 | 1.20 |',
+        '| jacobian_transpose | 1/1 | 1/1 | 0 | 2.0 | - | 0.80 | 0.90 | 0.50 |']
 
 
 def test_push_search_finds_a_monotone_threshold():

@@ -16,7 +16,8 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 RECORD_KEYS = ('plan', 'completed', 'fell', 'fall_time_s', 'steps_completed', 'steps_planned',
                'final_position_error_m', 'final_com_error_m', 'foot_placement_error_max_m',
                'qp_failures', 'real_time_factor', 'replan_time_ms_median',
-               'controller_tick_ms_median', 'qp_solve_ms_median', 'sensing', 'lockstep')
+               'controller_tick_ms_median', 'qp_solve_ms_median', 'loop_cpu_per_sim_second',
+               'sensing', 'lockstep')
 GROUP_KEYS = ('plan', 'controller', 'push_newtons', 'feedback_gain_scale')
 
 
@@ -69,6 +70,7 @@ def aggregate(records: Sequence[dict]) -> List[dict]:
         failures = _known(runs, 'qp_failures')
         replan = _known(runs, 'replan_time_ms_median')
         tick = _known(runs, 'controller_tick_ms_median')
+        loop_cpu = _known(runs, 'loop_cpu_per_sim_second')
         rows.append({
             **dict(zip(GROUP_KEYS, key)),
             'runs': len(runs), 'completed': sum(bool(r['completed']) for r in runs),
@@ -88,6 +90,7 @@ def aggregate(records: Sequence[dict]) -> List[dict]:
             'real_time_factor': _known(runs, 'real_time_factor'),
             'replan_time_ms_median': statistics.median(replan) if replan else None,
             'controller_tick_ms_median': statistics.median(tick) if tick else None,
+            'loop_cpu_per_sim_second': loop_cpu,
         })
     return rows
 
@@ -109,8 +112,9 @@ def results_table(rows: Sequence[dict]) -> str:
     """Markdown table of ``aggregate`` rows."""
     lines = ['| plan | controller | push (N) | K1 scale | completed | steps | '
              'final error pelvis / COM, worst (cm) | placement max (mm) | QP failures | '
-             'real-time factor | replan median (ms) | tick median (ms) |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+             'real-time factor | bridge CPU s per sim s | replan median (ms) | '
+             'tick median (ms) |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         if r['steps_planned'] is None:
             steps = '-'
@@ -127,7 +131,8 @@ def results_table(rows: Sequence[dict]) -> str:
             f"{fmt(r['final_com_error_max_m'], 100)} | "
             f"{fmt(r['foot_placement_error_max_m'], 1000)} | "
             f"{'-' if r['qp_failures'] is None else r['qp_failures']} | "
-            f"{_span(r['real_time_factor'])} | {fmt(r['replan_time_ms_median'], digits=2)} | "
+            f"{_span(r['real_time_factor'])} | {_span(r['loop_cpu_per_sim_second'])} | "
+            f"{fmt(r['replan_time_ms_median'], digits=2)} | "
             f"{fmt(r['controller_tick_ms_median'], digits=2)} |")
     return '\n'.join(lines)
 
@@ -139,7 +144,8 @@ def controller_totals(rows: Sequence[dict]) -> List[dict]:
         t = totals.setdefault(r['controller'], {
             'controller': r['controller'], 'plans': 0, 'plans_completed': 0, 'runs': 0,
             'completed': 0, 'fell': 0, 'final_position_error_max_m': None,
-            'qp_failures': None, 'real_time_factor': [], 'tick_ms_medians': []})
+            'qp_failures': None, 'real_time_factor': [], 'loop_cpu_per_sim_second': [],
+            'tick_ms_medians': []})
         t['plans'] += 1
         t['plans_completed'] += int(r['completed'] == r['runs'])
         for key in ('runs', 'completed', 'fell'):
@@ -150,6 +156,7 @@ def controller_totals(rows: Sequence[dict]) -> List[dict]:
         if r['qp_failures'] is not None:
             t['qp_failures'] = (t['qp_failures'] or 0) + r['qp_failures']
         t['real_time_factor'] += r['real_time_factor']
+        t['loop_cpu_per_sim_second'] += r['loop_cpu_per_sim_second']
         if r['controller_tick_ms_median'] is not None:
             t['tick_ms_medians'].append(r['controller_tick_ms_median'])
     return list(totals.values())
@@ -159,13 +166,15 @@ def totals_table(totals: Sequence[dict]) -> str:
     """Markdown table of ``controller_totals``."""
     lines = ['| controller | plans completed in every run | runs completed | fell | '
              'worst final pelvis error of the completed runs (cm) | QP failures | '
-             'real-time factor | tick median (ms) |', '|---|---|---|---|---|---|---|---|']
+             'real-time factor | bridge CPU s per sim s | tick median (ms) |',
+             '|---|---|---|---|---|---|---|---|---|']
     for t in totals:
         lines.append(f"| {t['controller']} | {t['plans_completed']}/{t['plans']} | "
                      f"{t['completed']}/{t['runs']} | {t['fell']} | "
                      f"{fmt(t['final_position_error_max_m'], 100)} | "
                      f"{'-' if t['qp_failures'] is None else t['qp_failures']} | "
-                     f"{_span(t['real_time_factor'])} | {_span(t['tick_ms_medians'])} |")
+                     f"{_span(t['real_time_factor'])} | {_span(t['loop_cpu_per_sim_second'])} | "
+                     f"{_span(t['tick_ms_medians'])} |")
     return '\n'.join(lines)
 
 
