@@ -251,3 +251,48 @@ def test_standing_sensing_and_push_impulse():
             sim.push([0.0, 1.0, 0.0], 0.0)
         with pytest.raises(ValueError):
             sim.set_torques(np.zeros(3))
+
+
+#: ControllerGains before they were sized for the sensor delay (walking_controller docstring).
+UNDELAYED_GAINS = dict(
+    tilt_kd=200.0, yaw_kd=100.0, trunk_kd=np.array([30., 120., 120., 1.]),
+    swing_kp=np.array([800., 1500., 1500., 1500., 300., 200.]),
+    swing_kd=np.array([10., 25., 25., 20., 2., 1.5]))
+
+
+def _stand_on_the_estimate(gains=None, duration=2.0):
+    """Stand with jacobian_transpose on the default (delayed, noisy) sensors; COM speed rms."""
+    from zmp_lqr_ros.robot.sensors import SensorParameters
+    from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+    from zmp_lqr_ros.robot.walking_controller import ControllerGains
+    backend = PyBulletBackend(controller='jacobian_transpose',
+                              sensor_parameters=SensorParameters(seed=1))
+    try:
+        assert backend.sensors.delay_samples == {'joint': 1, 'imu': 1, 'force_torque': 1}
+        if gains is not None:
+            backend.controller.gains = ControllerGains(**gains)
+            backend.controller._set_gain_lists()
+        speeds = []
+        for tick in range(int(round(duration / backend.dt))):
+            backend.step(tick * backend.dt, None, None)
+            speeds.append(np.linalg.norm(backend.ground_truth().com_velocity))
+            if backend.fall_reason():
+                break
+        return math.sqrt(np.mean(np.square(speeds))), backend.fall_reason()
+    finally:
+        backend.close()
+
+
+def test_jacobian_transpose_stands_with_the_default_sensor_delays():
+    """
+    2 ms on the encoders, the IMU and the F/T: the gains sized for it stand still.
+
+    The former gains, whose damping of the light pelvis and feet ignored the
+    loop's lag, shake into a fall within 2 s on the same readings.
+    """
+    rms, fell = _stand_on_the_estimate()
+    assert fell is None
+    assert rms < 0.01, rms
+    rms_old, fell_old = _stand_on_the_estimate(UNDELAYED_GAINS)
+    assert fell_old is not None
+    assert rms_old > 0.1, rms_old

@@ -117,6 +117,37 @@ def test_delay_returns_the_sample_taken_delay_ago():
     assert [round(r.forces['left'][2] / 100.0) for r in readings] == list(range(10))
 
 
+def test_default_delays_read_the_true_state_one_control_period_ago():
+    """Exact sensors with the default delays: reading k is exactly the true state k - 1."""
+    defaults = SensorParameters()
+    params = SensorParameters.ideal().with_values(
+        joint_delay=defaults.joint_delay, imu_delay=defaults.imu_delay,
+        force_torque_delay=defaults.force_torque_delay)
+    assert (defaults.joint_delay, defaults.imu_delay, defaults.force_torque_delay) == \
+        (0.002, 0.002, 0.002)
+    states = []
+    for i in range(6):
+        state = true_state(i * DT, nominal_joint_positions() + 0.01 * i, rotation=rot_z(0.1 * i),
+                           omega=(0.0, 0.0, 0.3 * i))
+        state.qd = np.full(16, 0.5 * i)
+        state.contacts['right'].force = np.array([0.0, 0.0, 100.0 * i])
+        states.append(state)
+    sensors, readings = run(params, states)
+    assert sensors.delay_samples == {'joint': 1, 'imu': 1, 'force_torque': 1}
+    for k in range(1, len(states)):
+        truth, reading = states[k - 1], readings[k]
+        np.testing.assert_array_equal(reading.q, truth.q)
+        np.testing.assert_array_equal(reading.qd, truth.qd)
+        np.testing.assert_array_equal(reading.imu_orientation, truth.pelvis_rotation)
+        np.testing.assert_allclose(reading.imu_angular_velocity, truth.pelvis_angular_velocity,
+                                   atol=1e-12)
+        np.testing.assert_array_equal(reading.forces['right'], truth.contacts['right'].force)
+        assert reading.time == reading.joint_time == reading.wrench_time == truth.time
+        assert reading.control_time == states[k].time       # used one period later
+    # the first sample has no history: it is used at once
+    assert readings[0].control_time == readings[0].joint_time == 0.0
+
+
 def test_imu_yaw_drifts_at_the_configured_rate():
     params = SensorParameters.ideal().with_values(imu_yaw_drift_rate=1e-3)
     states = [true_state(i * DT, rotation=rot_z(0.3)) for i in range(1001)]

@@ -27,13 +27,13 @@ like Atlas's KVH 1750 (datasheet: gyro angle random walk 0.012 deg/sqrt(h),
 bias instability 0.05 deg/h; accelerometer velocity random walk
 0.12 mg/sqrt(Hz)), here rounded up to gyro 1e-3 rad/s and accelerometer
 3e-2 m/s^2 per sample with biases 1e-4 rad/s and 1e-2 m/s^2; F/T noise 3 N
-and 0.3 N m; a 2 ms F/T delay (1-3 ms on such robots). The encoders and the
-IMU default to no delay beyond the controller's own sample-and-hold: the
-walking controller's joint and trunk loops lose stability standing with
-2 ms on either (measured, doc/state_estimation.md), so those delays are
-parameters for a controller that tolerates them.
-``SensorParameters.ideal()`` switches every imperfection off: the readings
-are then exactly the true state, with no delay.
+and 0.3 N m; 2 ms from every sensor to the controller (sensing-to-torque
+delays of 1-3 ms on such robots; one control period at 500 Hz, the
+resolution of the ring buffer). ``SensorParameters.ideal()`` switches every
+imperfection off: the readings are then exactly the true state, with no
+delay. Each reading carries the time its sample was taken per group
+(``time`` for the IMU, ``joint_time``, ``wrench_time``) and the time it is
+used at (``control_time``), so a consumer knows how old it is.
 """
 
 from collections import deque
@@ -72,8 +72,8 @@ class SensorParameters:
     accelerometer_bias: float = 1e-2            # m/s^2 (per axis, drawn once)
     force_noise: float = 3.0                    # N (per axis)
     torque_noise: float = 0.3                   # N m (per axis)
-    joint_delay: float = 0.0                    # s, encoders to control
-    imu_delay: float = 0.0                      # s, IMU to control
+    joint_delay: float = 0.002                  # s, encoders to control
+    imu_delay: float = 0.002                    # s, IMU to control
     force_torque_delay: float = 0.002           # s, foot F/T to control
     seed: int = 0
 
@@ -112,6 +112,14 @@ class SensorReadings:
     imu_linear_acceleration: np.ndarray  # (3,) specific force in the IMU frame (m/s^2)
     forces: Dict[str, np.ndarray]    # (3,) per foot, world axes (N)
     torques: Dict[str, np.ndarray]   # (3,) per foot, about the sole centre (N m)
+    joint_time: Optional[float] = None    # true time the encoder sample was taken (s)
+    wrench_time: Optional[float] = None   # true time the F/T sample was taken (s)
+    control_time: Optional[float] = None  # the time the readings are used at (the newest sample)
+
+    def __post_init__(self):
+        for name in ('joint_time', 'wrench_time', 'control_time'):
+            if getattr(self, name) is None:
+                setattr(self, name, self.time)      # undelayed: all taken at ``time``
 
 
 class RobotSensors:
@@ -168,13 +176,15 @@ class RobotSensors:
         joints = buffer[max(last - self.delay_samples['joint'], 0)]
         imu = buffer[max(last - self.delay_samples['imu'], 0)]
         wrenches = buffer[max(last - self.delay_samples['force_torque'], 0)]
-        if joints is imu is wrenches:
-            return joints
+        if joints is imu is wrenches is reading:
+            return reading
         return SensorReadings(time=imu.time, q=joints.q, qd=joints.qd, effort=joints.effort,
                               imu_orientation=imu.imu_orientation,
                               imu_angular_velocity=imu.imu_angular_velocity,
                               imu_linear_acceleration=imu.imu_linear_acceleration,
-                              forces=wrenches.forces, torques=wrenches.torques)
+                              forces=wrenches.forces, torques=wrenches.torques,
+                              joint_time=joints.time, wrench_time=wrenches.time,
+                              control_time=reading.time)
 
     def _measure(self, state, applied_torques) -> SensorReadings:
         p = self.params

@@ -171,16 +171,27 @@ class PlanSampler:
 
 @dataclass
 class ControllerGains:
-    """Joint PD gains, stance wrench gains and task-space swing-foot gains."""
+    """
+    Joint PD gains, stance wrench gains and task-space swing-foot gains.
+
+    The damping gains on light bodies (the pelvis, 0.1 kg m^2, between the
+    trunk and the legs; the swing foot about the ankle, about 0.01 kg m^2)
+    are sized for the loop's lag: the 2 ms sensor delay, the 2 ms torque
+    hold and the 3 ms of the encoder velocity filter. The earlier gains
+    (tilt_kd 200, yaw_kd 100, trunk_kd 30/120/120, swing_kd 10/25/25/20/2/1.5,
+    swing ankle kp 300/200) made 80-100 Hz modes of those bodies whose
+    damping turned negative with that lag: the robot fell standing with 2 ms
+    on the encoders and the IMU (doc/state_estimation.md, sensor delays).
+    """
 
     # back_bkz, back_bky, back_bkx, neck_ay (N m/rad, N m s/rad)
     trunk_kp: np.ndarray = field(default_factory=lambda: np.array([1000., 4000., 4000., 60.]))
-    trunk_kd: np.ndarray = field(default_factory=lambda: np.array([30., 120., 120., 1.]))
+    trunk_kd: np.ndarray = field(default_factory=lambda: np.array([15., 60., 60., 0.5]))
     # swing leg hpz, hpx, hpy, kny, aky, akx
     swing_kp: np.ndarray = field(
-        default_factory=lambda: np.array([800., 1500., 1500., 1500., 300., 200.]))
+        default_factory=lambda: np.array([800., 1500., 1500., 1500., 75., 50.]))
     swing_kd: np.ndarray = field(
-        default_factory=lambda: np.array([10., 25., 25., 20., 2., 1.5]))
+        default_factory=lambda: np.array([5., 12., 12., 10., 1., 0.75]))
     # joint damping added on the force-controlled stance legs
     stance_kd: np.ndarray = field(
         default_factory=lambda: np.array([5., 5., 5., 5., 2., 2.]))
@@ -188,9 +199,9 @@ class ControllerGains:
     height_kp: float = 100.0
     height_kd: float = 20.0
     tilt_kp: float = 2000.0
-    tilt_kd: float = 200.0
+    tilt_kd: float = 100.0
     yaw_kp: float = 1000.0
-    yaw_kd: float = 100.0
+    yaw_kd: float = 50.0
     # swing foot task-space tracker on x, y (1/s^2, 1/s)
     foot_kp: float = 400.0
     foot_kd: float = 40.0
