@@ -172,7 +172,8 @@ def paper_walk():
         x0 = np.concatenate([state.com_position[:2], state.com_velocity[:2]])
         sampled = SampledPlan(lqr.solve(reference.breaks, reference.coefs, x0))
         log = {'t': [], 'pelvis': [], 'yaw': [], 'com': [], 'bad_pelvis': [],
-               'stance_foot': [], 'fell': None}
+               'stance_foot': [], 'velocity': [], 'origin_velocity': [], 'true_velocity': [],
+               'true_origin_velocity': [], 'fell': None}
         t, readings = 0.0, None
         while t < reference.t_final + 1.0:
             backend.step(t, sampled, reference.schedule)
@@ -185,6 +186,10 @@ def paper_walk():
                 log['pelvis'].append(estimate.pelvis_position - truth.pelvis_position)
                 log['yaw'].append(yaw_of(estimate.pelvis_rotation.T @ truth.pelvis_rotation))
                 log['com'].append(estimate.com_position - truth.com_position)
+                log['velocity'].append(estimate.pelvis_velocity)
+                log['origin_velocity'].append(backend.estimator.x[3:6].copy())
+                log['true_velocity'].append(truth.pelvis_velocity)
+                log['true_origin_velocity'].append(backend.sensors.imu_velocity(truth))
                 log['bad_pelvis'].append(bad.pelvis_position - truth.pelvis_position)
                 log['stance_foot'].append(max(
                     np.hypot(*(estimate.sole_positions[s] - truth.sole_positions[s])[:2])
@@ -220,3 +225,33 @@ def test_paper_walk_on_the_estimate_completes_with_bounded_drift(paper_walk):
 def test_dead_reckoning_on_the_same_readings_fails_the_bound(paper_walk):
     drift = np.hypot(paper_walk['bad_pelvis'][:, 0], paper_walk['bad_pelvis'][:, 1])
     assert drift[-1] > 10 * DRIFT_BOUND_M, drift[-1]
+
+
+def _window_means(values, samples=100):
+    """Return the means of consecutive windows of ``samples`` control ticks (200 ms)."""
+    count = len(values) // samples * samples
+    return values[:count].reshape(-1, samples, values.shape[1]).mean(axis=1)
+
+
+@pytest.mark.sim
+def test_pelvis_velocity_is_the_pelvis_com_velocity_of_the_simulator(paper_walk):
+    """
+    RobotState.pelvis_velocity: the world velocity of the pelvis link's COM (PyBullet's base).
+
+    Against the simulator's over the paper walk: unbiased, 3 cm/s rms tick by tick
+    (the truth's contact vibration, which the filter smooths, and the 2 ms delay),
+    2 mm/s rms over 200 ms windows, 0.2 mm/s vertically. The velocity of the
+    pelvis frame origin (the IMU point, the filter's own v), which differs by
+    w x R c, misses the vertical bound by 8x: the test tells the two apart.
+    """
+    estimate, truth = paper_walk['velocity'], paper_walk['true_velocity']
+    error = estimate - truth
+    assert np.all(np.abs(error.mean(axis=0)) < 0.002), error.mean(axis=0)
+    assert math.sqrt(np.mean(np.sum(error ** 2, axis=1))) < 0.05
+    windows = _window_means(estimate) - _window_means(truth)
+    horizontal = math.sqrt(np.mean(np.sum(windows[:, :2] ** 2, axis=1)))
+    vertical = math.sqrt(np.mean(windows[:, 2] ** 2))
+    assert horizontal < 0.005, horizontal
+    assert vertical < 0.0008, vertical
+    origin = _window_means(estimate) - _window_means(paper_walk['true_origin_velocity'])
+    assert math.sqrt(np.mean(origin[:, 2] ** 2)) > 0.001
