@@ -57,6 +57,6 @@ atlas_bridge:
     accelerometer_bias: 0.01            # accelerometer bias std per axis, drawn once (m/s^2)
     force_noise: 3.0                    # foot F/T force white noise std per axis (N)
     torque_noise: 0.3                   # foot F/T torque white noise std per axis (N m)
-    joint_delay: 0.0                    # encoder to controller delay (s, whole control periods)
-    imu_delay: 0.0                      # IMU to controller delay (s, whole control periods)
+    joint_delay: 0.002                  # encoder to controller delay (s, whole control periods)
+    imu_delay: 0.002                    # IMU to controller delay (s, whole control periods)
     force_torque_delay: 0.002           # foot F/T to controller delay (s, whole control periods)

@@ -28,6 +28,7 @@ import json
 import math
 import os
 from pathlib import Path
+import secrets
 import signal
 import sys
 import time
@@ -455,6 +456,8 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
         'replan_on_contact': opts.replan, 'feedback_gain_scale': opts.feedback_gain_scale,
         'real_time_factor_limit': opts.real_time_factor, 'controller': opts.controller}
     summary['sensing'] = str(opts.bridge_params.get('sensing', 'estimated'))
+    configured_seed = _yaml_params('atlas_bridge').get('sensor_seed')
+    summary['sensor_seed'] = opts.bridge_params.get('sensor_seed', configured_seed)
     summary['lockstep'] = bool(opts.replan and opts.lockstep)
     summary['completed'] = bool(summary['completed'] and error is None)
     summary.update(wa.controller_summary(recorder.bridge_diag))
@@ -494,7 +497,7 @@ def print_summary(summary: dict) -> None:
             'final_com_error_m', 'final_yaw_error_deg', 'foot_placement_error_mean_m',
             'foot_placement_error_max_m', 'foot_placement_within_limit',
             'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor',
-            'sensing', 'lockstep', 'replan_lag_ms_median', 'replan_lag_ms_max',
+            'sensing', 'sensor_seed', 'lockstep', 'replan_lag_ms_median', 'replan_lag_ms_max',
             'estimated_foot_error_mean_m', 'estimated_foot_error_max_m',
             'estimated_com_error_rms_m', 'estimator_drift_final_m',
             'controller', 'controller_tick_ms_median', 'qp_failures')
@@ -643,6 +646,12 @@ def main(argv=None) -> int:
     rtf = args.real_time_factor
     if rtf is None:
         rtf = 0.0 if args.lockstep and not args.gui else 1.0
+    if not args.lockstep and 'sensor_seed' not in args.bridge_param:
+        # a free-running run is not repeatable anyway: draw fresh sensor noise (the
+        # experiment's three walks share it); --lockstep keeps the config's seed
+        args.bridge_param['sensor_seed'] = secrets.randbelow(2 ** 31)
+        print(f"sensor_seed {args.bridge_param['sensor_seed']} (drawn for this run; "
+              f"--bridge-param sensor_seed:=N repeats it)", flush=True)
     opts = WalkOptions(output=out, plan=args.plan, gui=args.gui, push=args.push,
                        poor_foot_tracking=args.poor_foot_tracking, replan=not args.no_replan,
                        timeout=args.timeout, real_time_factor=rtf, lockstep=args.lockstep,
