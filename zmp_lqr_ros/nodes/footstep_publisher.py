@@ -9,7 +9,8 @@ The Path is stamped in the world frame: header.stamp = t0 = now +
 (``stamp_touchdowns: false`` leaves them zero, i.e. the planner's default
 timing), each pose's frame_id = the stepping foot's frame.  Published once,
 latched (reliable, transient local, depth 1), so late subscribers get it.
-With ``use_sim_time`` it waits for the first /clock before stamping.
+With ``use_sim_time`` it waits for the first /clock before stamping, then
+turns ``use_sim_time`` off: it needs no clock while it keeps the plan latched.
 """
 
 import math
@@ -24,6 +25,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, load_plan
@@ -149,6 +151,12 @@ class FootstepPublisherNode(Node):
         self._timer.cancel()
         self.get_logger().info('published %d footsteps, t0 = %.3f s'
                                % (len(self.published.poses), t0 * 1e-9))
+        if self._p('use_sim_time'):
+            # the stamp was the only use of the clock: drop the /clock subscription (rclpy
+            # does when use_sim_time turns false), or this idle node would wake for every
+            # clock message of the walk, and the bridge would deliver each one to it
+            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
+            self.get_logger().info('plan stamped: /clock no longer needed, use_sim_time off')
 
 
 def main(args=None) -> None:
