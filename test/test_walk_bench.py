@@ -238,6 +238,8 @@ def test_bench_runs_through_a_walk_function_and_writes_its_report(tmp_path, caps
         ('fast_forward.yaml', 'qp'), ('fast_forward.yaml', 'jacobian_transpose'),
         ('fast_arc_left.yaml', 'qp')]
     assert all(c.domain_id == 43 and c.quiet and c.real_time_factor == 1.0 for c in calls)
+    seeds = [c.bridge_params['sensor_seed'] for c in calls]    # fresh noise, as the demo
+    assert len(set(seeds)) == 3 and all(0 <= s < 2 ** 31 for s in seeds)
     assert bench.records[1]['error'].startswith('walk timed out')
     assert not bench.records[1]['completed'] and bench.records[1]['plan'] == 'fast_forward'
     report = json.loads((tmp_path / 'walk_bench.json').read_text())

@@ -30,6 +30,7 @@ from datetime import datetime, timezone
 import json
 import os
 from pathlib import Path
+import secrets
 import subprocess
 import sys
 from typing import Callable, List, Optional, Sequence
@@ -87,12 +88,15 @@ class Bench:
         name = plan.stem if plan is not None else PAPER_NAME
         label = f'{index:03d}_{name}_{controller}' + (f'_push{push:.0f}' if push else '') \
             + ('' if feedback_gain_scale == 1.0 else f'_k{feedback_gain_scale:g}')
+        # as zmp-lqr-demo does: free-running, each run its own sensor noise; lockstep, the
+        # config's seed (the same walk every time)
+        seed = {} if self.args.lockstep else {'sensor_seed': secrets.randbelow(2 ** 31)}
         opts = demo.WalkOptions(output=self.out / 'runs' / label, plan=plan, push=push,
                                 feedback_gain_scale=feedback_gain_scale,
                                 controller=controller, domain_id=self.args.domain_id,
                                 timeout=self.args.timeout, lockstep=self.args.lockstep,
                                 real_time_factor=0.0 if self.args.lockstep else 1.0,
-                                quiet=True)
+                                bridge_params=seed, quiet=True)
         load, started = uptime(), now_utc()
         error, summary = None, {}
         try:

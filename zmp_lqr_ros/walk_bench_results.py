@@ -17,7 +17,7 @@ RECORD_KEYS = ('plan', 'completed', 'fell', 'fall_time_s', 'steps_completed', 's
                'final_position_error_m', 'final_com_error_m', 'foot_placement_error_max_m',
                'qp_failures', 'real_time_factor', 'replan_time_ms_median',
                'controller_tick_ms_median', 'qp_solve_ms_median', 'loop_cpu_per_sim_second',
-               'sensing', 'lockstep')
+               'sensing', 'sensor_seed', 'lockstep')
 GROUP_KEYS = ('plan', 'controller', 'push_newtons', 'feedback_gain_scale')
 
 
