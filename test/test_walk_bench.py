@@ -176,6 +176,16 @@ def test_aggregate_and_table_on_fabricated_summaries():
         '| jacobian_transpose | 1/1 | 1/1 | 0 | 2.0 | - | 0.80 | 0.90 | 0.50 |']
 
 
+def test_a_fall_before_the_push_is_flagged():
+    pushed = dict(summary(steps=3, planned=16, fell=True), fall_time_s=12.0,
+                  bridge_diagnostics={'push_start_s': '10.8'})
+    assert not make_record(pushed, 'qp', 300.0, 1.0)['fell_before_push']
+    early = dict(pushed, fall_time_s=4.9, bridge_diagnostics={'push_start_s': 'nan'})
+    assert make_record(early, 'qp', 300.0, 1.0)['fell_before_push']
+    assert not make_record(early, 'qp', 0.0, 1.0)['fell_before_push']      # no push asked
+    assert not make_record(summary(), 'qp', 300.0, 1.0)['fell_before_push']
+
+
 def test_push_search_finds_a_monotone_threshold():
     for threshold, start in ((475.0, 400.0), (475.0, 900.0), (120.0, 400.0), (1000.0, 150.0)):
         tried = []
@@ -208,8 +218,9 @@ def test_push_search_reports_what_it_could_not_find():
     everything = search_push_threshold(lambda f: True, 200.0, max_force=400.0)
     assert everything.fell is None and everything.survived == 400.0
     assert not everything.confirmed
-    table = push_table([{'controller': 'qp', 'feedback_gain_scale': 0.0, 'search': nothing}])
-    assert table.splitlines()[2] == '| qp | off (scale 0) | - | 0/0 | 50 | 200x, 150x, 50x | no |'
+    table = push_table([{'controller': 'qp', 'feedback_gain_scale': 0.0, 'search': nothing,
+                         'early': [1]}])
+    assert table.splitlines()[2] == '| qp | off (scale 0) | - | 0/0 | 50 | 200x, 150x*, 50x | no |'
     with pytest.raises(ValueError):
         search_push_threshold(lambda f: True, 100.0, resolution=0.0)
 
@@ -257,6 +268,7 @@ def test_bench_runs_through_a_walk_function_and_writes_its_report(tmp_path, caps
     search = pushes.searches[0]['search']
     assert (search.survived, search.fell, search.confirmed) == (250.0, 300.0, True)
     assert '| qp | on | 250 | 2/2 | 300 |' in (tmp_path / 'push' / 'walk_bench.md').read_text()
+    assert pushes.searches[0]['early'] == []
     capsys.readouterr()
 
 

@@ -157,13 +157,15 @@ class Bench:
             if trials < 1:
                 print(f'--max-runs {self.args.max_runs} reached')
                 return
+            first = len(self.records)
             search = search_push_threshold(
                 lambda force, c=controller, s=scale: self.run(plan, c, force, s)['completed'],
                 starts[i % len(starts)], self.args.push_step, self.args.push_resolution,
                 self.args.push_confirm, max_trials=trials)
+            early = [k for k, r in enumerate(self.records[first:]) if r['fell_before_push']]
             self.searches.append({'controller': controller, 'feedback_gain_scale': scale,
                                   'plan': plan.stem if plan else PAPER_NAME,
-                                  'search': search})
+                                  'search': search, 'early': early})
             self.write()
 
 

@@ -29,8 +29,21 @@ def make_record(summary: dict, controller: str, push: float, feedback_gain_scale
                   feedback_gain_scale=feedback_gain_scale,
                   error=error if error is not None else summary.get('error'))
     record['completed'] = bool(record['completed']) and record['error'] is None
+    record['fell_before_push'] = fell_before_push(summary, push)
     record.update(extra)
     return record
+
+
+def fell_before_push(summary: dict, push: float) -> bool:
+    """Tell whether a pushed walk fell before its push began (so the fall says nothing of it)."""
+    if not (push and summary.get('fell')):
+        return False
+    try:
+        start = float(summary.get('bridge_diagnostics', {}).get('push_start_s'))
+        fall = float(summary.get('fall_time_s'))
+    except (TypeError, ValueError):
+        return False
+    return not start <= fall      # no push start (nan): the push never came
 
 
 # ----------------------------------------------------------------------------- tables
@@ -248,13 +261,21 @@ def search_push_threshold(attempt: Callable[[float], bool], start: float, step: 
 
 
 def push_table(searches: Sequence[dict]) -> str:
-    """Markdown table of push searches (dicts with controller, feedback scale, search)."""
+    """
+    Markdown table of push searches (dicts with controller, feedback scale, search).
+
+    ``early`` (optional): the trial indices that fell before the push began,
+    marked ``x*`` (a fall of the walk itself, not of the push).
+    """
     lines = ['| controller | K1 feedback | largest survived (N) | runs at it | first fall (N) | '
-             'trials (N: + survived, x fell) | confirmed |', '|---|---|---|---|---|---|---|']
+             'trials (N: + survived, x fell, x* fell before the push) | confirmed |',
+             '|---|---|---|---|---|---|---|']
     for s in searches:
         search: PushSearch = s['search']
+        early = set(s.get('early', ()))
         at = search.runs_at(search.survived) if search.survived is not None else []
-        trials = ', '.join(f"{f:.0f}{'+' if ok else 'x'}" for f, ok in search.trials)
+        trials = ', '.join(f"{f:.0f}{'+' if ok else 'x*' if i in early else 'x'}"
+                           for i, (f, ok) in enumerate(search.trials))
         lines.append(f"| {s['controller']} | "
                      f"{'on' if s['feedback_gain_scale'] else 'off (scale 0)'} | "
                      f"{fmt(search.survived, digits=0)} | {sum(at)}/{len(at)} | "
