@@ -254,6 +254,41 @@ def test_touchdown_away_from_the_plan_moves_the_zmp_onto_the_sensed_foot(paper):
     np.testing.assert_allclose(planned.plan.zmp(l1 + 0.1), sensed[:2], atol=1e-12)
 
 
+@pytest.mark.parametrize('flicker', [(-0.05, -0.02), (0.01, 0.05)],
+                         ids=['before_liftoff', 'early_in_the_swing'])
+def test_contact_flicker_of_the_swing_foot_does_not_take_the_step(paper, flicker):
+    """
+    The force of a foot unloading for its lift-off flickers across the threshold.
+
+    Seen as a lift-off and a touchdown before (or just after) its planned lift-off,
+    that used to count as step 0 taken where the foot still stood: the plan then put
+    the step's foothold at the foot's start for the whole swing (the 4-step walk
+    fell, or switched plans with a 2.5 m/s^2 jump in u, when this happened).
+    """
+    s = _session(paper)
+    s.set_plan(paper.steps, 0.0, 0.0)
+    liftoff, touchdown, ref = _touchdown_phase(paper, 0)
+    step = paper.steps[0]
+    start = paper.initial_left if step.side == 'left' else paper.initial_right
+    lifted, landed = liftoff + flicker[0], liftoff + flicker[1]
+    s.contact_changed(step.side, False, lifted)
+    s.replan(lifted)
+    assert s.contact_changed(step.side, True, landed)
+    r = s.replan(landed, 'touchdown')
+    assert r.steps_taken == 0
+    assert s.steps[0] == step
+    # the next double support still shifts the ZMP onto the planned foothold
+    l1, t1 = ref.schedule.liftoff_times[1], ref.schedule.touchdown_times[1]
+    np.testing.assert_allclose(r.plan.zmp(0.5 * (l1 + t1)), step.position, atol=1e-12)
+    assert np.linalg.norm(step.position - start.position) > 0.1
+    # the real lift-off and a touchdown past half the swing take it
+    s.contact_changed(step.side, False, max(landed, liftoff) + 0.01)
+    s.update_foot_pose(step.side, step.x + 0.01, step.y, 0.0, step.yaw)
+    s.contact_changed(step.side, True, 0.5 * (liftoff + touchdown) + 0.01)
+    r = s.replan(0.5 * (liftoff + touchdown) + 0.01, 'touchdown')
+    assert r.steps_taken == 1 and s.steps[0].x == pytest.approx(step.x + 0.01)
+
+
 def test_late_touchdown_and_missed_events_still_use_the_sensed_foot(paper):
     s = _session(paper)
     s.set_plan(paper.steps, 0.0, 0.0)

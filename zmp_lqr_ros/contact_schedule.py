@@ -20,7 +20,13 @@ from zmp_lqr_ros.sole_geometry import sole_corners
 from zmp_lqr_ros.validation import finite_float
 
 __all__ = ['SIDES', 'finite_float', 'other_side', 'SoleGeometry', 'Footstep', 'StepTiming',
-           'ContactPhase', 'ContactSchedule', 'placement_rows']
+           'ContactPhase', 'ContactSchedule', 'placement_rows', 'EARLY_TOUCHDOWN_FRACTION']
+
+#: A touchdown before the planned one lands the step only after this fraction of its single
+#: support (swing): earlier, a contact flicker of a foot unloading before its lift-off would
+#: count as the step taken where the foot still stands (the planner and the QP's contact
+#: roles use this one rule).
+EARLY_TOUCHDOWN_FRACTION = 0.5
 
 
 def other_side(side: str) -> str:

@@ -27,7 +27,9 @@ On a new plan or a contact change it
 Timing is the plan's: contact events change where the feet are, not when the
 steps happen (the bridge follows the same touchdown stamps).  A touchdown of
 the foot of the next step, after that foot was seen lifting off, completes
-the step even before its planned touchdown time (an early touchdown); a step
+the step even before its planned touchdown time (an early touchdown), once
+``EARLY_TOUCHDOWN_FRACTION`` of its swing has passed (a foot unloaded before
+its lift-off flickers across the contact threshold where it stands); a step
 whose planned touchdown time has passed counts as taken as well.
 
 Times are floats in seconds on the caller's time axis (the node uses
@@ -42,6 +44,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
 from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_steps
 from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep, SIDES,
                                    StepTiming, ZmpReference)
@@ -342,6 +345,7 @@ class WalkingSession:
                                        interpolation=self.interpolation,
                                        touchdown_times=self._touchdown_times)
             self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
+            self._planned_liftoffs = np.asarray(full.schedule.liftoff_times, dtype=float)
             self._t_final = full.t_final
         self.timing = timing
 
@@ -440,10 +444,15 @@ class WalkingSession:
             k = self.steps_taken(t)
             lifted = self._lifted[side]
             if (k < len(self._steps) and self._steps[k].side == side and lifted is not None
-                    and lifted >= self._completed_at):
+                    and lifted >= self._completed_at and t >= self._early_touchdown_from(k)):
                 self._completed = k + 1  # an early touchdown completes the step now
                 self._completed_at = t
         return self.active(t)
+
+    def _early_touchdown_from(self, k: int) -> float:
+        """Earliest time a touchdown lands step k: EARLY_TOUCHDOWN_FRACTION into its swing."""
+        liftoff, touchdown = self._planned_liftoffs[k], self._planned_touchdowns[k]
+        return float(liftoff + EARLY_TOUCHDOWN_FRACTION * (touchdown - liftoff))
 
     # ------------------------------------------------------------------ planning
 
@@ -452,6 +461,7 @@ class WalkingSession:
         self._initial: Dict[str, Footstep] = {}
         self._touchdown_times: List[Optional[float]] = []
         self._planned_touchdowns = np.zeros(0)
+        self._planned_liftoffs = np.zeros(0)
         self._t0 = 0.0
         self._t_final = -math.inf
         self._completed = 0
@@ -562,6 +572,7 @@ class WalkingSession:
         self._initial = initial
         self._touchdown_times = touchdown_times
         self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
+        self._planned_liftoffs = np.asarray(full.schedule.liftoff_times, dtype=float)
         self._t0 = t0
         self._t_final = full.t_final
         self._completed = 0
@@ -579,14 +590,14 @@ class WalkingSession:
 
     def _snapshot(self):
         return (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
-                self._t0, self._t_final, self._completed, self._completed_at,
-                set(self._just_landed), dict(self._lifted), list(self.sensed_touchdowns),
-                self.last)
+                self._planned_liftoffs, self._t0, self._t_final, self._completed,
+                self._completed_at, set(self._just_landed), dict(self._lifted),
+                list(self.sensed_touchdowns), self.last)
 
     def _restore(self, snap) -> None:
         (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
-         self._t0, self._t_final, self._completed, self._completed_at, self._just_landed,
-         self._lifted, self.sensed_touchdowns, self.last) = snap
+         self._planned_liftoffs, self._t0, self._t_final, self._completed, self._completed_at,
+         self._just_landed, self._lifted, self.sensed_touchdowns, self.last) = snap
 
     def replan(self, now: float, cause: str = 'replan') -> Replan:
         """

@@ -27,6 +27,7 @@ from typing import Dict, Tuple
 import numpy as np
 import pinocchio as pin
 
+from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
 from zmp_lqr_ros.robot.contact_model import (
     BETAS_PER_SOLE, cone_edges, sole_contact_points, SoleCone, SwingPath)
 from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
@@ -87,7 +88,7 @@ class QpGains:
     # contact roles: sensed contact above this normal force (N); an early touchdown
     # counts after this fraction of the swing; late: descend at this speed to this depth
     contact_force: float = 50.0
-    early_touchdown_fraction: float = 0.5
+    early_touchdown_fraction: float = EARLY_TOUCHDOWN_FRACTION
     # a stance foot below release_force (N) within bounce_window (s) of its touchdown
     # bounced: it is in the air again and lands anew
     release_force: float = 20.0
