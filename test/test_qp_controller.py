@@ -429,6 +429,73 @@ def test_four_steps_on_the_estimated_state_through_the_backend(lqr):
         backend.close()
 
 
+def test_a_force_flicker_before_a_liftoff_leaves_the_step_to_be_taken():
+    """
+    The 4-step walk replanned by the planner's WalkingSession at every contact change.
+
+    PyBulletBackend (QP, estimated state), no ROS. The planner's detector is
+    fed, beside the sensed forces, a lift-off and a touchdown of step 2's foot
+    40 and 20 ms before its planned lift-off: the flicker of a foot unloading
+    for its lift-off that free-running walks sometimes committed. Taken for an
+    early landing, it put step 2's foothold where the foot stood for the whole
+    swing, and the robot fell at 5.93 s after 3 of 4 steps.
+    """
+    from sim_plans import SampledPlan
+
+    from zmp_lqr_ros.replanning import ContactDetector, WalkingSession
+    from zmp_lqr_ros.robot.leg_ik import yaw_of
+    from zmp_lqr_ros.robot.sensors import SensorParameters
+    from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+    plan_steps = generate_plan(0.75, 0.0)
+    left, right = plan_steps.initial_left, plan_steps.initial_right
+    midline = (0.5 * (left.x + right.x), 0.5 * (left.y + right.y), left.yaw)
+    backend = PyBulletBackend(initial_pose=midline, controller='qp',
+                              sensor_parameters=SensorParameters(seed=1))
+    session = WalkingSession(com_height=WALK_COM_HEIGHT, Q=np.eye(2), R=1e-3 * np.eye(2),
+                             sample_period=0.2)
+    detectors = {side: ContactDetector(50.0, 20.0, 0.01) for side in SIDES}
+    try:
+        t0 = 1.0
+        schedule = plan_steps.zmp_reference(t0=t0).schedule
+        liftoff = round(float(schedule.liftoff_times[2]), 3)
+        flicker_touchdown = round(liftoff - 0.02, 3)
+        flicker = {round(liftoff - 0.04, 3): False, flicker_touchdown: True}
+        plan, t, tick = None, 0.0, 0
+        while t < schedule.t_final + 0.5:
+            backend.step(t, plan, schedule if plan is not None else None)
+            tick += 1
+            t = round(tick * backend.dt, 9)
+            if tick % 4:        # the bridge's sensing reaches the planner at 250 Hz
+                continue
+            state = backend.sense()
+            for side in SIDES:
+                sole = state.sole_positions[side]
+                session.update_foot_pose(side, sole[0], sole[1], sole[2],
+                                         yaw_of(state.sole_rotations[side]), t)
+            session.update_com_state(np.concatenate([state.com_position[:2],
+                                                     state.com_velocity[:2]]), stamp=t)
+            changes = [(side,) + event for side in SIDES for event in [
+                detectors[side].update(state.contacts[side].normal_force, t)] if event]
+            if t in flicker:
+                changes.append((plan_steps.steps[2].side, flicker[t], t))
+            if plan is None and t >= t0:
+                session.contact = {side: True for side in SIDES}
+                plan = SampledPlan(session.set_plan(plan_steps.steps, t0=t0, now=t).plan)
+            elif plan is not None and changes:
+                for side, in_contact, when in changes:
+                    session.contact_changed(side, in_contact, when)
+                if session.active(t):
+                    plan = SampledPlan(session.replan(t, 'contact').plan)
+                if t == flicker_touchdown:   # not taken: the foothold stays the plan's
+                    assert session.steps_taken(t) == 2
+                    assert session.steps[2] == plan_steps.steps[2]
+            assert backend.fall_reason() is None, f'fell at t = {t:.2f} s'
+        assert len(backend.controller.touchdowns) == 4
+        assert max(td.position_error for td in backend.controller.touchdowns) < 0.05
+    finally:
+        backend.close()
+
+
 @pytest.mark.ros
 def test_four_steps_through_the_node_processes_with_the_qp(tmp_path):
     """
