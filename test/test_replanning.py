@@ -165,6 +165,64 @@ def test_sampled_plan_matches_the_public_methods(paper):
         np.testing.assert_allclose(a, b, atol=1e-10)
 
 
+@pytest.mark.parametrize('interpolation', ['linear', 'cubic'])
+@pytest.mark.parametrize('input_weight', [0.1, 1e-9])   # fast path / reference path
+def test_lift_off_restart_equals_a_fresh_solve(paper, interpolation, input_weight):
+    """A replan on an unchanged reference restarts the last solve; a fresh solve agrees."""
+    s = WalkingSession(com_height=0.9, Q=Q, R=input_weight * np.eye(2), timing=paper.timing,
+                       interpolation=interpolation, sample_period=0.2)
+    assert s.lqr.fast_path_available == (input_weight == 0.1)
+    for foot in (paper.initial_left, paper.initial_right):
+        s.update_foot_pose(foot.side, foot.x, foot.y, 0.02, foot.yaw)
+    s.contact_changed('left', True, -1.0)
+    s.contact_changed('right', True, -1.0)
+    solved = s.set_plan(paper.steps, 0.5, 0.5)
+    liftoff = solved.full_reference.schedule.liftoff_times[0]
+    s.update_com_state([0.01, 0.05, 0.02, 0.1])
+    s.contact_changed(paper.steps[0].side, False, liftoff)
+    first = s.replan(liftoff + 0.01, 'lift-off')
+    s.update_com_state([0.03, 0.09, 0.05, -0.1])
+    second = s.replan(liftoff + 0.137, 'lift-off again')   # the same reference: a restart
+    assert solved._plan is not None and first._plan is None and second._plan is None
+    assert second.full_reference is first.full_reference is solved.full_reference
+    samples = second.samples
+    t = samples.times
+    assert samples.offsets_ns[0] == 0 and t[0] == pytest.approx(liftoff + 0.137)
+    ref = build_zmp_reference(paper.initial_left, paper.initial_right, paper.steps,
+                              paper.timing, t0=0.5, interpolation=interpolation
+                              ).truncated(second.start)
+    fresh = ZmpLqr(0.9, Q, input_weight * np.eye(2)).solve(ref.breaks, ref.coefs,
+                                                           [0.03, 0.09, 0.05, -0.1])
+    exact = fresh.evaluate(t)
+    np.testing.assert_allclose(samples.com, exact.com, atol=1e-10)
+    np.testing.assert_allclose(samples.com_velocity, exact.com_velocity, atol=1e-10)
+    np.testing.assert_allclose(samples.com_acceleration, exact.com_acceleration, atol=1e-8)
+    np.testing.assert_allclose(samples.s2, exact.s2, atol=1e-8)
+    np.testing.assert_allclose(samples.k2, exact.k2, atol=1e-8)
+    np.testing.assert_allclose(samples.gains[:, 0:2], exact.k2, atol=1e-8)
+    np.testing.assert_allclose(samples.zmp, exact.zmp, atol=1e-12)
+    # derivatives jump at breaks, where a point may take either side: compare between them
+    between = np.abs(t[:, None] - ref.breaks[None, :]).min(axis=1) > 1e-7
+    np.testing.assert_allclose(samples.zmp_velocity[between], fresh.zmp(t[between], 1),
+                               atol=1e-10)
+    np.testing.assert_allclose(samples.zmp_acceleration[between], fresh.zmp(t[between], 2),
+                               atol=1e-8)
+    np.testing.assert_allclose(samples.com[0], [0.03, 0.09], atol=1e-12)
+    # the grid: the solved plan's points after the new start
+    old = solved.samples
+    later = old.start_ns + old.offsets_ns[old.start_ns + old.offsets_ns > samples.start_ns]
+    np.testing.assert_array_equal(samples.start_ns + samples.offsets_ns[1:], later)
+    # the plan built on first use is that same solve
+    np.testing.assert_allclose(second.plan.com(t), exact.com, atol=1e-12)
+    np.testing.assert_allclose(second.reference.breaks, ref.breaks, atol=0.0)
+    # a moved foot (a touchdown) is a new reference: solved again
+    s.update_foot_pose(paper.steps[0].side, paper.steps[0].x + 0.01, paper.steps[0].y, 0.02,
+                       paper.steps[0].yaw)
+    s.contact_changed(paper.steps[0].side, True, liftoff + 0.5)
+    third = s.replan(liftoff + 0.6, 'touchdown')
+    assert third._plan is not None and third.full_reference is not solved.full_reference
+
+
 def test_initial_state_and_feet_defaults():
     s = WalkingSession(com_height=0.9)
     steps = [Footstep('left', 0.25, 0.13), Footstep('right', 0.5, -0.13)]

@@ -276,17 +276,30 @@ def _knot_times(t0: float, timing: StepTiming, count: int, requested: dict) -> n
     return times
 
 
-def _interpolate(times: np.ndarray, points: np.ndarray, interpolation: str) -> np.ndarray:
-    """Coefficients (n, k+1, 2) of eq. 5 through the knots (see the module docstring)."""
-    dt = np.diff(times)[:, None]
-    change = np.diff(points, axis=0)
+def _interpolate(times: np.ndarray, points: np.ndarray, interpolation: str,
+                 durations: Optional[np.ndarray] = None) -> np.ndarray:
+    """
+    Coefficients (n, k+1, 2) of eq. 5 through the knots (see the module docstring).
+
+    ``durations``: the segment durations as a column (n, 1), if known (a layout's).
+    """
+    if interpolation == 'cubic_clamped':
+        spline = CubicSpline(times, points, bc_type='clamped', axis=0)
+        return np.transpose(spline.c[::-1], (1, 0, 2)).copy()
+    dt = np.diff(times)[:, None] if durations is None else durations
+    order = 2 if interpolation == 'linear' else 4
+    coefs = np.empty((dt.shape[0], order, 2))
+    coefs[:, 0] = points[:-1]
+    change = coefs[:, 1]
+    np.subtract(points[1:], points[:-1], out=change)
     if interpolation == 'linear':
-        return np.stack([points[:-1], change / dt], axis=1)
-    if interpolation == 'cubic':   # Hermite with zero slopes: p + (3 s^2 - 2 s^3) change
-        return np.stack([points[:-1], np.zeros_like(change), 3.0 * change / dt ** 2,
-                         -2.0 * change / dt ** 3], axis=1)
-    spline = CubicSpline(times, points, bc_type='clamped', axis=0)
-    return np.transpose(spline.c[::-1], (1, 0, 2)).copy()
+        change /= dt
+        return coefs
+    # Hermite with zero slopes: p + (3 s^2 - 2 s^3) change
+    np.divide(3.0 * change, dt ** 2, out=coefs[:, 2])
+    np.divide(-2.0 * change, dt ** 3, out=coefs[:, 3])
+    change[:] = 0.0
+    return coefs
 
 
 class _Layout(NamedTuple):
@@ -295,6 +308,7 @@ class _Layout(NamedTuple):
     times: np.ndarray           # knot times = breaks (2N+3,), or (2,) without steps
     point_map: np.ndarray       # knot points = point_map @ xy of [initial L, initial R, *steps]
     schedule: tuple             # ContactSchedule's arrays after (feet, poses)
+    durations: np.ndarray       # segment durations as a column (n, 1)
 
 
 @functools.lru_cache(maxsize=32)
@@ -340,10 +354,11 @@ def _layout(is_left: Tuple[bool, ...], timing: StepTiming, t0: float,
     if np.any(np.diff(times) <= 0.0):
         raise ValueError('knot times are not strictly increasing (durations too small for '
                          'floating point at this t0)')
-    for arr in (times, point_map) + schedule:
+    durations = np.diff(times)[:, None]
+    for arr in (times, point_map, durations) + schedule:
         if isinstance(arr, np.ndarray):
             arr.flags.writeable = False
-    return _Layout(times, point_map, schedule)
+    return _Layout(times, point_map, schedule, durations)
 
 
 def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
@@ -372,7 +387,7 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
                      tuple(sorted(requested.items())))
     times = layout.times
     points = layout.point_map @ xy          # exact: the weights are 1 and 0.5
-    coefs = _interpolate(times, points, interpolation)
+    coefs = _interpolate(times, points, interpolation, layout.durations)
     schedule = ContactSchedule(feet, poses, *layout.schedule)
     return ZmpReference(times, coefs, times, points, interpolation, schedule)
 

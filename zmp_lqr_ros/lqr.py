@@ -279,6 +279,14 @@ class ZmpLqr:
         # ZmpPlan.sample_points: Re(_to_z zeta) = [Re zeta_0, Im zeta_0, ...] @ _modes_to_z
         self._modes_to_z = np.empty((4 * nm, 8))
         self._modes_to_z[0::2], self._modes_to_z[1::2] = self._to_z.T.real, -self._to_z.T.imag
+        # ZmpPlan.free_response: [Re, Im of the stable modes] -> [xbar, u = K1 xbar]
+        self._free_response_map = np.empty((2 * nm, 6))
+        self._free_response_map[0::2, :4] = self._to_z[:4, :nm].T.real
+        self._free_response_map[1::2, :4] = -self._to_z[:4, :nm].T.imag
+        self._free_response_map[:, 4:] = self._free_response_map[:, :4] @ self.K1.T
+        # [Re, Im] of the stable modes of a state deviation d (s2 unchanged): zeta = Z^-1 [d; 0]
+        self._stable_modes_of_state = _interleave_real_imag(self._from_z[:nm, :4])
+        self._lam_list = [complex(value) for value in self._lam]
         self._chunk_span = CHUNK_EXPONENT / float(np.max(np.abs(lam.real)))
 
     def _polynomial_maps(self, degree: int) -> dict:

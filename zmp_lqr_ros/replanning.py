@@ -48,6 +48,7 @@ from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Foo
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.validation import finite_float
+from zmp_lqr_ros.zmp_plan import points_from_block
 
 NS_PER_S = 1_000_000_000
 LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
@@ -167,19 +168,44 @@ class TrajectorySamples:
 
 @dataclass
 class Replan:
-    """Result of one (re)plan: the exact plan, its reference, samples, and costs."""
+    """
+    Result of one (re)plan: the exact plan, its reference, samples, and costs.
+
+    ``plan`` and ``reference`` are built on first use when the replan was
+    sampled from an earlier plan of the same reference (a restart, see
+    WalkingSession.replan): the same solve a replan does, on the same inputs.
+    """
 
     cause: str
     start: float
-    plan: object  # zmp_lqr_ros.lqr.ZmpPlan
-    reference: ZmpReference
     samples: TrajectorySamples
     steps_taken: int
     steps_remaining: int
     x0: np.ndarray
     x0_source: str
+    full_reference: ZmpReference    # the uncut reference, from the plan start t0
+    lqr: ZmpLqr
     durations: Dict[str, float] = field(default_factory=dict)
     stale: Dict[str, float] = field(default_factory=dict)  # measurement -> age (s), not used
+    _reference: Optional[ZmpReference] = None
+    _plan: Optional[object] = None
+    _block: Optional[np.ndarray] = None   # the samples' ZmpPlan.sample_block (restarts)
+
+    @property
+    def reference(self) -> ZmpReference:
+        """Return the ZMP reference from ``start`` on (the full one cut at start)."""
+        if self._reference is None:
+            full = self.full_reference
+            self._reference = full.truncated(self.start) if self.start > full.t_start else full
+        return self._reference
+
+    @property
+    def plan(self):
+        """Return the exact ZmpPlan of the reference from x0 (solved on first use)."""
+        if self._plan is None:
+            reference = self.reference
+            self._plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, self.x0)
+        return self._plan
 
 
 def sample_grid(breaks: np.ndarray, sample_period: float,
@@ -460,6 +486,7 @@ class WalkingSession:
         self._full_cache = None
         self._grid_cache = None
         self._gains_cache = None
+        self._base: Optional[Tuple[Replan, float]] = None   # last solved replan (restarts)
         self.last: Optional[Replan] = None
 
     @property
@@ -631,24 +658,76 @@ class WalkingSession:
         start = max(now, self._t0)
         start_ns = int(round(start * 1e9))
         start = start_ns * 1e-9
-        reference = full.truncated(start) if start > full.t_start else full
+        base = self._restart_base(full, start_ns)
+        reference = plan = None     # on a restart: built on first use (Replan.plan)
+        if base is None:
+            reference = full.truncated(start) if start > full.t_start else full
         c1 = time.perf_counter()
         x0, source = self._initial_state(start, initial, steps, taken, stale)
-        # the reference's arrays are this replan's own (or the cached full reference's,
-        # never written): no copies (validated where they were built)
-        plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, x0)
-        c2 = time.perf_counter()
-        samples = self._sample(plan, full, start_ns)
+        if base is None:
+            # the reference's arrays are this replan's own (or the cached full reference's,
+            # never written): no copies (validated where they were built)
+            plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, x0)
+            c2 = time.perf_counter()
+            samples, block = self._sample(plan, full, start_ns)
+        else:
+            samples, block, c2 = self._restart(base, start_ns, x0)
         c3 = time.perf_counter()
         # commit
         self._steps = steps
         self._initial = initial
         self._just_landed.clear()
         self.sensed_touchdowns.extend(landed)
-        self.last = Replan(cause, start, plan, reference, samples, taken, len(steps) - taken,
-                           x0, source, {'spline': c1 - c0, 'solve': c2 - c1,
-                                        'sample': c3 - c2}, stale)
+        self.last = Replan(cause, start, samples, taken, len(steps) - taken, x0, source, full,
+                           self.lqr, {'spline': c1 - c0, 'solve': c2 - c1, 'sample': c3 - c2},
+                           stale, reference, plan, block)
+        if base is None:
+            self._base = (self.last, self.sample_period)
         return self.last
+
+    def _restart_base(self, full: ZmpReference, start_ns: int) -> Optional[Replan]:
+        """
+        Return the solved replan of this same reference to restart from, if any.
+
+        The same full reference (the cached object: no placement moved, e.g. a
+        lift-off), LQR and sample period, and a start at or after its start.
+        """
+        if self._base is None:
+            return None
+        base, period = self._base
+        if (base.full_reference is not full or base.lqr is not self.lqr
+                or period != self.sample_period or start_ns < base.samples.start_ns):
+            return None
+        return base
+
+    def _restart(self, base: Replan, start_ns: int, x0: np.ndarray
+                 ) -> Tuple[TrajectorySamples, np.ndarray, float]:
+        """
+        Sample the plan from x0 at start_ns from the samples of a plan of the same reference.
+
+        s2, k2 and the reference at the grid's points are the base's; the COM,
+        its velocity and u differ by the closed loop's free response from the
+        new state (ZmpPlan.free_response).  Returns the samples, their block and
+        the time when the free response was known (the end of the "solve").
+        """
+        old = base.samples
+        i = 1 + int(np.searchsorted(old.offsets_ns[1:], start_ns - old.start_ns, side='right'))
+        m = old.offsets_ns.size - i + 1
+        offsets = np.empty(m, dtype=np.int64)
+        offsets[0] = 0
+        np.add(old.offsets_ns[i:], old.start_ns - start_ns, out=offsets[1:])
+        t = (start_ns + offsets) * 1e-9
+        row, change = base.plan.free_response(t[0], x0, t - t[0])
+        solved = time.perf_counter()
+        block = np.empty((m, base._block.shape[1]))
+        block[0] = row
+        block[1:] = base._block[i:]
+        block[:, :6] += change
+        gains = np.empty((m, old.gains.shape[1]))
+        gains[0, :6] = row[6:12]            # k2, s2
+        gains[0, 6:] = old.gains[0, 6:]     # K1, S1, zmp_final: the same plan's
+        gains[1:] = old.gains[i:]
+        return self._samples(start_ns, offsets, t, block, gains), block, solved
 
     def _initial_state(self, start: float, initial, steps, taken,
                        stale: Dict[str, float]) -> Tuple[np.ndarray, str]:
@@ -669,7 +748,8 @@ class WalkingSession:
         zs = [s[2] for s in self.sensed.values() if s is not None]
         return math.fsum(zs) / len(zs) if zs else 0.0
 
-    def _sample(self, plan, full: ZmpReference, start_ns: int) -> TrajectorySamples:
+    def _sample(self, plan, full: ZmpReference, start_ns: int
+                ) -> Tuple[TrajectorySamples, np.ndarray]:
         """
         Sample a plan from start_ns on, in one pass over the points.
 
@@ -677,13 +757,17 @@ class WalkingSession:
         every interior break) depends on the timing only and is cached; a
         replan takes the points after now and puts one at now.  The ZMP and
         its derivatives, the COM, u, s2 and k2 come from one pass
-        (ZmpPlan.sample_points, on the grid's segments: no search).
+        (ZmpPlan.sample_block, on the grid's segments: no search).  Returns
+        the samples and their block.
         """
-        key = (full.breaks.tobytes(), self.sample_period)
-        if self._grid_cache is None or self._grid_cache[0] != key:
+        cache = self._grid_cache
+        # a rebuild after a touchdown keeps the layout's breaks (the same array object)
+        if cache is None or cache[1] != self.sample_period or not (
+                cache[0] is full.breaks or np.array_equal(cache[0], full.breaks)):
             off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
-            self._grid_cache = (key, int(round(full.breaks[0] * 1e9)) + off, seg)
-        _, grid_ns, grid_seg = self._grid_cache
+            cache = self._grid_cache = (full.breaks, self.sample_period,
+                                        int(round(full.breaks[0] * 1e9)) + off, seg)
+        grid_ns, grid_seg = cache[2], cache[3]
         i = int(np.searchsorted(grid_ns, start_ns, side='right'))
         m = grid_ns.size - i + 1
         offsets = np.empty(m, dtype=np.int64)
@@ -697,12 +781,17 @@ class WalkingSession:
         seg -= full.coefs.shape[0] - plan.coefs.shape[0]
         seg[0] = 0
         np.maximum(seg, 0, out=seg)
-        p = plan.sample_points(t, seg)              # one pass: reference, COM, u, s2, k2
+        block = plan.sample_block(t, seg)          # one pass: reference, COM, u, s2, k2
         gains = np.empty((m, 32))
-        gains[:, 0:2] = p.k2
-        gains[:, 2:6] = p.s2
+        gains[:, 0:6] = block[:, 6:12]              # k2, s2
         gains[:, 6:30] = self._constant_gains()
         gains[:, 30:32] = plan.zmp_final
+        return self._samples(start_ns, offsets, t, block, gains), block
+
+    def _samples(self, start_ns: int, offsets: np.ndarray, t: np.ndarray, block: np.ndarray,
+                 gains: np.ndarray) -> TrajectorySamples:
+        """Return the samples whose arrays are views of a ZmpPlan.sample_block and gains."""
+        p = points_from_block(block)
         ground = self.ground_z()
         return TrajectorySamples(start_ns, offsets, t, p.com, p.com_velocity,
                                  p.com_acceleration, p.zmp, p.zmp_velocity, p.zmp_acceleration,

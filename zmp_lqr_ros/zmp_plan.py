@@ -6,6 +6,7 @@ path, eq. R3 for the reference path, "After t_f" past the last break), vectorize
 over query times.  Pure: numpy only.
 """
 
+import cmath
 from typing import TYPE_CHECKING, NamedTuple, Tuple, Union
 
 import numpy as np
@@ -40,6 +41,19 @@ class PointSamples(NamedTuple):
     zmp_acceleration: np.ndarray
     s2: np.ndarray
     k2: np.ndarray
+
+
+#: Columns of ZmpPlan.sample_block: name -> (first, last + 1).
+POINT_COLUMNS = {'com': (0, 2), 'com_velocity': (2, 4), 'com_acceleration': (4, 6),
+                 'k2': (6, 8), 's2': (8, 12), 'zmp': (12, 14), 'zmp_velocity': (14, 16),
+                 'zmp_acceleration': (16, 18)}
+POINT_WIDTH = 18
+
+
+def points_from_block(block: np.ndarray) -> PointSamples:
+    """Return the PointSamples whose fields are views of a sample_block (m, 18)."""
+    return PointSamples(*(block[:, a:b] for a, b in (
+        POINT_COLUMNS[name] for name in PointSamples._fields)))
 
 
 class ZmpPlan:
@@ -179,16 +193,28 @@ class ZmpPlan:
 
         A trusted internal path (no checks): ``segment`` (m,) is each time's
         segment (0..n-1; a time at a break may name either side, both give the
-        same values to rounding).  On the fast path the reference and the
-        particular solution are one stacked piecewise polynomial (one Horner
-        pass with two derivatives), the eigen-modes one exponential, and
-        [u, k2] one product (eqs. 20, 21, F1); otherwise ``evaluate``.
+        same values to rounding).  The fields are views of ``sample_block``.
+        """
+        return points_from_block(self.sample_block(t, segment))
+
+    def sample_block(self, t: np.ndarray, segment: np.ndarray) -> np.ndarray:
+        """
+        ``sample_points`` as one (m, 18) array, columns as in ``POINT_COLUMNS``.
+
+        On the fast path the reference and the particular solution are one
+        stacked piecewise polynomial (one Horner pass with two derivatives),
+        the eigen-modes one exponential, and [u, k2] one product (eqs. 20, 21,
+        F1); otherwise ``evaluate``.
         """
         tau = t - self.breaks[segment]
+        block = np.empty((tau.size, POINT_WIDTH))
         if self.method != 'fast':
-            zmp = segment_derivatives(self.coefs, segment, tau, 2)
+            block[:, 12:18] = segment_derivatives(self.coefs, segment, tau, 2).transpose(
+                1, 0, 2).reshape(tau.size, 6)
             com, com_v, u, _, s2, k2 = self.evaluate(t)
-            return PointSamples(com, com_v, u, zmp[0], zmp[1], zmp[2], s2, k2)
+            block[:, 0:2], block[:, 2:4], block[:, 4:6] = com, com_v, u
+            block[:, 6:8], block[:, 8:12] = k2, s2
+            return block
         if self._point_data is None:
             self._point_data = self._stack_point_data()
         stacked, offset, modes, dt = self._point_data
@@ -204,10 +230,69 @@ class ZmpPlan:
         zeta *= modes[segment]
         values = poly[0] - offset                                 # [xbar; s2; ybar] parts
         values[:, :8] += zeta.view(float) @ lqr._modes_to_z      # Re(Z zeta), real product
-        policy = values @ lqr._policy_map                         # [u, k2]
-        com = values[:, :2] + self.zmp_final
-        return PointSamples(com, values[:, 2:4], policy[:, :2], poly[0, :, 8:],
-                            poly[1, :, 8:], poly[2, :, 8:], values[:, 4:8], policy[:, 2:])
+        np.add(values[:, :2], self.zmp_final, out=block[:, 0:2])  # COM
+        block[:, 2:4] = values[:, 2:4]
+        np.matmul(values, lqr._policy_map, out=block[:, 4:8])     # [u, k2]
+        block[:, 8:12] = values[:, 4:8]
+        block[:, 12:14] = poly[0, :, 8:]
+        block[:, 14:16] = poly[1, :, 8:]
+        block[:, 16:18] = poly[2, :, 8:]
+        return block
+
+    def free_response(self, start: float, x0: np.ndarray, tau: np.ndarray
+                      ) -> Tuple[np.ndarray, np.ndarray]:
+        """
+        Return this plan at ``start`` and how the plan from ``x0`` at ``start`` differs.
+
+        On the same reference the plan from the COM state x0 at ``start`` has the
+        same s2, k2 and y_d (s2 depends on the reference only, eq. 22); its xbar
+        differs by the closed loop's free response e^{(A + B K1) tau} d with
+        d = x0 - x(start) (eq. 32 without input), and u by K1 times that.
+        Returns this plan's ``sample_block`` row at start (18,) and the change
+        of [COM, COM velocity, u] at start + tau (m, 6).  ``start`` must lie
+        in [breaks[0], t_final).
+        """
+        segment = min(int(np.searchsorted(self.breaks, start, side='right')) - 1,
+                      self.coefs.shape[0] - 1)
+        lqr = self.lqr
+        if self.method != 'fast':
+            row = self.sample_block(np.array([start]), np.array([segment]))[0]
+            change = np.empty((tau.size, 6))
+            change[:, :4] = lqr._expm_cl(tau) @ (x0 - row[0:4])
+            change[:, 4:] = change[:, :4] @ lqr.K1.T
+            return row, change
+        row = self._fast_row(start, segment)
+        # the stable modes of the deviation d = x0 - x(start); s2's modes are zero
+        zeta = (lqr._stable_modes_of_state @ (x0 - row[0:4])).view(complex)
+        modes = np.exp(np.multiply.outer(tau, lqr._lam))
+        modes *= zeta
+        return row, modes.view(float) @ lqr._free_response_map
+
+    def _fast_row(self, t: float, segment: int) -> np.ndarray:
+        """Return the sample_block row (18,) at one time t of ``segment`` (few numpy calls)."""
+        if self._point_data is None:
+            self._point_data = self._stack_point_data()
+        stacked, offset, modes, dt = self._point_data
+        lqr = self.lqr
+        tau = t - float(self.breaks[segment])
+        k1 = stacked.shape[1]
+        powers = [[tau ** i for i in range(k1)],               # d^r/dtau^r tau^i at tau
+                  [i * tau ** (i - 1) if i else 0.0 for i in range(k1)],
+                  [i * (i - 1) * tau ** (i - 2) if i > 1 else 0.0 for i in range(k1)]]
+        poly = np.array(powers) @ stacked[segment]             # (3, 10)
+        ahead = max(float(dt[segment]) - tau, 0.0)
+        zeta = np.array([cmath.exp(lam * tau) for lam in lqr._lam_list]
+                        + [cmath.exp(lam * ahead) for lam in lqr._lam_list])
+        zeta *= modes[segment]
+        values = poly[0] - offset
+        values[:8] += zeta.view(float) @ lqr._modes_to_z
+        row = np.empty(POINT_WIDTH)
+        row[0:4] = values[0:4]
+        row[0:2] += self.zmp_final
+        row[4:8] = values @ lqr._policy_map
+        row[8:12] = values[4:8]
+        row[12:18] = poly[:, 8:].ravel()
+        return row
 
     def _stack_point_data(self) -> tuple:
         """[b | coefs] as one (n, k+1, 10) polynomial, its offsets, rows [q_j, r_j], dt."""

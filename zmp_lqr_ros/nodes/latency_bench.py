@@ -200,6 +200,7 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
     d = Driver(planner, ex, node)
     samples: List[Dict[str, float]] = []
     points: List[int] = []
+    touchdowns: List[bool] = []
     try:
         for r in range(repeats):
             t_ns = SIM_START_NS + r * 100 * conv.NS_PER_S
@@ -238,6 +239,7 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
                 sample = dict(planner.last_latency)
                 sample['other'] = sample['total'] - sum(sample[k] for k in PARTS)
                 samples.append(sample)
+                touchdowns.append(touchdown)
                 paths.append(planner.path_seconds)
                 points.append(int(planner.session.last.samples.offsets_ns.size))
                 drake_times.append(drake.plan())  # interleaved: the same load and caches
@@ -251,6 +253,11 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
         vals = np.array([s[key] for s in samples]) * 1e3
         out['%s_ms_median' % key] = float(np.median(vals))
     tot = np.array([s['total'] for s in samples]) * 1e3
+    landed = np.array(touchdowns)
+    for key in KEYS:  # touchdowns move a placement (a new reference); lift-offs do not
+        vals = np.array([s[key] for s in samples]) * 1e3
+        out['%s_ms_median_touchdown' % key] = float(np.median(vals[landed]))
+        out['%s_ms_median_liftoff' % key] = float(np.median(vals[~landed]))
     out['total_ms_p90'] = float(np.percentile(tot, 90))
     out['total_ms_p99'] = float(np.percentile(tot, 99))
     out['total_ms_max'] = float(tot.max())
@@ -415,9 +422,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         print('(16-footstep paper plan, sample_period %g s, %d contact changes, %.0f points '
               'median, %d max)' % (lat['sample_period'], lat['contact_changes'],
                                    lat['points_median'], lat['points_max']))
-        print('  %-8s %8s' % ('part', 'median'))
+        print('  %-8s %8s %10s %10s' % ('part', 'median', 'touchdown', 'lift-off'))
         for key in KEYS:
-            print('  %-8s %6.3f ms' % (key, lat['%s_ms_median' % key]))
+            print('  %-8s %6.3f ms %7.3f ms %7.3f ms'
+                  % (key, lat['%s_ms_median' % key], lat['%s_ms_median_touchdown' % key],
+                     lat['%s_ms_median_liftoff' % key]))
         print('  total p90 %.3f ms, p99 %.3f ms, max %.3f ms'
               % (lat['total_ms_p90'], lat['total_ms_p99'], lat['total_ms_max']))
         print('  (after the total: paths %.3f ms median)' % lat['paths_ms_median'])
