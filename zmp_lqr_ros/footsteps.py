@@ -171,21 +171,16 @@ class ZmpReference:
             out[(flat < self.breaks[0]) | (flat >= self.breaks[-1])] = 0.0
         return out.reshape(shape + (2,))
 
-    def truncated(self, t_start: float) -> 'ZmpReference':
+    def truncated_arrays(self, t_start: float) -> Tuple[np.ndarray, np.ndarray]:
         """
-        Return the reference from t_start on, identical to this one there.
+        Return the (breaks, coefs) of ``truncated(t_start)`` (what a solve needs), new arrays.
 
-        The segment containing t_start is re-expanded (Taylor shift) about
-        t_start, so breaks[0] == t_start exactly; a remainder shorter than 1e-9 s
-        is merged into the next segment. t_start before the plan prepends a
-        constant hold; t_start at or after t_final raises ValueError.
+        ``t_start`` must be finite (ValueError at or after t_final).
         """
-        t_start = finite_float(t_start, 't_start')
         if t_start >= self.t_final:
             raise ValueError(f't_start {t_start} is at or after the end of the reference '
                              f'({self.t_final}): nothing left to plan')
         breaks, coefs = self.breaks, self.coefs
-        new_breaks = np.empty(0)
         if t_start < breaks[0]:
             first = np.zeros(coefs.shape[1:])
             first[0] = coefs[0, 0]   # held start value
@@ -201,12 +196,25 @@ class ZmpReference:
         new_coefs = np.empty((coefs.shape[0] - j,) + coefs.shape[1:])
         new_coefs[0] = first
         new_coefs[1:] = coefs[j + 1:]
+        return new_breaks, new_coefs
+
+    def truncated(self, t_start: float) -> 'ZmpReference':
+        """
+        Return the reference from t_start on, identical to this one there.
+
+        The segment containing t_start is re-expanded (Taylor shift) about
+        t_start, so breaks[0] == t_start exactly; a remainder shorter than 1e-9 s
+        is merged into the next segment. t_start before the plan prepends a
+        constant hold; t_start at or after t_final raises ValueError.
+        """
+        t_start = finite_float(t_start, 't_start')
+        new_breaks, new_coefs = self.truncated_arrays(t_start)
         keep = int(np.searchsorted(self.knot_times, t_start, side='right'))
         knot_times = np.empty(self.knot_times.size - keep + 1)
         knot_times[0] = t_start
         knot_times[1:] = self.knot_times[keep:]
         knot_points = np.empty((knot_times.size, 2))
-        knot_points[0] = first[0]
+        knot_points[0] = new_coefs[0, 0]
         knot_points[1:] = self.knot_points[keep:]
         return ZmpReference(new_breaks, new_coefs, knot_times, knot_points,
                             self.interpolation, self.schedule.truncated(t_start))
@@ -381,7 +389,7 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     count = len(steps)
     requested = _requested_touchdowns(touchdown_times, count)
     feet = [initial_left, initial_right] + steps
-    poses = np.array([(foot.x, foot.y, foot.yaw) for foot in feet])
+    poses = np.array([v for foot in feet for v in (foot.x, foot.y, foot.yaw)]).reshape(-1, 3)
     xy = poses[:, :2]
     layout = _layout(tuple(step.side == 'left' for step in steps), timing, t0,
                      tuple(sorted(requested.items())))

@@ -171,9 +171,9 @@ class Replan:
     """
     Result of one (re)plan: the exact plan, its reference, samples, and costs.
 
-    ``plan`` and ``reference`` are built on first use when the replan was
-    sampled from an earlier plan of the same reference (a restart, see
-    WalkingSession.replan): the same solve a replan does, on the same inputs.
+    ``reference`` is built on first use, and so is ``plan`` when the replan
+    was sampled from an earlier plan of the same reference (a restart, see
+    WalkingSession.replan): the same truncation and solve, on the same inputs.
     """
 
     cause: str
@@ -659,15 +659,17 @@ class WalkingSession:
         start_ns = int(round(start * 1e9))
         start = start_ns * 1e-9
         base = self._restart_base(full, start_ns)
-        reference = plan = None     # on a restart: built on first use (Replan.plan)
+        plan = None     # on a restart: solved on first use (Replan.plan)
         if base is None:
-            reference = full.truncated(start) if start > full.t_start else full
+            # the cut reference's arrays (Replan.reference builds the rest on first use)
+            breaks, coefs = (full.truncated_arrays(start) if start > full.t_start
+                             else (full.breaks, full.coefs))
         c1 = time.perf_counter()
         x0, source = self._initial_state(start, initial, steps, taken, stale)
         if base is None:
-            # the reference's arrays are this replan's own (or the cached full reference's,
-            # never written): no copies (validated where they were built)
-            plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, x0)
+            # the arrays are this replan's own (or the cached full reference's, never
+            # written): no copies (validated where they were built)
+            plan = self.lqr.solve_trusted(breaks, coefs, x0)
             c2 = time.perf_counter()
             samples, block = self._sample(plan, full, start_ns)
         else:
@@ -680,7 +682,7 @@ class WalkingSession:
         self.sensed_touchdowns.extend(landed)
         self.last = Replan(cause, start, samples, taken, len(steps) - taken, x0, source, full,
                            self.lqr, {'spline': c1 - c0, 'solve': c2 - c1, 'sample': c3 - c2},
-                           stale, reference, plan, block)
+                           stale, None, plan, block)
         if base is None:
             self._base = (self.last, self.sample_period)
         return self.last
@@ -713,11 +715,10 @@ class WalkingSession:
         old = base.samples
         i = 1 + int(np.searchsorted(old.offsets_ns[1:], start_ns - old.start_ns, side='right'))
         m = old.offsets_ns.size - i + 1
-        offsets = np.empty(m, dtype=np.int64)
-        offsets[0] = 0
-        np.add(old.offsets_ns[i:], old.start_ns - start_ns, out=offsets[1:])
-        t = (start_ns + offsets) * 1e-9
-        row, change = base.plan.free_response(t[0], x0, t - t[0])
+        offsets = np.concatenate(([0], old.offsets_ns[i:] + (old.start_ns - start_ns)))
+        start = start_ns * 1e-9
+        t = np.concatenate(([start], old.times[i:]))    # = (start_ns + offsets) * 1e-9
+        row, change = base.plan.free_response(start, x0, t - start)
         solved = time.perf_counter()
         block = np.empty((m, base._block.shape[1]))
         block[0] = row
@@ -765,21 +766,17 @@ class WalkingSession:
         if cache is None or cache[1] != self.sample_period or not (
                 cache[0] is full.breaks or np.array_equal(cache[0], full.breaks)):
             off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
-            cache = self._grid_cache = (full.breaks, self.sample_period,
-                                        int(round(full.breaks[0] * 1e9)) + off, seg)
-        grid_ns, grid_seg = cache[2], cache[3]
+            grid_ns = int(round(full.breaks[0] * 1e9)) + off
+            cache = self._grid_cache = (full.breaks, self.sample_period, grid_ns, seg,
+                                        grid_ns * 1e-9)
+        grid_ns, grid_seg, grid_t = cache[2], cache[3], cache[4]
         i = int(np.searchsorted(grid_ns, start_ns, side='right'))
         m = grid_ns.size - i + 1
-        offsets = np.empty(m, dtype=np.int64)
-        offsets[0] = 0
-        np.subtract(grid_ns[i:], start_ns, out=offsets[1:])
-        seg = np.empty(m, dtype=np.int64)
-        seg[1:] = grid_seg[i:]
-        t = (start_ns + offsets) * 1e-9
+        offsets = np.concatenate(([0], grid_ns[i:] - start_ns))
+        t = np.concatenate(([start_ns * 1e-9], grid_t[i:]))   # = (start_ns + offsets) * 1e-9
         # the plan's segments are the full reference's from the one containing start on
         # (truncated re-expands it about start): shift the grid's segment indices
-        seg -= full.coefs.shape[0] - plan.coefs.shape[0]
-        seg[0] = 0
+        seg = np.concatenate(([0], grid_seg[i:] - (full.coefs.shape[0] - plan.coefs.shape[0])))
         np.maximum(seg, 0, out=seg)
         block = plan.sample_block(t, seg)          # one pass: reference, COM, u, s2, k2
         gains = np.empty((m, 32))
