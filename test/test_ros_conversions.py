@@ -224,3 +224,71 @@ def test_markers_diagnostics_and_echo_summaries(arrays, paper):
     text = echo.summarize('footsteps', plan_to_path(paper, 10 ** 9), 3)
     assert 'touchdown t0 + 1.800 s' in text
     assert 'planned_footsteps x16' in echo.summarize('footstep_markers', markers, 3)
+
+
+def _outcome(read):
+    """Return read()'s result as plain floats and ints, or the ValueError's text."""
+    try:
+        result = read()
+    except ValueError as err:
+        return 'error: %s' % err
+    return [float(v) for part in result for v in np.ravel(part)]
+
+
+FRAMES = ['world', '', 'w', 'odom', 'world_frame_1']   # CDR string lengths move the padding
+BAD = [float('nan'), float('inf'), 0.5]
+
+
+@pytest.mark.parametrize('frame', FRAMES)
+@pytest.mark.parametrize('child', ['com', 'c', 'base_link_x'])
+@pytest.mark.parametrize('bad', BAD)
+def test_sensor_cdr_readers_equal_the_message_parsers(frame, child, bad):
+    """The planner reads sensor messages from their bytes: the same values and errors."""
+    rng = np.random.default_rng(len(frame) + 7 * len(child))
+    odom = Odometry()
+    odom.header.frame_id, odom.child_frame_id = frame, child
+    odom.header.stamp.sec, odom.header.stamp.nanosec = 12, 345
+    position = odom.pose.pose.position
+    position.x, position.y, position.z = (float(v) for v in rng.normal(size=3))
+    odom.pose.pose.orientation.w = 0.3
+    odom.pose.covariance = [float(v) for v in rng.normal(size=36)]
+    odom.twist.covariance = [float(v) for v in rng.normal(size=36)]
+    linear = odom.twist.twist.linear
+    linear.x, linear.y, linear.z = (float(v) for v in rng.normal(size=3))
+    linear.y = bad
+    odom.twist.twist.angular.x = 5.0
+    data = serialize_message(odom)
+    assert _outcome(lambda: conv.com_state_from_cdr(data, 'world')) == _outcome(
+        lambda: (12 * conv.NS_PER_S + 345,) + conv.com_state_from_msg(odom, 'world'))
+    pose = PoseStamped()
+    pose.header.frame_id = frame
+    pose.header.stamp.sec = 3
+    p = pose.pose.position
+    p.x, p.y, p.z = (float(v) for v in rng.normal(size=3))
+    pose.pose.orientation.z, pose.pose.orientation.w = bad, 0.8
+    data = serialize_message(pose)
+    assert _outcome(lambda: conv.pose_from_cdr(data, 'world', 'left_foot/pose')) == _outcome(
+        lambda: (3 * conv.NS_PER_S, conv.pose_from_msg(pose, 'world', 'left_foot/pose')))
+    wrench = WrenchStamped()
+    wrench.header.frame_id = frame
+    wrench.header.stamp.nanosec = 7
+    wrench.wrench.force.z, wrench.wrench.torque.x, wrench.wrench.torque.z = 812.5, 1.25, bad
+    data = serialize_message(wrench)
+    assert _outcome(lambda: conv.normal_force_from_cdr(data, 'w')) == _outcome(
+        lambda: (7, conv.normal_force_from_msg(wrench, 'w'), 1.25))
+
+
+def test_sensor_cdr_readers_reject_truncated_and_other_encodings():
+    pose = PoseStamped()
+    pose.header.frame_id = 'world'
+    pose.pose.orientation.w = 1.0
+    data = serialize_message(pose)
+    assert conv.pose_from_cdr(data, 'world')[1] == (0.0, 0.0, 0.0, 0.0)
+    for cut in (8, 20, len(data) - 1):
+        with pytest.raises(ValueError, match='left_foot/pose message is malformed'):
+            conv.pose_from_cdr(data[:cut], 'world', 'left_foot/pose')
+    with pytest.raises(ValueError, match='com_state message is malformed'):
+        conv.com_state_from_cdr(serialize_message(Odometry())[:100])
+    # not little-endian CDR: decoded by rclpy (here it is garbage, so an error naming it)
+    with pytest.raises(ValueError, match='left_foot/wrench cannot be decoded'):
+        conv.normal_force_from_cdr(b'\x00\x00' + data[2:], 'left_foot/wrench')

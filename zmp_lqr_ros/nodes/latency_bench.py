@@ -110,13 +110,13 @@ class _BenchPlanner(ZmpPlannerNode):
         super().__init__(**kw)
         self.wrench_lags: List[tuple] = []
 
-    def _on_wrench(self, side, msg):
-        sent = msg.wrench.torque.x
+    def _on_wrench(self, side, data):
+        sent = conv.normal_force_from_cdr(data)[2]   # the flood's send time
         if sent > 0.0:
             now = time.monotonic()
             if len(self.wrench_lags) < 1_000_000:
                 self.wrench_lags.append((now, now - sent))
-        super()._on_wrench(side, msg)
+        super()._on_wrench(side, data)
 
 
 def _pose(x: float, y: float, yaw: float, stamp_ns: int) -> PoseStamped:

@@ -269,15 +269,17 @@ class ZmpPlannerNode(Node):
         self.create_subscription(Path, 'footsteps', self._on_footsteps_raw, LATCHED_QOS,
                                  raw=True)
         sensors = MutuallyExclusiveCallbackGroup()
+        # serialized (raw): read from the CDR bytes, a few us instead of the 20-60 us of a
+        # rclpy message object, at 250 Hz per topic
         for side in SIDES:
             self.create_subscription(PoseStamped, '%s_foot/pose' % side,
                                      lambda m, s=side: self._on_pose(s, m),
-                                     qos_profile_sensor_data, callback_group=sensors)
+                                     qos_profile_sensor_data, callback_group=sensors, raw=True)
             self.create_subscription(WrenchStamped, '%s_foot/wrench' % side,
                                      lambda m, s=side: self._on_wrench(s, m),
-                                     qos_profile_sensor_data, callback_group=sensors)
+                                     qos_profile_sensor_data, callback_group=sensors, raw=True)
         self.create_subscription(Odometry, 'com_state', self._on_com_state,
-                                 qos_profile_sensor_data, callback_group=sensors)
+                                 qos_profile_sensor_data, callback_group=sensors, raw=True)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diag_timer = self.create_timer(self.cfg['diagnostics_period'],
                                              self._publish_diagnostics)
@@ -403,36 +405,37 @@ class ZmpPlannerNode(Node):
         else:
             self.warnings.pop('feet', None)
 
-    def _stamp(self, header) -> float:
-        """Session time of a header stamp (a zero stamp means now)."""
-        return self._t(conv.time_to_ns(header.stamp) or self.now_ns())
+    def _stamp_ns(self, stamp_ns: int) -> float:
+        """Session time of a stamp in ns (zero means now)."""
+        return self._t(stamp_ns or self.now_ns())
 
     # sensor group: parse, validate, store (single assignments), detect contacts
 
-    def _on_pose(self, side: str, msg: PoseStamped) -> None:
+    def _on_pose(self, side: str, data: bytes) -> None:
         try:
-            x, y, z, yaw = conv.pose_from_msg(msg, self.cfg['world_frame'], '%s_foot/pose' % side)
-            self.session.update_foot_pose(side, x, y, z, yaw, self._stamp(msg.header))
+            stamp_ns, (x, y, z, yaw) = conv.pose_from_cdr(data, self.cfg['world_frame'],
+                                                          '%s_foot/pose' % side)
+            self.session.update_foot_pose(side, x, y, z, yaw, self._stamp_ns(stamp_ns))
         except ValueError as e:
             self._error('ignored %s foot pose' % side, e)
 
-    def _on_com_state(self, msg: Odometry) -> None:
+    def _on_com_state(self, data: bytes) -> None:
         try:
-            x0, z = conv.com_state_from_msg(msg, self.cfg['world_frame'])
-            self.session.update_com_state(x0, z, self._stamp(msg.header))
+            stamp_ns, x0, z = conv.com_state_from_cdr(data, self.cfg['world_frame'])
+            self.session.update_com_state(x0, z, self._stamp_ns(stamp_ns))
         except ValueError as e:
             self._error('ignored com_state', e)
 
-    def _on_wrench(self, side: str, msg: WrenchStamped) -> None:
+    def _on_wrench(self, side: str, data: bytes) -> None:
         received = time.perf_counter()
         self.wrench_count += 1
         try:
-            force = conv.normal_force_from_msg(msg, '%s_foot/wrench' % side)
+            stamp_ns, force, _ = conv.normal_force_from_cdr(data, '%s_foot/wrench' % side)
         except ValueError as e:
             self._error('ignored %s foot wrench' % side, e)
             return
         detector = self.detectors[side]
-        event = detector.update(force, self._stamp(msg.header))
+        event = detector.update(force, self._stamp_ns(stamp_ns))
         if event is None:
             if self.session.contact[side] is None:
                 self.session.contact[side] = detector.in_contact  # first sample: no event
