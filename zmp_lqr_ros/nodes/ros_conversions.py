@@ -561,40 +561,20 @@ def _point_layout(start: int, ops) -> Tuple[np.dtype, int]:
 _COM_POINT_OPS = (('u32', 'n_tf', 0), ('f64', 'tf', 14), ('u32', 'n_vel', 0),
                   ('f64', 'vel', 12), ('u32', 'n_acc', 0), ('f64', 'acc', 12),
                   ('i32', 'sec', 0), ('u32', 'nsec', 0))
-# two transforms, velocities and accelerations per point; identity rotations (w at 6, 13)
-_COM_CONSTANTS = (('n_tf', (), 2), ('n_vel', (), 2), ('n_acc', (), 2), ('tf', (6,), 1.0),
-                  ('tf', (13,), 1.0))
 _GAIN_POINT_OPS = (('u32', 'n_pos', 0), ('f64', 'pos', GAIN_COUNT), ('u32', 'n_vel', 0),
                    ('u32', 'n_acc', 0), ('u32', 'n_eff', 0), ('i32', 'sec', 0),
                    ('u32', 'nsec', 0))
 
 
-_TEMPLATES: dict = {}     # (ops, layout residue, constants) -> zero points with the constants
-
-
-def _blank_points(dtype: np.dtype, key, constants, m: int) -> np.ndarray:
-    """Return m zeroed elements of dtype with the constant fields written (a template copy)."""
-    template = _TEMPLATES.get(key)
-    if template is None or template.size < m:
-        template = np.zeros(max(m, 256, 0 if template is None else 2 * template.size), dtype)
-        for name, index, value in constants:
-            template[name][(slice(None),) + index] = value
-        template.flags.writeable = False
-        _TEMPLATES[key] = template
-    return template[:m].copy()
-
-
-def _points_bytes(start: int, ops, fill, m: int, constants: tuple = ()) -> bytes:
+def _points_bytes(start: int, ops, fill, m: int) -> bytes:
     """
     Serialize m sequence elements from payload offset start with numpy.
 
     The first element may need other padding than the rest (its start
     residue mod 8 differs); from the second on the layout is periodic.
-    ``constants`` ((field, index, value), ...) are the same in every element:
-    they come from a cached template.  fill(structured_array, slice) writes
-    the other values of those points: it is called once, for all m points in
-    the periodic layout, and the first point is then moved into its own
-    layout (one assignment by field).
+    fill(structured_array, slice) writes the values of those points: it is
+    called once, for all m points in the periodic layout, and the first
+    point is then moved into its own layout (one assignment by field).
     """
     if m == 0:
         return b''
@@ -603,7 +583,7 @@ def _points_bytes(start: int, ops, fill, m: int, constants: tuple = ()) -> bytes
     rest, size1 = _point_layout(rest_start, ops)
     if (rest_start + size1) % 8 != rest_start:  # pragma: no cover - both layouts here are
         raise RuntimeError('non-periodic CDR layout')  # periodic after one element
-    points = _blank_points(rest, (ops, rest_start, constants), constants, m)
+    points = np.zeros(m, dtype=rest)
     fill(points, slice(0, m))
     if rest_start == start % 8:
         return points.tobytes()
@@ -643,9 +623,13 @@ def com_reference_to_cdr(arrays: TrajectoryArrays, frame_id: str) -> bytes:
     sec, nsec = _sec_nsec(arrays.offsets_ns)
 
     def fill(a, sl):
+        a['n_tf'] = 2
+        a['n_vel'] = 2
+        a['n_acc'] = 2
         tf = a['tf']
         tf[:, 0:2] = arrays.com[sl]
         tf[:, 2] = arrays.com_z
+        tf[:, 6] = 1.0  # identity rotations
         tf[:, 7:9] = arrays.zmp[sl]
         tf[:, 9] = arrays.zmp_z
         tf[:, 13] = 1.0
@@ -658,8 +642,7 @@ def com_reference_to_cdr(arrays: TrajectoryArrays, frame_id: str) -> bytes:
         a['sec'] = sec[sl]
         a['nsec'] = nsec[sl]
 
-    return _ENCAPSULATION + head + _points_bytes(len(head), _COM_POINT_OPS, fill, m,
-                                                 _COM_CONSTANTS)
+    return _ENCAPSULATION + head + _points_bytes(len(head), _COM_POINT_OPS, fill, m)
 
 
 def lqr_gains_to_cdr(arrays: TrajectoryArrays, frame_id: str) -> bytes:
@@ -673,12 +656,12 @@ def lqr_gains_to_cdr(arrays: TrajectoryArrays, frame_id: str) -> bytes:
     sec, nsec = _sec_nsec(arrays.offsets_ns)
 
     def fill(a, sl):
+        a['n_pos'] = GAIN_COUNT
         a['pos'] = gains[sl]
         a['sec'] = sec[sl]
         a['nsec'] = nsec[sl]
 
-    return _ENCAPSULATION + head + _points_bytes(len(head), _GAIN_POINT_OPS, fill, m,
-                                                 (('n_pos', (), GAIN_COUNT),))
+    return _ENCAPSULATION + head + _points_bytes(len(head), _GAIN_POINT_OPS, fill, m)
 
 
 def path_to_msg(stamp_ns: int, frame_id: str, offsets_ns: np.ndarray, xy: np.ndarray,
