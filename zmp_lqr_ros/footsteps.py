@@ -171,21 +171,16 @@ class ZmpReference:
             out[(flat < self.breaks[0]) | (flat >= self.breaks[-1])] = 0.0
         return out.reshape(shape + (2,))
 
-    def truncated(self, t_start: float) -> 'ZmpReference':
+    def truncated_arrays(self, t_start: float) -> Tuple[np.ndarray, np.ndarray]:
         """
-        Return the reference from t_start on, identical to this one there.
+        Return the (breaks, coefs) of ``truncated(t_start)`` (what a solve needs), new arrays.
 
-        The segment containing t_start is re-expanded (Taylor shift) about
-        t_start, so breaks[0] == t_start exactly; a remainder shorter than 1e-9 s
-        is merged into the next segment. t_start before the plan prepends a
-        constant hold; t_start at or after t_final raises ValueError.
+        ``t_start`` must be finite (ValueError at or after t_final).
         """
-        t_start = finite_float(t_start, 't_start')
         if t_start >= self.t_final:
             raise ValueError(f't_start {t_start} is at or after the end of the reference '
                              f'({self.t_final}): nothing left to plan')
         breaks, coefs = self.breaks, self.coefs
-        new_breaks = np.empty(0)
         if t_start < breaks[0]:
             first = np.zeros(coefs.shape[1:])
             first[0] = coefs[0, 0]   # held start value
@@ -201,12 +196,25 @@ class ZmpReference:
         new_coefs = np.empty((coefs.shape[0] - j,) + coefs.shape[1:])
         new_coefs[0] = first
         new_coefs[1:] = coefs[j + 1:]
+        return new_breaks, new_coefs
+
+    def truncated(self, t_start: float) -> 'ZmpReference':
+        """
+        Return the reference from t_start on, identical to this one there.
+
+        The segment containing t_start is re-expanded (Taylor shift) about
+        t_start, so breaks[0] == t_start exactly; a remainder shorter than 1e-9 s
+        is merged into the next segment. t_start before the plan prepends a
+        constant hold; t_start at or after t_final raises ValueError.
+        """
+        t_start = finite_float(t_start, 't_start')
+        new_breaks, new_coefs = self.truncated_arrays(t_start)
         keep = int(np.searchsorted(self.knot_times, t_start, side='right'))
         knot_times = np.empty(self.knot_times.size - keep + 1)
         knot_times[0] = t_start
         knot_times[1:] = self.knot_times[keep:]
         knot_points = np.empty((knot_times.size, 2))
-        knot_points[0] = first[0]
+        knot_points[0] = new_coefs[0, 0]
         knot_points[1:] = self.knot_points[keep:]
         return ZmpReference(new_breaks, new_coefs, knot_times, knot_points,
                             self.interpolation, self.schedule.truncated(t_start))
@@ -276,17 +284,30 @@ def _knot_times(t0: float, timing: StepTiming, count: int, requested: dict) -> n
     return times
 
 
-def _interpolate(times: np.ndarray, points: np.ndarray, interpolation: str) -> np.ndarray:
-    """Coefficients (n, k+1, 2) of eq. 5 through the knots (see the module docstring)."""
-    dt = np.diff(times)[:, None]
-    change = np.diff(points, axis=0)
+def _interpolate(times: np.ndarray, points: np.ndarray, interpolation: str,
+                 durations: Optional[np.ndarray] = None) -> np.ndarray:
+    """
+    Coefficients (n, k+1, 2) of eq. 5 through the knots (see the module docstring).
+
+    ``durations``: the segment durations as a column (n, 1), if known (a layout's).
+    """
+    if interpolation == 'cubic_clamped':
+        spline = CubicSpline(times, points, bc_type='clamped', axis=0)
+        return np.transpose(spline.c[::-1], (1, 0, 2)).copy()
+    dt = np.diff(times)[:, None] if durations is None else durations
+    order = 2 if interpolation == 'linear' else 4
+    coefs = np.empty((dt.shape[0], order, 2))
+    coefs[:, 0] = points[:-1]
+    change = coefs[:, 1]
+    np.subtract(points[1:], points[:-1], out=change)
     if interpolation == 'linear':
-        return np.stack([points[:-1], change / dt], axis=1)
-    if interpolation == 'cubic':   # Hermite with zero slopes: p + (3 s^2 - 2 s^3) change
-        return np.stack([points[:-1], np.zeros_like(change), 3.0 * change / dt ** 2,
-                         -2.0 * change / dt ** 3], axis=1)
-    spline = CubicSpline(times, points, bc_type='clamped', axis=0)
-    return np.transpose(spline.c[::-1], (1, 0, 2)).copy()
+        change /= dt
+        return coefs
+    # Hermite with zero slopes: p + (3 s^2 - 2 s^3) change
+    np.divide(3.0 * change, dt ** 2, out=coefs[:, 2])
+    np.divide(-2.0 * change, dt ** 3, out=coefs[:, 3])
+    change[:] = 0.0
+    return coefs
 
 
 class _Layout(NamedTuple):
@@ -295,6 +316,7 @@ class _Layout(NamedTuple):
     times: np.ndarray           # knot times = breaks (2N+3,), or (2,) without steps
     point_map: np.ndarray       # knot points = point_map @ xy of [initial L, initial R, *steps]
     schedule: tuple             # ContactSchedule's arrays after (feet, poses)
+    durations: np.ndarray       # segment durations as a column (n, 1)
 
 
 @functools.lru_cache(maxsize=32)
@@ -340,10 +362,11 @@ def _layout(is_left: Tuple[bool, ...], timing: StepTiming, t0: float,
     if np.any(np.diff(times) <= 0.0):
         raise ValueError('knot times are not strictly increasing (durations too small for '
                          'floating point at this t0)')
-    for arr in (times, point_map) + schedule:
+    durations = np.diff(times)[:, None]
+    for arr in (times, point_map, durations) + schedule:
         if isinstance(arr, np.ndarray):
             arr.flags.writeable = False
-    return _Layout(times, point_map, schedule)
+    return _Layout(times, point_map, schedule, durations)
 
 
 def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
@@ -366,13 +389,13 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     count = len(steps)
     requested = _requested_touchdowns(touchdown_times, count)
     feet = [initial_left, initial_right] + steps
-    poses = np.array([(foot.x, foot.y, foot.yaw) for foot in feet])
+    poses = np.array([v for foot in feet for v in (foot.x, foot.y, foot.yaw)]).reshape(-1, 3)
     xy = poses[:, :2]
     layout = _layout(tuple(step.side == 'left' for step in steps), timing, t0,
                      tuple(sorted(requested.items())))
     times = layout.times
     points = layout.point_map @ xy          # exact: the weights are 1 and 0.5
-    coefs = _interpolate(times, points, interpolation)
+    coefs = _interpolate(times, points, interpolation, layout.durations)
     schedule = ContactSchedule(feet, poses, *layout.schedule)
     return ZmpReference(times, coefs, times, points, interpolation, schedule)
 
