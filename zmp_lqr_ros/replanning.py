@@ -27,7 +27,9 @@ On a new plan or a contact change it
 Timing is the plan's: contact events change where the feet are, not when the
 steps happen (the bridge follows the same touchdown stamps).  A touchdown of
 the foot of the next step, after that foot was seen lifting off, completes
-the step even before its planned touchdown time (an early touchdown); a step
+the step even before its planned touchdown time (an early touchdown), once
+``EARLY_TOUCHDOWN_FRACTION`` of its swing has passed (a foot unloaded before
+its lift-off flickers across the contact threshold where it stands); a step
 whose planned touchdown time has passed counts as taken as well.
 
 Times are floats in seconds on the caller's time axis (the node uses
@@ -42,12 +44,14 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
 from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_steps
 from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep, SIDES,
                                    StepTiming, ZmpReference)
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.validation import finite_float
+from zmp_lqr_ros.zmp_plan import points_from_block
 
 NS_PER_S = 1_000_000_000
 LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
@@ -167,19 +171,44 @@ class TrajectorySamples:
 
 @dataclass
 class Replan:
-    """Result of one (re)plan: the exact plan, its reference, samples, and costs."""
+    """
+    Result of one (re)plan: the exact plan, its reference, samples, and costs.
+
+    ``reference`` is built on first use, and so is ``plan`` when the replan
+    was sampled from an earlier plan of the same reference (a restart, see
+    WalkingSession.replan): the same truncation and solve, on the same inputs.
+    """
 
     cause: str
     start: float
-    plan: object  # zmp_lqr_ros.lqr.ZmpPlan
-    reference: ZmpReference
     samples: TrajectorySamples
     steps_taken: int
     steps_remaining: int
     x0: np.ndarray
     x0_source: str
+    full_reference: ZmpReference    # the uncut reference, from the plan start t0
+    lqr: ZmpLqr
     durations: Dict[str, float] = field(default_factory=dict)
     stale: Dict[str, float] = field(default_factory=dict)  # measurement -> age (s), not used
+    _reference: Optional[ZmpReference] = None
+    _plan: Optional[object] = None
+    _block: Optional[np.ndarray] = None   # the samples' ZmpPlan.sample_block (restarts)
+
+    @property
+    def reference(self) -> ZmpReference:
+        """Return the ZMP reference from ``start`` on (the full one cut at start)."""
+        if self._reference is None:
+            full = self.full_reference
+            self._reference = full.truncated(self.start) if self.start > full.t_start else full
+        return self._reference
+
+    @property
+    def plan(self):
+        """Return the exact ZmpPlan of the reference from x0 (solved on first use)."""
+        if self._plan is None:
+            reference = self.reference
+            self._plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, self.x0)
+        return self._plan
 
 
 def sample_grid(breaks: np.ndarray, sample_period: float,
@@ -342,6 +371,7 @@ class WalkingSession:
                                        interpolation=self.interpolation,
                                        touchdown_times=self._touchdown_times)
             self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
+            self._planned_liftoffs = np.asarray(full.schedule.liftoff_times, dtype=float)
             self._t_final = full.t_final
         self.timing = timing
 
@@ -440,10 +470,15 @@ class WalkingSession:
             k = self.steps_taken(t)
             lifted = self._lifted[side]
             if (k < len(self._steps) and self._steps[k].side == side and lifted is not None
-                    and lifted >= self._completed_at):
+                    and lifted >= self._completed_at and t >= self._early_touchdown_from(k)):
                 self._completed = k + 1  # an early touchdown completes the step now
                 self._completed_at = t
         return self.active(t)
+
+    def _early_touchdown_from(self, k: int) -> float:
+        """Earliest time a touchdown lands step k: EARLY_TOUCHDOWN_FRACTION into its swing."""
+        liftoff, touchdown = self._planned_liftoffs[k], self._planned_touchdowns[k]
+        return float(liftoff + EARLY_TOUCHDOWN_FRACTION * (touchdown - liftoff))
 
     # ------------------------------------------------------------------ planning
 
@@ -452,6 +487,7 @@ class WalkingSession:
         self._initial: Dict[str, Footstep] = {}
         self._touchdown_times: List[Optional[float]] = []
         self._planned_touchdowns = np.zeros(0)
+        self._planned_liftoffs = np.zeros(0)
         self._t0 = 0.0
         self._t_final = -math.inf
         self._completed = 0
@@ -460,6 +496,7 @@ class WalkingSession:
         self._full_cache = None
         self._grid_cache = None
         self._gains_cache = None
+        self._base: Optional[Tuple[Replan, float]] = None   # last solved replan (restarts)
         self.last: Optional[Replan] = None
 
     @property
@@ -562,6 +599,7 @@ class WalkingSession:
         self._initial = initial
         self._touchdown_times = touchdown_times
         self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
+        self._planned_liftoffs = np.asarray(full.schedule.liftoff_times, dtype=float)
         self._t0 = t0
         self._t_final = full.t_final
         self._completed = 0
@@ -579,14 +617,14 @@ class WalkingSession:
 
     def _snapshot(self):
         return (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
-                self._t0, self._t_final, self._completed, self._completed_at,
-                set(self._just_landed), dict(self._lifted), list(self.sensed_touchdowns),
-                self.last)
+                self._planned_liftoffs, self._t0, self._t_final, self._completed,
+                self._completed_at, set(self._just_landed), dict(self._lifted),
+                list(self.sensed_touchdowns), self.last)
 
     def _restore(self, snap) -> None:
         (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
-         self._t0, self._t_final, self._completed, self._completed_at, self._just_landed,
-         self._lifted, self.sensed_touchdowns, self.last) = snap
+         self._planned_liftoffs, self._t0, self._t_final, self._completed, self._completed_at,
+         self._just_landed, self._lifted, self.sensed_touchdowns, self.last) = snap
 
     def replan(self, now: float, cause: str = 'replan') -> Replan:
         """
@@ -631,24 +669,77 @@ class WalkingSession:
         start = max(now, self._t0)
         start_ns = int(round(start * 1e9))
         start = start_ns * 1e-9
-        reference = full.truncated(start) if start > full.t_start else full
+        base = self._restart_base(full, start_ns)
+        plan = None     # on a restart: solved on first use (Replan.plan)
+        if base is None:
+            # the cut reference's arrays (Replan.reference builds the rest on first use)
+            breaks, coefs = (full.truncated_arrays(start) if start > full.t_start
+                             else (full.breaks, full.coefs))
         c1 = time.perf_counter()
         x0, source = self._initial_state(start, initial, steps, taken, stale)
-        # the reference's arrays are this replan's own (or the cached full reference's,
-        # never written): no copies (validated where they were built)
-        plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, x0)
-        c2 = time.perf_counter()
-        samples = self._sample(plan, full, start_ns)
+        if base is None:
+            # the arrays are this replan's own (or the cached full reference's, never
+            # written): no copies (validated where they were built)
+            plan = self.lqr.solve_trusted(breaks, coefs, x0)
+            c2 = time.perf_counter()
+            samples, block = self._sample(plan, full, start_ns)
+        else:
+            samples, block, c2 = self._restart(base, start_ns, x0)
         c3 = time.perf_counter()
         # commit
         self._steps = steps
         self._initial = initial
         self._just_landed.clear()
         self.sensed_touchdowns.extend(landed)
-        self.last = Replan(cause, start, plan, reference, samples, taken, len(steps) - taken,
-                           x0, source, {'spline': c1 - c0, 'solve': c2 - c1,
-                                        'sample': c3 - c2}, stale)
+        self.last = Replan(cause, start, samples, taken, len(steps) - taken, x0, source, full,
+                           self.lqr, {'spline': c1 - c0, 'solve': c2 - c1, 'sample': c3 - c2},
+                           stale, None, plan, block)
+        if base is None:
+            self._base = (self.last, self.sample_period)
         return self.last
+
+    def _restart_base(self, full: ZmpReference, start_ns: int) -> Optional[Replan]:
+        """
+        Return the solved replan of this same reference to restart from, if any.
+
+        The same full reference (the cached object: no placement moved, e.g. a
+        lift-off), LQR and sample period, and a start at or after its start.
+        """
+        if self._base is None:
+            return None
+        base, period = self._base
+        if (base.full_reference is not full or base.lqr is not self.lqr
+                or period != self.sample_period or start_ns < base.samples.start_ns):
+            return None
+        return base
+
+    def _restart(self, base: Replan, start_ns: int, x0: np.ndarray
+                 ) -> Tuple[TrajectorySamples, np.ndarray, float]:
+        """
+        Sample the plan from x0 at start_ns from the samples of a plan of the same reference.
+
+        s2, k2 and the reference at the grid's points are the base's; the COM,
+        its velocity and u differ by the closed loop's free response from the
+        new state (ZmpPlan.free_response).  Returns the samples, their block and
+        the time when the free response was known (the end of the "solve").
+        """
+        old = base.samples
+        i = 1 + int(np.searchsorted(old.offsets_ns[1:], start_ns - old.start_ns, side='right'))
+        m = old.offsets_ns.size - i + 1
+        offsets = np.concatenate(([0], old.offsets_ns[i:] + (old.start_ns - start_ns)))
+        start = start_ns * 1e-9
+        t = np.concatenate(([start], old.times[i:]))    # = (start_ns + offsets) * 1e-9
+        row, change = base.plan.free_response(start, x0, t - start)
+        solved = time.perf_counter()
+        block = np.empty((m, base._block.shape[1]))
+        block[0] = row
+        block[1:] = base._block[i:]
+        block[:, :6] += change
+        gains = np.empty((m, old.gains.shape[1]))
+        gains[0, :6] = row[6:12]            # k2, s2
+        gains[0, 6:] = old.gains[0, 6:]     # K1, S1, zmp_final: the same plan's
+        gains[1:] = old.gains[i:]
+        return self._samples(start_ns, offsets, t, block, gains), block, solved
 
     def _initial_state(self, start: float, initial, steps, taken,
                        stale: Dict[str, float]) -> Tuple[np.ndarray, str]:
@@ -669,7 +760,8 @@ class WalkingSession:
         zs = [s[2] for s in self.sensed.values() if s is not None]
         return math.fsum(zs) / len(zs) if zs else 0.0
 
-    def _sample(self, plan, full: ZmpReference, start_ns: int) -> TrajectorySamples:
+    def _sample(self, plan, full: ZmpReference, start_ns: int
+                ) -> Tuple[TrajectorySamples, np.ndarray]:
         """
         Sample a plan from start_ns on, in one pass over the points.
 
@@ -677,32 +769,37 @@ class WalkingSession:
         every interior break) depends on the timing only and is cached; a
         replan takes the points after now and puts one at now.  The ZMP and
         its derivatives, the COM, u, s2 and k2 come from one pass
-        (ZmpPlan.sample_points, on the grid's segments: no search).
+        (ZmpPlan.sample_block, on the grid's segments: no search).  Returns
+        the samples and their block.
         """
-        key = (full.breaks.tobytes(), self.sample_period)
-        if self._grid_cache is None or self._grid_cache[0] != key:
+        cache = self._grid_cache
+        # a rebuild after a touchdown keeps the layout's breaks (the same array object)
+        if cache is None or cache[1] != self.sample_period or not (
+                cache[0] is full.breaks or np.array_equal(cache[0], full.breaks)):
             off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
-            self._grid_cache = (key, int(round(full.breaks[0] * 1e9)) + off, seg)
-        _, grid_ns, grid_seg = self._grid_cache
+            grid_ns = int(round(full.breaks[0] * 1e9)) + off
+            cache = self._grid_cache = (full.breaks, self.sample_period, grid_ns, seg,
+                                        grid_ns * 1e-9)
+        grid_ns, grid_seg, grid_t = cache[2], cache[3], cache[4]
         i = int(np.searchsorted(grid_ns, start_ns, side='right'))
         m = grid_ns.size - i + 1
-        offsets = np.empty(m, dtype=np.int64)
-        offsets[0] = 0
-        np.subtract(grid_ns[i:], start_ns, out=offsets[1:])
-        seg = np.empty(m, dtype=np.int64)
-        seg[1:] = grid_seg[i:]
-        t = (start_ns + offsets) * 1e-9
+        offsets = np.concatenate(([0], grid_ns[i:] - start_ns))
+        t = np.concatenate(([start_ns * 1e-9], grid_t[i:]))   # = (start_ns + offsets) * 1e-9
         # the plan's segments are the full reference's from the one containing start on
         # (truncated re-expands it about start): shift the grid's segment indices
-        seg -= full.coefs.shape[0] - plan.coefs.shape[0]
-        seg[0] = 0
+        seg = np.concatenate(([0], grid_seg[i:] - (full.coefs.shape[0] - plan.coefs.shape[0])))
         np.maximum(seg, 0, out=seg)
-        p = plan.sample_points(t, seg)              # one pass: reference, COM, u, s2, k2
+        block = plan.sample_block(t, seg)          # one pass: reference, COM, u, s2, k2
         gains = np.empty((m, 32))
-        gains[:, 0:2] = p.k2
-        gains[:, 2:6] = p.s2
+        gains[:, 0:6] = block[:, 6:12]              # k2, s2
         gains[:, 6:30] = self._constant_gains()
         gains[:, 30:32] = plan.zmp_final
+        return self._samples(start_ns, offsets, t, block, gains), block
+
+    def _samples(self, start_ns: int, offsets: np.ndarray, t: np.ndarray, block: np.ndarray,
+                 gains: np.ndarray) -> TrajectorySamples:
+        """Return the samples whose arrays are views of a ZmpPlan.sample_block and gains."""
+        p = points_from_block(block)
         ground = self.ground_z()
         return TrajectorySamples(start_ns, offsets, t, p.com, p.com_velocity,
                                  p.com_acceleration, p.zmp, p.zmp_velocity, p.zmp_acceleration,
