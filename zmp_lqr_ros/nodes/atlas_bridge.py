@@ -552,6 +552,11 @@ class AtlasBridge(Node):
                     time.sleep(ahead)
             if rtf <= 0:
                 wall0, sim0 = time.monotonic(), self.sim_ns
+        if rclpy.ok(context=self.context):
+            # the final counts (plans received, lags, loop CPU) up to the stop, which the
+            # periodic status (every 1 / diagnostics_rate) may predate by up to its period
+            self._loop_cpu_s = time.thread_time() - self._loop_start[0]
+            self._publish_diagnostics()
 
     def _hold_at_start(self, sensing) -> None:
         """
