@@ -78,6 +78,13 @@ def interval_index(times: np.ndarray, t: np.ndarray) -> Tuple[np.ndarray, np.nda
     return j, t - times[j]
 
 
+def _locate(times: list, t: float) -> Tuple[int, float]:
+    """interval_index for one time on a grid given as a list (the per-tick path)."""
+    t = min(max(float(t), times[0]), times[-1])
+    j = min(max(bisect.bisect_right(times, t) - 1, 0), len(times) - 2)
+    return j, t - times[j]
+
+
 def _validate(times: np.ndarray, *arrays: np.ndarray) -> Tuple[np.ndarray, ...]:
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size < 2:
@@ -147,10 +154,7 @@ class QuinticHermite:
         The per-tick path: one bisection and one (3, 6) x (6, d) product instead of
         three vectorized evaluations (same clamping as ``__call__``).
         """
-        times = self._time_list
-        t = min(max(float(t), times[0]), times[-1])
-        j = min(max(bisect.bisect_right(times, t) - 1, 0), len(times) - 2)
-        tau = t - times[j]
+        j, tau = _locate(self._time_list, t)
         t2, t3 = tau * tau, tau * tau * tau
         basis = np.array([[1.0, tau, t2, t3, t3 * tau, t3 * t2],
                           [0.0, 1.0, 2.0 * tau, 3.0 * t2, 4.0 * t3, 5.0 * t3 * tau],
@@ -278,9 +282,8 @@ class MessagePlan:
         com = self._com.values_at(t)
         xbar = np.concatenate([com[0] - self.zmp_final, com[1]])
         times = self._gain_time_list
-        tc = min(max(float(t), times[0]), times[-1])
-        j = min(max(bisect.bisect_right(times, tc) - 1, 0), len(times) - 2)
-        w = (tc - times[j]) / (times[j + 1] - times[j])
+        j, tau = _locate(times, t)
+        w = tau / (times[j + 1] - times[j])
         s2 = self._s2[j] * (1.0 - w) + self._s2[j + 1] * w
         return PlanPoint(com[0], com[1], com[2], self._zmp.values_at(t)[0],
                          com[2] - self.K1 @ xbar, s2)
