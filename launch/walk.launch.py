@@ -17,17 +17,26 @@ nodes but the bridge run on the simulated time the bridge publishes on
 link transforms from ``joint_states`` and the URDF) and pelvis_tf_broadcaster
 (world -> pelvis from ``pelvis/pose``; it needs tf2_ros and exits with an
 error without it).
+
+The plan file's own step timing (``timing:`` in its YAML) reaches the planner
+and the bridge as their ``*_duration`` parameters, as ``zmp-lqr-demo`` passes
+it (``footstep_plans.plan_timing_parameters``): the footstep Path carries only
+the touchdown times, and the nodes build the lift-offs from these. The plan
+file is therefore read when the launch runs (an ``OpaqueFunction``).
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+
+from zmp_lqr_ros.footstep_plans import load_plan, plan_timing_parameters
+from zmp_lqr_ros.nodes.footstep_publisher import resolve_plan_file
 
 PACKAGE = 'zmp_lqr_ros'
 
@@ -52,6 +61,32 @@ def generate_launch_description():
     def arg(name, value_type):
         return ParameterValue(LaunchConfiguration(name), value_type=value_type)
 
+    def walk_nodes(context):
+        """Return the three nodes, with the step timing of the plan file given at launch."""
+        plan_file = resolve_plan_file(LaunchConfiguration('plan_file').perform(context))
+        timing = plan_timing_parameters(load_plan(plan_file))
+        return _walk_nodes(config, arg, plan_file, timing)
+
+    with_rviz = IfCondition(LaunchConfiguration('rviz'))
+    with open(os.path.join(share, 'urdf', 'atlas_like.urdf')) as f:
+        urdf = f.read()
+    robot_state_publisher = Node(
+        package='robot_state_publisher', executable='robot_state_publisher',
+        name='robot_state_publisher', output='screen', condition=with_rviz,
+        parameters=[{'robot_description': urdf, 'use_sim_time': True}])
+    pelvis_tf = Node(
+        package=PACKAGE, executable='pelvis_tf_broadcaster', name='pelvis_tf_broadcaster',
+        output='screen', condition=with_rviz, parameters=[{'use_sim_time': True}])
+    rviz = Node(
+        package='rviz2', executable='rviz2', name='rviz2', output='screen',
+        condition=with_rviz, arguments=['-d', os.path.join(share, 'rviz', 'walk.rviz')],
+        parameters=[{'use_sim_time': True}])
+    return LaunchDescription(declared + [OpaqueFunction(function=walk_nodes),
+                                         robot_state_publisher, pelvis_tf, rviz])
+
+
+def _walk_nodes(config, arg, plan_file, timing):
+    """Return atlas_bridge, zmp_planner and footstep_publisher; timing: the plan's."""
     bridge = Node(
         package=PACKAGE, executable='atlas_bridge', name='atlas_bridge', output='screen',
         parameters=[os.path.join(config, 'atlas_bridge.yaml'), {
@@ -67,33 +102,20 @@ def generate_launch_description():
             'wait_for_replan': arg('replan_on_contact', bool),
             'push_force': arg('push_force', float),
             'push_time': arg('push_time', float),
+            **timing,
         }])
     planner = Node(
         package=PACKAGE, executable='zmp_planner', name='zmp_planner', output='screen',
         parameters=[os.path.join(config, 'planner.yaml'), {
             'use_sim_time': True,
             'replan_on_contact': arg('replan_on_contact', bool),
+            **timing,
         }])
     publisher = Node(
         package=PACKAGE, executable='footstep_publisher', name='footstep_publisher',
         output='screen',
         parameters=[os.path.join(config, 'footstep_publisher.yaml'), {
             'use_sim_time': True,
-            'plan_file': LaunchConfiguration('plan_file'),
+            'plan_file': plan_file,
         }])
-    with_rviz = IfCondition(LaunchConfiguration('rviz'))
-    with open(os.path.join(share, 'urdf', 'atlas_like.urdf')) as f:
-        urdf = f.read()
-    robot_state_publisher = Node(
-        package='robot_state_publisher', executable='robot_state_publisher',
-        name='robot_state_publisher', output='screen', condition=with_rviz,
-        parameters=[{'robot_description': urdf, 'use_sim_time': True}])
-    pelvis_tf = Node(
-        package=PACKAGE, executable='pelvis_tf_broadcaster', name='pelvis_tf_broadcaster',
-        output='screen', condition=with_rviz, parameters=[{'use_sim_time': True}])
-    rviz = Node(
-        package='rviz2', executable='rviz2', name='rviz2', output='screen',
-        condition=with_rviz, arguments=['-d', os.path.join(share, 'rviz', 'walk.rviz')],
-        parameters=[{'use_sim_time': True}])
-    return LaunchDescription(declared + [bridge, planner, publisher,
-                                         robot_state_publisher, pelvis_tf, rviz])
+    return [bridge, planner, publisher]

@@ -53,13 +53,20 @@ def test_launch_file_compiles_and_names_existing_nodes_and_configs(tmp_path):
     assert 'walk.rviz' in strings and (ROOT / 'rviz' / 'walk.rviz').is_file()
 
 
-def _run_launch_file(monkeypatch, tmp_path):
+def _run_launch_file(monkeypatch, tmp_path, launch_args=None):
     """Run generate_launch_description against stand-ins of launch / launch_ros."""
     import types
 
     class Recorded:
         def __init__(self, *args, **kwargs):
             self.args, self.kwargs = args, kwargs
+
+    class Configuration(Recorded):
+        def perform(self, context):          # the launch argument's value at launch time
+            return context[self.args[0]]
+
+    class Opaque(Recorded):
+        pass
 
     # the installed share layout (setup.py data_files) built from the source tree
     share = tmp_path / 'share'
@@ -72,9 +79,9 @@ def _run_launch_file(monkeypatch, tmp_path):
         'ament_index_python.packages': {'get_package_share_directory':
                                         lambda name: str(share)},
         'launch': {'LaunchDescription': Recorded},
-        'launch.actions': {'DeclareLaunchArgument': Recorded},
+        'launch.actions': {'DeclareLaunchArgument': Recorded, 'OpaqueFunction': Opaque},
         'launch.conditions': {'IfCondition': Recorded},
-        'launch.substitutions': {'LaunchConfiguration': Recorded},
+        'launch.substitutions': {'LaunchConfiguration': Configuration},
         'launch_ros.actions': {'Node': Recorded},
         'launch_ros.parameter_descriptions': {'ParameterValue': Recorded},
     }
@@ -87,6 +94,9 @@ def _run_launch_file(monkeypatch, tmp_path):
     actions = scope['generate_launch_description']().args[0]
     declared = {a.args[0]: a.kwargs['default_value'] for a in actions
                 if 'default_value' in a.kwargs}
+    context = {**declared, **(launch_args or {})}
+    actions = [b for a in actions
+               for b in (a.kwargs['function'](context) if isinstance(a, Opaque) else [a])]
     nodes = {a.kwargs['executable']: a.kwargs for a in actions if 'executable' in a.kwargs}
     return Recorded, share, declared, nodes
 
@@ -109,6 +119,31 @@ def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypat
                 inner = value.args[0]                # ParameterValue(LaunchConfiguration)
                 name = inner.args[0] if isinstance(inner, Recorded) else inner
                 assert name in declared_args, key
+
+
+def test_launch_file_passes_the_plan_files_timing_to_the_planner_and_the_bridge(
+        monkeypatch, tmp_path):
+    # The footstep Path carries only touchdown times: without the plan's own timing the
+    # planner and the bridge would build its lift-offs from their 0.4 s double support.
+    from zmp_lqr_ros.footstep_plans import generate_plan, save_plan
+    from zmp_lqr_ros.footsteps import StepTiming
+
+    timing = StepTiming(single_support=0.5, double_support=0.1, initial_shift=0.7,
+                        final_settle=0.6)
+    plan_file = tmp_path / 'fast.yaml'
+    save_plan(generate_plan(0.75, timing=timing), plan_file)
+    expected = {'single_support_duration': 0.5, 'double_support_duration': 0.1,
+                'initial_shift_duration': 0.7, 'final_settle_duration': 0.6}
+    _, _, _, nodes = _run_launch_file(monkeypatch, tmp_path, {'plan_file': str(plan_file)})
+    for exe in ('zmp_planner', 'atlas_bridge'):
+        overrides = nodes[exe]['parameters'][1]
+        assert {k: overrides.get(k) for k in expected} == expected, exe
+    assert nodes['footstep_publisher']['parameters'][1]['plan_file'] == str(plan_file)
+    # the default, the paper walk, carries the nodes' default timing
+    (tmp_path / 'default').mkdir()
+    _, _, _, nodes = _run_launch_file(monkeypatch, tmp_path / 'default')
+    overrides = nodes['zmp_planner']['parameters'][1]
+    assert overrides['double_support_duration'] == 0.4
 
 
 def test_launch_file_rviz_argument_starts_rviz_and_the_transforms(monkeypatch, tmp_path):

@@ -8,9 +8,9 @@ import pytest
 import yaml
 
 from zmp_lqr_ros.footstep_plans import (FootstepPlan, generate_plan, load_plan,
-                                        plan_from_dict, plan_to_dict, save_plan,
-                                        validate_steps)
-from zmp_lqr_ros.footsteps import (Footstep, SoleGeometry, StepTiming,
+                                        plan_from_dict, plan_timing_parameters, plan_to_dict,
+                                        save_plan, validate_steps)
+from zmp_lqr_ros.footsteps import (build_zmp_reference, Footstep, SoleGeometry, StepTiming,
                                    support_polygon_violations)
 from zmp_lqr_ros.replanning import PlanLimits
 from zmp_lqr_ros.sole_geometry import sole_overlap_depth
@@ -317,3 +317,32 @@ def test_zmp_reference_figure(tmp_path):
         assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
         image = imread(path)
         assert image.shape[0] > 300 and image.shape[1] > 300
+
+
+def test_plan_timing_parameters_let_the_nodes_rebuild_the_plans_schedule(tmp_path):
+    # The footstep Path carries only the touchdown times; the planner and the bridge
+    # build the lift-offs from their *_duration parameters. With the plan file's
+    # timing they rebuild its own schedule; with the nodes' defaults they would not.
+    fast = StepTiming(single_support=0.5, double_support=0.1, initial_shift=0.7,
+                      final_settle=0.6)
+    path = tmp_path / 'fast.yaml'
+    save_plan(generate_plan(0.75, timing=fast), path)
+    plan = load_plan(path)
+    params = plan_timing_parameters(plan)
+    assert params == {'single_support_duration': 0.5, 'double_support_duration': 0.1,
+                      'initial_shift_duration': 0.7, 'final_settle_duration': 0.6}
+    for node, config in (('zmp_planner', 'planner.yaml'), ('atlas_bridge', 'atlas_bridge.yaml')):
+        declared = yaml.safe_load((CONFIG / config).read_text())[node]['ros__parameters']
+        assert set(params) <= set(declared), f'{node} has no parameter for a timing field'
+    stamps = list(plan.zmp_reference(t0=5.0).schedule.touchdown_times)   # what the Path has
+    timing = StepTiming(**{k[:-len('_duration')]: v for k, v in params.items()})
+    rebuilt = build_zmp_reference(plan.initial_left, plan.initial_right, plan.steps, timing,
+                                  t0=5.0, touchdown_times=stamps)
+    expected = plan.zmp_reference(t0=5.0)
+    np.testing.assert_allclose(rebuilt.breaks, expected.breaks, atol=1e-12)
+    np.testing.assert_allclose(rebuilt.schedule.liftoff_times, expected.schedule.liftoff_times,
+                               atol=1e-12)
+    default = build_zmp_reference(plan.initial_left, plan.initial_right, plan.steps,
+                                  StepTiming(), t0=5.0, touchdown_times=stamps)
+    single = default.schedule.touchdown_times[1:] - default.schedule.liftoff_times[1:]
+    assert single.max() == pytest.approx(0.2)     # 0.5 s planned: 0.3 s eaten by 0.4 s DS

@@ -10,7 +10,7 @@ import pytest
 from zmp_lqr_ros import demo
 from zmp_lqr_ros import walk_bench
 from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, load_plan
-from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
+from zmp_lqr_ros.footsteps import Footstep, StepTiming
 from zmp_lqr_ros.node_processes import RunError
 from zmp_lqr_ros.walk_bench_plans import (ACCEPTANCE_RANGE, bench_plans, plan_row,
                                           range_violations, step_measures, stepping_plan,
@@ -102,25 +102,6 @@ def test_range_violations_name_what_is_out_of_range():
     left, right = Footstep('left', 0.0, 0.13), Footstep('right', 0.0, -0.13)
     stamped = FootstepPlan(left, right, [Footstep('left', 0.2, 0.13)], touchdown_times=[2.0])
     assert 'explicit touchdown times' in range_violations(stamped)[0]
-
-
-def test_the_demo_gives_the_nodes_the_plan_timing():
-    # The footstep Path carries only touchdown times; the planner builds the
-    # lift-offs from its double_support_duration. With the demo's parameters
-    # it rebuilds the plan's own schedule; with the defaults it would not.
-    plan = bench_plans()[0]
-    assert plan.timing.double_support == pytest.approx(0.1)
-    stamps = plan.zmp_reference(t0=5.0).schedule.touchdown_times   # what the Path carries
-    params = demo.plan_timing_params(plan)
-    timing = StepTiming(**{k[:-len('_duration')]: v for k, v in params.items()})
-    rebuilt = build_zmp_reference(plan.initial_left, plan.initial_right, plan.steps, timing,
-                                  t0=5.0, touchdown_times=list(stamps))
-    expected = plan.zmp_reference(t0=5.0)
-    np.testing.assert_allclose(rebuilt.breaks, expected.breaks, atol=1e-12)
-    default = build_zmp_reference(plan.initial_left, plan.initial_right, plan.steps,
-                                  StepTiming(), t0=5.0, touchdown_times=list(stamps))
-    single = default.schedule.touchdown_times[1:] - default.schedule.liftoff_times[1:]
-    assert single.max() == pytest.approx(0.2)     # 0.5 s planned: 0.3 s eaten by 0.4 s DS
 
 
 # ----------------------------------------------------------------------------- results

@@ -23,7 +23,7 @@ as the paper reports), 1 = fell or incomplete, 2 = the run itself failed
 """
 
 import argparse
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 import json
 import math
 import os
@@ -38,6 +38,7 @@ import numpy as np
 
 from zmp_lqr_ros import resources
 from zmp_lqr_ros import walk_analysis as wa
+from zmp_lqr_ros.footstep_plans import plan_timing_parameters
 from zmp_lqr_ros.node_processes import NODE_CONFIGS, private_environment, ProcessSet, RunError
 from zmp_lqr_ros.robot.pybullet_check import pybullet_problem
 from zmp_lqr_ros.robot.sim_backend import CONTROLLERS
@@ -91,19 +92,6 @@ def push_time_for(plan) -> float:
     i = max(0, len(plan.steps) // 2 - 1)
     return float(timing.initial_shift + i * (timing.single_support + timing.double_support)
                  + 0.5 * timing.single_support)
-
-
-def plan_timing_params(plan) -> dict:
-    """
-    Return the plan's timing as the planner's and the bridge's ``*_duration`` parameters.
-
-    The footstep Path carries only the touchdown times; the lift-offs (touchdown
-    + double support), the initial shift and the final settle come from these
-    parameters, so without them a plan file's own timing (e.g. 0.1 s double
-    support) would be walked with the nodes' defaults.
-    """
-    return {f'{f.name}_duration': float(getattr(plan.timing, f.name))
-            for f in fields(plan.timing)}
 
 
 def _yaml_params(name: str) -> dict:
@@ -223,9 +211,9 @@ def run_walk(opts: WalkOptions) -> dict:
         if key in planner_cfg:
             bridge[key] = planner_cfg[key]
     planner = {'use_sim_time': True, 'replan_on_contact': bool(opts.replan),
-               **plan_timing_params(plan)}
+               **plan_timing_parameters(plan)}
     planner.update(opts.planner_params)
-    bridge.update({key: planner[key] for key in plan_timing_params(plan)})
+    bridge.update({key: planner[key] for key in plan_timing_parameters(plan)})
     bridge.update(opts.bridge_params)
     publisher = {'use_sim_time': True,
                  'plan_file': str(opts.plan or resources.config_path(PAPER_PLAN))}

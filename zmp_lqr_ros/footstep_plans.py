@@ -37,7 +37,7 @@ Example::
 from dataclasses import dataclass, field, fields
 import math
 from pathlib import Path
-from typing import List, Optional, Sequence, Tuple, Union
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import yaml
@@ -415,6 +415,20 @@ def plan_to_dict(plan: FootstepPlan) -> dict:
             'timing': {k: float(getattr(timing, k)) for k in sorted(_TIMING_KEYS)},
             'initial_feet': {'left': foot(plan.initial_left), 'right': foot(plan.initial_right)},
             'footsteps': footsteps}
+
+
+def plan_timing_parameters(plan: FootstepPlan) -> Dict[str, float]:
+    """
+    Return the plan's timing as the planner's and the bridge's ``*_duration`` parameters.
+
+    The footstep Path carries only the touchdown times; the nodes build the
+    lift-offs (touchdown + double support), the initial shift and the final
+    settle from these parameters, so without them a plan file's own timing
+    (e.g. 0.1 s double support) would be walked with the nodes' defaults.
+    ``zmp-lqr-demo`` and ``launch/walk.launch.py`` both pass them.
+    """
+    return {f'{name}_duration': float(getattr(plan.timing, name))
+            for name in sorted(_TIMING_KEYS)}
 
 
 def load_plan(path: Union[str, Path]) -> FootstepPlan:
