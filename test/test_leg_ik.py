@@ -10,6 +10,7 @@ from zmp_lqr_ros.resources import urdf_path
 from zmp_lqr_ros.robot.leg_ik import (
     LegKinematics, matrix_to_quat, quat_to_matrix, rot_x, rot_y, rot_z, rpy_matrix)
 from zmp_lqr_ros.robot.model import SOLE_LINKS
+from zmp_lqr_ros.robot import tuple_math
 
 
 @pytest.fixture(scope='module')
@@ -95,3 +96,24 @@ def test_rotation_helpers():
     np.testing.assert_allclose(quat_to_matrix(quat), rot, atol=1e-7)
     flip = rot_z(math.pi) @ rot_x(math.pi / 2)
     np.testing.assert_allclose(quat_to_matrix(matrix_to_quat(flip)), flip, atol=1e-12)
+
+
+def test_tuple_rotations_agree_with_scipy():
+    # the plain-float 9-tuple arithmetic of the per-tick kinematics against scipy / numpy
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = rng.uniform(-math.pi, math.pi)
+        a = tuple_math.axis_rotation(tuple(axis), angle)
+        expected = Rotation.from_rotvec(angle * axis).as_matrix()
+        np.testing.assert_allclose(np.reshape(a, (3, 3)), expected, atol=1e-12)
+        b = tuple(Rotation.random(random_state=rng.integers(1 << 30)).as_matrix().ravel())
+        v, w = rng.normal(size=3), rng.normal(size=3)
+        np.testing.assert_allclose(np.reshape(tuple_math.rotation_product(a, b), (3, 3)),
+                                   expected @ np.reshape(b, (3, 3)), atol=1e-12)
+        np.testing.assert_allclose(tuple_math.rotate(a, tuple(v)), expected @ v, atol=1e-12)
+        np.testing.assert_allclose(tuple_math.vector_sum(tuple(v), tuple(w)), v + w)
+        np.testing.assert_allclose(tuple_math.vector_scaled(2.5, tuple(v)), 2.5 * v)
+    np.testing.assert_array_equal(np.reshape(tuple_math.ROTATION_IDENTITY, (3, 3)), np.eye(3))

@@ -8,13 +8,14 @@ controller holds those at zero, but the QP tilts the trunk (hip strategy, up
 to 0.2 rad on back_bky over a 4-step walk), which moves the COM by several cm.
 """
 
-import math
 from typing import Dict, NamedTuple, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.robot.leg_ik import _add, _apply, _EYE9, _mul, BodyKinematics
+from zmp_lqr_ros.robot.leg_ik import BodyKinematics
 from zmp_lqr_ros.robot.model import LEG_SLICE, RobotModel, SIDE_PREFIX, SIDES, TRUNK_JOINTS
+from zmp_lqr_ros.robot.tuple_math import (
+    axis_rotation, rotate, rotation_product, ROTATION_IDENTITY, vector_scaled, vector_sum)
 
 TRUNK_SLICE = slice(0, len(TRUNK_JOINTS))
 
@@ -83,17 +84,18 @@ class TrunkKinematics:
         tuples: it runs every control tick, and numpy's per-call cost on 3-vectors
         is most of the time here.
         """
-        rotations = [_EYE9]
+        rotations = [ROTATION_IDENTITY]
         origins = [(0.0, 0.0, 0.0)]
         pivots, axes = [], []
         for index, (origin, axis) in enumerate(zip(self._origins, self._axes)):
             parent = self._parent_row[index]
             rot = rotations[parent]
-            pivots.append(_add(origins[parent], _apply(rot, origin)))
-            axes.append(_apply(rot, axis))
-            rotations.append(_mul(rot, axis_rotation(axis, float(q[index]))))
+            pivots.append(vector_sum(origins[parent], rotate(rot, origin)))
+            axes.append(rotate(rot, axis))
+            rotations.append(rotation_product(rot, axis_rotation(axis, float(q[index]))))
             origins.append(pivots[-1])
-        moments = [_add(_scale(mass, origin), _apply(rot, moment)) for mass, origin, rot, moment
+        moments = [vector_sum(vector_scaled(mass, origin), rotate(rot, moment))
+                   for mass, origin, rot, moment
                    in zip(self._mass_list, origins, rotations, self._moment_list)]
         rx = ry = rz = 0.0
         for index, rows in enumerate(self._distal):
@@ -110,21 +112,6 @@ class TrunkKinematics:
             rz += (ax * ly - ay * lx) * w
         total = [sum(c) for c in zip(*moments)]
         return np.array(total), np.array([rx, ry, rz])
-
-
-def _scale(factor: float, v):
-    """Return a 3-tuple times a scalar."""
-    return (factor * v[0], factor * v[1], factor * v[2])
-
-
-def axis_rotation(axis, angle: float):
-    """Return the rotation by ``angle`` about the unit 3-tuple ``axis`` as a row-major 9-tuple."""
-    x, y, z = axis
-    s, c = math.sin(angle), math.cos(angle)
-    t = 1.0 - c
-    return (c + t * x * x, t * x * y - s * z, t * x * z + s * y,
-            t * x * y + s * z, c + t * y * y, t * y * z - s * x,
-            t * x * z - s * y, t * y * z + s * x, c + t * z * z)
 
 
 class PelvisFrameKinematics(NamedTuple):

@@ -23,6 +23,8 @@ import numpy as np
 
 from zmp_lqr_ros.robot.model import (
     leg_joint_names, load_model, RobotModel, SIDE_PREFIX, sole_offset, SIDES)
+from zmp_lqr_ros.robot.tuple_math import (
+    rotate, rotation_product, ROTATION_IDENTITY, vector_sum)
 
 
 def rot_x(angle: float) -> np.ndarray:
@@ -83,30 +85,6 @@ def yaw_of(rot: np.ndarray) -> float:
 def wrap_angle(angle: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-_EYE9 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-
-
-def _mul(a, b):
-    """Return the product of two row-major 3x3 rotations given as 9-tuples."""
-    return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
-            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
-            a[3] * b[0] + a[4] * b[3] + a[5] * b[6], a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
-            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
-            a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
-            a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
-
-
-def _apply(a, v):
-    """Return a 9-tuple rotation applied to a 3-tuple."""
-    return (a[0] * v[0] + a[1] * v[1] + a[2] * v[2], a[3] * v[0] + a[4] * v[1] + a[5] * v[2],
-            a[6] * v[0] + a[7] * v[1] + a[8] * v[2])
-
-
-def _add(a, b):
-    """Return the sum of two 3-tuples."""
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
 class LegFrames(NamedTuple):
@@ -243,7 +221,7 @@ class LegKinematics:
         return self.ik_local(rel_pos, rel_rot)
 
     # ---- forward kinematics ------------------------------------------------
-    def frame_tuples(self, q, p0=(0.0, 0.0, 0.0), r0=_EYE9):
+    def frame_tuples(self, q, p0=(0.0, 0.0, 0.0), r0=ROTATION_IDENTITY):
         """
         Return the leg kinematics as plain tuples (the per-tick fast path).
 
@@ -254,32 +232,32 @@ class LegKinematics:
         """
         hpz, hpx, hpy, kny, aky, akx = q
         ca, sa, cb, sb = math.cos(hpz), math.sin(hpz), math.cos(hpx), math.sin(hpx)
-        r1 = _mul(r0, (ca, -sa, 0.0, sa, ca, 0.0, 0.0, 0.0, 1.0))
-        r2 = _mul(r1, (1.0, 0.0, 0.0, 0.0, cb, -sb, 0.0, sb, cb))
+        r1 = rotation_product(r0, (ca, -sa, 0.0, sa, ca, 0.0, 0.0, 0.0, 1.0))
+        r2 = rotation_product(r1, (1.0, 0.0, 0.0, 0.0, cb, -sb, 0.0, sb, cb))
         # the three pitch joints share the lglut y axis: R3..R5 = R2 Ry(cumulative pitch)
         rots = [r1, r2]
         for angle in (hpy, hpy + kny, hpy + kny + aky):
             c, s = math.cos(angle), math.sin(angle)
-            rots.append(_mul(r2, (c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)))
+            rots.append(rotation_product(r2, (c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)))
         c, s = math.cos(akx), math.sin(akx)
-        r6 = _mul(rots[4], (1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c))
+        r6 = rotation_product(rots[4], (1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c))
         rots.append(r6)
-        p1 = _add(p0, _apply(r0, self._hip))
-        p3 = _add(p1, _apply(r2, self._pitch_offset))
-        p4 = _add(p3, _apply(rots[2], self._thigh))
-        p5 = _add(p4, _apply(rots[3], self._shin))
+        p1 = vector_sum(p0, rotate(r0, self._hip))
+        p3 = vector_sum(p1, rotate(r2, self._pitch_offset))
+        p4 = vector_sum(p3, rotate(rots[2], self._thigh))
+        p5 = vector_sum(p4, rotate(rots[3], self._shin))
         positions = [p1, p1, p3, p4, p5, p5]
-        coms = [_add(p, _apply(r, c)) for p, r, c in zip(positions, rots, self._coms)]
+        coms = [vector_sum(p, rotate(r, c)) for p, r, c in zip(positions, rots, self._coms)]
         pitch_axis = (r2[1], r2[4], r2[7])
         axes = [(r1[2], r1[5], r1[8]), (r2[0], r2[3], r2[6]), pitch_axis, pitch_axis,
                 pitch_axis, (r6[0], r6[3], r6[6])]
-        return positions, axes, coms, _add(p5, _apply(r6, self._sole)), r6
+        return positions, axes, coms, vector_sum(p5, rotate(r6, self._sole)), r6
 
     def frames(self, q, pelvis_position=None, pelvis_rotation=None) -> LegFrames:
         """Return the world joint origins, axes, link COMs and sole pose at q."""
         p0 = (0.0, 0.0, 0.0) if pelvis_position is None else tuple(
             np.asarray(pelvis_position, float).tolist())
-        r0 = _EYE9 if pelvis_rotation is None else tuple(
+        r0 = ROTATION_IDENTITY if pelvis_rotation is None else tuple(
             np.asarray(pelvis_rotation, float).ravel().tolist())
         positions, axes, coms, sole, r6 = self.frame_tuples(
             np.asarray(q, dtype=float).tolist(), p0, r0)
