@@ -440,60 +440,49 @@ def test_a_force_flicker_before_a_liftoff_leaves_the_step_to_be_taken():
     early landing, it put step 2's foothold where the foot stood for the whole
     swing, and the robot fell at 5.93 s after 3 of 4 steps.
     """
-    from sim_plans import SampledPlan
-
-    from zmp_lqr_ros.replanning import ContactDetector, WalkingSession
-    from zmp_lqr_ros.robot.leg_ik import yaw_of
-    from zmp_lqr_ros.robot.sensors import SensorParameters
-    from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
+    from replan_loop import walk_replanned
     plan_steps = generate_plan(0.75, 0.0)
-    left, right = plan_steps.initial_left, plan_steps.initial_right
-    midline = (0.5 * (left.x + right.x), 0.5 * (left.y + right.y), left.yaw)
-    backend = PyBulletBackend(initial_pose=midline, controller='qp',
-                              sensor_parameters=SensorParameters(seed=1))
-    session = WalkingSession(com_height=WALK_COM_HEIGHT, Q=np.eye(2), R=1e-3 * np.eye(2),
-                             sample_period=0.2)
-    detectors = {side: ContactDetector(50.0, 20.0, 0.01) for side in SIDES}
-    try:
-        t0 = 1.0
-        schedule = plan_steps.zmp_reference(t0=t0).schedule
-        liftoff = round(float(schedule.liftoff_times[2]), 3)
-        flicker_touchdown = round(liftoff - 0.02, 3)
-        flicker = {round(liftoff - 0.04, 3): False, flicker_touchdown: True}
-        plan, t, tick = None, 0.0, 0
-        while t < schedule.t_final + 0.5:
-            backend.step(t, plan, schedule if plan is not None else None)
-            tick += 1
-            t = round(tick * backend.dt, 9)
-            if tick % 4:        # the bridge's sensing reaches the planner at 250 Hz
-                continue
-            state = backend.sense()
-            for side in SIDES:
-                sole = state.sole_positions[side]
-                session.update_foot_pose(side, sole[0], sole[1], sole[2],
-                                         yaw_of(state.sole_rotations[side]), t)
-            session.update_com_state(np.concatenate([state.com_position[:2],
-                                                     state.com_velocity[:2]]), stamp=t)
-            changes = [(side,) + event for side in SIDES for event in [
-                detectors[side].update(state.contacts[side].normal_force, t)] if event]
-            if t in flicker:
-                changes.append((plan_steps.steps[2].side, flicker[t], t))
-            if plan is None and t >= t0:
-                session.contact = {side: True for side in SIDES}
-                plan = SampledPlan(session.set_plan(plan_steps.steps, t0=t0, now=t).plan)
-            elif plan is not None and changes:
-                for side, in_contact, when in changes:
-                    session.contact_changed(side, in_contact, when)
-                if session.active(t):
-                    plan = SampledPlan(session.replan(t, 'contact').plan)
-                if t == flicker_touchdown:   # not taken: the foothold stays the plan's
-                    assert session.steps_taken(t) == 2
-                    assert session.steps[2] == plan_steps.steps[2]
-            assert backend.fall_reason() is None, f'fell at t = {t:.2f} s'
-        assert len(backend.controller.touchdowns) == 4
-        assert max(td.position_error for td in backend.controller.touchdowns) < 0.05
-    finally:
-        backend.close()
+    t0 = 1.0
+    liftoff = round(float(plan_steps.zmp_reference(t0=t0).schedule.liftoff_times[2]), 3)
+    side = plan_steps.steps[2].side
+    flicker_touchdown = round(liftoff - 0.02, 3)
+    checked = []
+
+    def check(t, session):
+        if t == flicker_touchdown:   # not taken: the foothold stays the plan's
+            assert session.steps_taken(t) == 2
+            assert session.steps[2] == plan_steps.steps[2]
+            checked.append(t)
+
+    fell, touchdowns = walk_replanned(
+        plan_steps, seed=1, t0=t0, check=check,
+        injected={round(liftoff - 0.04, 3): (side, False), flicker_touchdown: (side, True)})
+    assert fell is None, f'fell at t = {fell:.2f} s'
+    assert checked == [flicker_touchdown]
+    assert len(touchdowns) == 4
+    assert max(td.position_error for td in touchdowns) < 0.05
+
+
+def test_poor_foot_tracking_outlasts_half_a_second_without_replans():
+    """
+    The paper's experiment (foot tracking x0.1, replanning) with the planner deaf for a while.
+
+    Through the nodes the planner's replans sometimes stopped for a while (up
+    to 1.0 s in the runs of 2026-12-16; doc/state_estimation.md). Here the
+    planner receives nothing from 5.15 s, 65 ms before step 2's touchdown: for
+    0.5 s the walk completes (its touchdown and the next lift-off are replanned
+    late); for 1.0 s, the gap of the fallen runs, it falls at 8.0 s after 5 steps
+    (measured, not asserted: the margin the controller has).
+    """
+    from zmp_lqr_ros.demo import load_plan_file
+    from replan_loop import walk_replanned
+    plan_steps = load_plan_file(None)
+    fell, touchdowns = walk_replanned(plan_steps, seed=1692806639, foot_tracking_gain_scale=0.1,
+                                      t_end=9.5, planner_deaf=(5.15, 5.65))
+    assert fell is None, f'fell at t = {fell:.2f} s'
+    assert len(touchdowns) == 6
+    errors = [td.position_error for td in touchdowns]
+    assert np.mean(errors) > 0.05       # the feet still land off their footholds
 
 
 @pytest.mark.ros
