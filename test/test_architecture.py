@@ -14,6 +14,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.validation',
     'zmp_lqr_ros.polynomials',
     'zmp_lqr_ros.zmp_plan',
+    'zmp_lqr_ros.plan_responses',
     'zmp_lqr_ros.footsteps',
     'zmp_lqr_ros.footstep_plans',
     'zmp_lqr_ros.sole_geometry',

@@ -515,3 +515,65 @@ def test_max_state_age_validation(paper):
         with pytest.raises(ValueError, match='max_state_age'):
             s.set_max_state_age(bad)
     assert s.max_state_age == float('inf')
+
+
+@pytest.mark.parametrize('interpolation', ['linear', 'cubic', 'cubic_clamped'])
+def test_placement_responses_equal_a_fresh_solve(paper, interpolation):
+    """Replans from the placement responses (feet moved, any state) match fresh solves."""
+    s = WalkingSession(com_height=0.9, Q=Q, R=0.1 * np.eye(2), timing=paper.timing,
+                       interpolation=interpolation, sample_period=0.2)
+    for foot in (paper.initial_left, paper.initial_right):
+        s.update_foot_pose(foot.side, foot.x, foot.y, 0.02, foot.yaw)
+    s.contact_changed('left', True, -1.0)
+    s.contact_changed('right', True, -1.0)
+    solved = s.set_plan(paper.steps, 0.5, 0.5)
+    assert s.prepare_responses()
+    schedule = solved.full_reference.schedule
+    rng = np.random.default_rng(4)
+    lqr = ZmpLqr(0.9, Q, 0.1 * np.eye(2))
+    for k in range(4):
+        step = paper.steps[k]
+        liftoff, touchdown = schedule.liftoff_times[k], schedule.touchdown_times[k]
+        for t, in_contact in ((liftoff + 0.002, False), (touchdown + 0.003, True)):
+            if in_contact:  # the foot lands off its planned place; the other foot slides
+                s.update_foot_pose(step.side, step.x + rng.normal(0, 0.02),
+                                   step.y + rng.normal(0, 0.02), 0.02, step.yaw, t)
+                other = s.current_feet()['left' if step.side == 'right' else 'right']
+                s.update_foot_pose(other.side, other.x + 0.004, other.y - 0.003, 0.02,
+                                   other.yaw, t)
+            s.contact_changed(step.side, in_contact, t)
+            x0 = rng.normal(0, 0.05, 4) + [step.x, step.y, 0.3, 0.0]
+            s.update_com_state(x0, stamp=t)
+            replan = s.replan(t + 0.001, 'contact')
+            assert replan._plan is None     # not solved: superposed
+            ref = build_zmp_reference(s.initial_feet['left'], s.initial_feet['right'],
+                                      s.steps, paper.timing, t0=0.5,
+                                      interpolation=interpolation).truncated(replan.start)
+            fresh = lqr.solve(ref.breaks, ref.coefs, x0)
+            samples = replan.samples
+            t_s = samples.times
+            exact = fresh.evaluate(t_s)
+            np.testing.assert_allclose(samples.com, exact.com, atol=1e-10)
+            np.testing.assert_allclose(samples.com_velocity, exact.com_velocity, atol=1e-10)
+            np.testing.assert_allclose(samples.com_acceleration, exact.com_acceleration,
+                                       atol=1e-8)
+            np.testing.assert_allclose(samples.s2, exact.s2, atol=1e-8)
+            np.testing.assert_allclose(samples.k2, exact.k2, atol=1e-8)
+            np.testing.assert_allclose(samples.gains[:, 0:2], exact.k2, atol=1e-8)
+            np.testing.assert_allclose(samples.gains[:, 30:32] - fresh.zmp_final, 0.0, atol=1e-12)
+            np.testing.assert_allclose(samples.zmp, exact.zmp, atol=1e-12)
+            between = np.abs(t_s[:, None] - ref.breaks[None, :]).min(axis=1) > 1e-7
+            np.testing.assert_allclose(samples.zmp_velocity[between],
+                                       fresh.zmp(t_s[between], 1), atol=1e-10)
+            np.testing.assert_allclose(samples.com[0], x0[:2], atol=1e-12)
+            # the plan built on first use is that same solve
+            np.testing.assert_allclose(replan.plan.com(t_s), exact.com, atol=1e-12)
+
+
+def test_placement_responses_need_the_fast_path(paper):
+    s = WalkingSession(com_height=0.9, Q=Q, R=1e-9 * np.eye(2), timing=paper.timing)
+    s.set_plan(paper.steps, 0.5, 0.5)
+    assert not s.lqr.fast_path_available and not s.prepare_responses()
+    s.update_foot_pose('left', 0.01, 0.14, 0.0, 0.0)     # a moved foot in contact
+    s.contact_changed('left', True, 1.0)
+    assert s.replan(1.0, 'test')._plan is not None     # solved

@@ -69,7 +69,7 @@ from zmp_lqr_ros.validation import finite_array
 __all__ = ['SIDES', 'INTERPOLATIONS', 'INTERPOLATION_HELP', 'check_interpolation', 'finite_float',
            'other_side', 'SoleGeometry', 'Footstep', 'StepTiming', 'ContactPhase',
            'ContactSchedule', 'ZmpReference', 'placement_rows', 'build_zmp_reference',
-           'SupportViolation',
+           'placement_coefs', 'SupportViolation',
            'support_polygon_violations', 'distance_outside_polygon']
 
 INTERPOLATIONS = ('linear', 'cubic', 'cubic_clamped')
@@ -122,6 +122,8 @@ class ZmpReference:
     knot_points: np.ndarray
     interpolation: str
     schedule: ContactSchedule
+    placement_map: Optional[np.ndarray] = None
+    """knot_points = placement_map @ xy of the schedule's feet (read-only), None when cut."""
 
     @property
     def t_start(self) -> float:
@@ -397,7 +399,31 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     points = layout.point_map @ xy          # exact: the weights are 1 and 0.5
     coefs = _interpolate(times, points, interpolation, layout.durations)
     schedule = ContactSchedule(feet, poses, *layout.schedule)
-    return ZmpReference(times, coefs, times, points, interpolation, schedule)
+    return ZmpReference(times, coefs, times, points, interpolation, schedule, layout.point_map)
+
+
+def placement_coefs(reference: ZmpReference) -> np.ndarray:
+    """
+    Return the reference's coefficients per unit x and y of each placement, (F, 2, n, k+1, 2).
+
+    The knot times do not depend on the placements and every interpolation is
+    linear in the knot points (= placement_map @ xy), so the reference of any
+    placements xy (F, 2) is sum_{f, a} xy[f, a] * result[f, a].  Only for an
+    uncut reference from build_zmp_reference (ValueError otherwise).
+    """
+    if reference.placement_map is None:
+        raise ValueError('placement_coefs needs an uncut reference from build_zmp_reference')
+    times, weights = reference.knot_times, reference.placement_map
+    durations = np.diff(times)[:, None]
+    feet = weights.shape[1]
+    out = np.empty((feet, 2) + reference.coefs.shape)
+    points = np.zeros((times.size, 2))
+    for f in range(feet):
+        for axis in (0, 1):
+            points[:, axis] = weights[:, f]
+            out[f, axis] = _interpolate(times, points, reference.interpolation, durations)
+            points[:, axis] = 0.0
+    return out
 
 
 class SupportViolation(NamedTuple):

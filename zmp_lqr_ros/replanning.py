@@ -38,6 +38,7 @@ Every validation error is a ValueError with a message naming the problem.
 """
 
 from dataclasses import dataclass, field
+import functools
 import math
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -49,6 +50,7 @@ from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_step
 from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep, SIDES,
                                    StepTiming, ZmpReference)
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.plan_responses import PlacementResponses
 from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.validation import finite_float
 from zmp_lqr_ros.zmp_plan import points_from_block
@@ -175,8 +177,10 @@ class Replan:
     Result of one (re)plan: the exact plan, its reference, samples, and costs.
 
     ``reference`` is built on first use, and so is ``plan`` when the replan
-    was sampled from an earlier plan of the same reference (a restart, see
-    WalkingSession.replan): the same truncation and solve, on the same inputs.
+    was sampled from an earlier plan of the same reference or from the
+    placement responses (a restart, see WalkingSession.replan): the same
+    truncation and solve, on the same inputs; after a restart from the
+    responses ``full_reference`` is built on first use too.
     """
 
     cause: str
@@ -186,13 +190,20 @@ class Replan:
     steps_remaining: int
     x0: np.ndarray
     x0_source: str
-    full_reference: ZmpReference    # the uncut reference, from the plan start t0
+    _full: object   # the uncut reference from the plan start t0, or a function building it
     lqr: ZmpLqr
     durations: Dict[str, float] = field(default_factory=dict)
     stale: Dict[str, float] = field(default_factory=dict)  # measurement -> age (s), not used
     _reference: Optional[ZmpReference] = None
     _plan: Optional[object] = None
     _block: Optional[np.ndarray] = None   # the samples' ZmpPlan.sample_block (restarts)
+
+    @property
+    def full_reference(self) -> ZmpReference:
+        """Return the uncut reference, from the plan start t0 (built on first use)."""
+        if not isinstance(self._full, ZmpReference):
+            self._full = self._full()
+        return self._full
 
     @property
     def reference(self) -> ZmpReference:
@@ -497,6 +508,7 @@ class WalkingSession:
         self._grid_cache = None
         self._gains_cache = None
         self._base: Optional[Tuple[Replan, float]] = None   # last solved replan (restarts)
+        self._responses: Optional[Tuple[tuple, PlacementResponses]] = None
         self.last: Optional[Replan] = None
 
     @property
@@ -657,6 +669,10 @@ class WalkingSession:
                 steps[j] = sensed
                 if side in self._just_landed:
                     landed.append((side, now, pose[0], pose[1], pose[3]))
+        responses = self._responses
+        if responses is not None and responses[0] == self._responses_key(steps):
+            return self._replan_from_responses(responses[1], now, cause, c0, taken, steps,
+                                               initial, landed, stale)
         key = (initial['left'], initial['right'], steps, self.timing, self._t0,
                self.interpolation, self._touchdown_times)
         if self._full_cache is not None and self._full_cache[0] == key:
@@ -685,8 +701,17 @@ class WalkingSession:
             samples, block = self._sample(plan, full, start_ns)
         else:
             samples, block, c2 = self._restart(base, start_ns, x0)
+        self._commit(cause, start, samples, taken, steps, initial, landed, x0, source, full,
+                     (c0, c1, c2), stale, plan, block)
+        if base is None:
+            self._base = (self.last, self.sample_period)
+        return self.last
+
+    def _commit(self, cause, start, samples, taken, steps, initial, landed, x0, source, full,
+                stamps, stale, plan, block) -> Replan:
+        """Keep the replan's placements and make it the last replan (timed up to now)."""
+        c0, c1, c2 = stamps
         c3 = time.perf_counter()
-        # commit
         self._steps = steps
         self._initial = initial
         self._just_landed.clear()
@@ -694,9 +719,58 @@ class WalkingSession:
         self.last = Replan(cause, start, samples, taken, len(steps) - taken, x0, source, full,
                            self.lqr, {'spline': c1 - c0, 'solve': c2 - c1, 'sample': c3 - c2},
                            stale, None, plan, block)
-        if base is None:
-            self._base = (self.last, self.sample_period)
         return self.last
+
+    def _responses_key(self, steps) -> tuple:
+        """Return what the placement responses depend on: all but the placements."""
+        return (self.lqr, self.sample_period, self.interpolation, self.timing, self._t0,
+                tuple(self._touchdown_times), tuple(step.side for step in steps))
+
+    def prepare_responses(self) -> bool:
+        """
+        Solve the placement responses of the current plan's timing, unless done (idle time).
+
+        Call it after publishing a replan (it takes one solve and one sampling per
+        foot and axis: about 5-10 ms for the paper plan); until then, and without
+        the LQR's fast path, replans solve.  Returns True when they are ready.
+        """
+        if self.last is None or not self.lqr.fast_path_available or self._full_cache is None:
+            return False
+        key = self._responses_key(self._steps)
+        if self._responses is None or self._responses[0] != key:
+            full = self._full_cache[1]
+            self._responses = (key, PlacementResponses(self.lqr, full, *self._grid(full)))
+        return True
+
+    def _replan_from_responses(self, responses: PlacementResponses, now: float, cause: str,
+                               c0: float, taken: int, steps, initial, landed, stale) -> Replan:
+        """
+        Replan from the placement responses: the plan of these placements from x0 at now.
+
+        No reference is built (``Replan.full_reference`` is, on first use) and
+        nothing is solved (``Replan.plan`` is, on first use).
+        """
+        full = functools.partial(build_zmp_reference, initial['left'], initial['right'], steps,
+                                 self.timing, t0=self._t0, interpolation=self.interpolation,
+                                 touchdown_times=self._touchdown_times)
+        start_ns = int(round(max(now, self._t0) * 1e9))
+        start = start_ns * 1e-9
+        c1 = time.perf_counter()
+        x0, source = self._initial_state(start, initial, steps, taken, stale)
+        feet = [initial['left'], initial['right']] + steps
+        grid_ns, grid_t = responses.grid_ns, responses.grid_t
+        i = int(np.searchsorted(grid_ns, start_ns, side='right'))
+        block, zmp_final = responses.restart([(foot.x, foot.y) for foot in feet], start, i, x0)
+        c2 = time.perf_counter()
+        offsets = np.concatenate(([0], grid_ns[i:] - start_ns))
+        t = np.concatenate(([start], grid_t[i:]))
+        gains = np.empty((block.shape[0], 32))
+        gains[:, 0:6] = block[:, 6:12]              # k2, s2
+        gains[:, 6:30] = self._constant_gains()
+        gains[:, 30:32] = zmp_final
+        samples = self._samples(start_ns, offsets, t, block, gains)
+        return self._commit(cause, start, samples, taken, steps, initial, landed, x0, source,
+                            full, (c0, c1, c2), stale, None, block)
 
     def _restart_base(self, full: ZmpReference, start_ns: int) -> Optional[Replan]:
         """
@@ -772,15 +846,7 @@ class WalkingSession:
         (ZmpPlan.sample_block, on the grid's segments: no search).  Returns
         the samples and their block.
         """
-        cache = self._grid_cache
-        # a rebuild after a touchdown keeps the layout's breaks (the same array object)
-        if cache is None or cache[1] != self.sample_period or not (
-                cache[0] is full.breaks or np.array_equal(cache[0], full.breaks)):
-            off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
-            grid_ns = int(round(full.breaks[0] * 1e9)) + off
-            cache = self._grid_cache = (full.breaks, self.sample_period, grid_ns, seg,
-                                        grid_ns * 1e-9)
-        grid_ns, grid_seg, grid_t = cache[2], cache[3], cache[4]
+        grid_ns, grid_seg, grid_t = self._grid(full)
         i = int(np.searchsorted(grid_ns, start_ns, side='right'))
         m = grid_ns.size - i + 1
         offsets = np.concatenate(([0], grid_ns[i:] - start_ns))
@@ -795,6 +861,23 @@ class WalkingSession:
         gains[:, 6:30] = self._constant_gains()
         gains[:, 30:32] = plan.zmp_final
         return self._samples(start_ns, offsets, t, block, gains), block
+
+    def _grid(self, full: ZmpReference) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return the full reference's sample grid: stamps (ns), segments, times (s).
+
+        From t0, a left-limit point before every interior break; it depends on
+        the timing only and is cached.
+        """
+        cache = self._grid_cache
+        # a rebuild after a touchdown keeps the layout's breaks (the same array object)
+        if cache is None or cache[1] != self.sample_period or not (
+                cache[0] is full.breaks or np.array_equal(cache[0], full.breaks)):
+            off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
+            grid_ns = int(round(full.breaks[0] * 1e9)) + off
+            cache = self._grid_cache = (full.breaks, self.sample_period, grid_ns, seg,
+                                        grid_ns * 1e-9)
+        return cache[2], cache[3], cache[4]
 
     def _samples(self, start_ns: int, offsets: np.ndarray, t: np.ndarray, block: np.ndarray,
                  gains: np.ndarray) -> TrajectorySamples:

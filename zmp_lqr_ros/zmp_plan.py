@@ -215,9 +215,7 @@ class ZmpPlan:
             block[:, 0:2], block[:, 2:4], block[:, 4:6] = com, com_v, u
             block[:, 6:8], block[:, 8:12] = k2, s2
             return block
-        if self._point_data is None:
-            self._point_data = self._stack_point_data()
-        stacked, offset, modes, dt = self._point_data
+        stacked, offset, modes, dt = self.point_data()
         lqr = self.lqr
         poly = segment_derivatives(stacked, segment, tau, 2)      # (3, m, 10)
         # stable modes referenced at t_j (tau), unstable ones at t_{j+1} (dt_j - tau)
@@ -262,37 +260,17 @@ class ZmpPlan:
             change[:, 4:] = change[:, :4] @ lqr.K1.T
             return row, change
         row = self._fast_row(start, segment)
-        # the stable modes of the deviation d = x0 - x(start); s2's modes are zero
-        zeta = (lqr._stable_modes_of_state @ (x0 - row[0:4])).view(complex)
-        modes = np.exp(np.multiply.outer(tau, lqr._lam))
-        modes *= zeta
-        return row, modes.view(float) @ lqr._free_response_map
+        return row, free_response_change(lqr, row, x0, tau)
 
     def _fast_row(self, t: float, segment: int) -> np.ndarray:
         """Return the sample_block row (18,) at one time t of ``segment`` (few numpy calls)."""
+        return fast_row(self.lqr, self.breaks, self.zmp_final, self.point_data(), t, segment)
+
+    def point_data(self) -> tuple:
+        """Return the fast path's point data (see _stack_point_data), built on first use."""
         if self._point_data is None:
             self._point_data = self._stack_point_data()
-        stacked, offset, modes, dt = self._point_data
-        lqr = self.lqr
-        tau = t - float(self.breaks[segment])
-        k1 = stacked.shape[1]
-        powers = [[tau ** i for i in range(k1)],               # d^r/dtau^r tau^i at tau
-                  [i * tau ** (i - 1) if i else 0.0 for i in range(k1)],
-                  [i * (i - 1) * tau ** (i - 2) if i > 1 else 0.0 for i in range(k1)]]
-        poly = np.array(powers) @ stacked[segment]             # (3, 10)
-        ahead = max(float(dt[segment]) - tau, 0.0)
-        zeta = np.array([cmath.exp(lam * tau) for lam in lqr._lam_list]
-                        + [cmath.exp(lam * ahead) for lam in lqr._lam_list])
-        zeta *= modes[segment]
-        values = poly[0] - offset
-        values[:8] += zeta.view(float) @ lqr._modes_to_z
-        row = np.empty(POINT_WIDTH)
-        row[0:4] = values[0:4]
-        row[0:2] += self.zmp_final
-        row[4:8] = values @ lqr._policy_map
-        row[8:12] = values[4:8]
-        row[12:18] = poly[:, 8:].ravel()
-        return row
+        return self._point_data
 
     def _stack_point_data(self) -> tuple:
         """[b | coefs] as one (n, k+1, 10) polynomial, its offsets, rows [q_j, r_j], dt."""
@@ -373,3 +351,49 @@ class ZmpPlan:
         cbar = self.coefs.copy()
         cbar[:, 0] -= self.zmp_final
         return cbar @ self.lqr.K_y.T + self.beta @ self.lqr.K_s2.T
+
+
+def fast_row(lqr: 'ZmpLqr', breaks: np.ndarray, zmp_final: np.ndarray, point_data: tuple,
+             t: float, segment: int) -> np.ndarray:
+    """
+    Return the sample_block row (18,) at one time t of ``segment`` (eq. F1, few numpy calls).
+
+    ``point_data`` is a fast-path plan's (stacked, offset, modes, dt), or any linear
+    combination of such data of plans on the same breaks (plan_responses).
+    """
+    stacked, offset, modes, dt = point_data
+    tau = t - float(breaks[segment])
+    k1 = stacked.shape[1]
+    powers = [[tau ** i for i in range(k1)],               # d^r/dtau^r tau^i at tau
+              [i * tau ** (i - 1) if i else 0.0 for i in range(k1)],
+              [i * (i - 1) * tau ** (i - 2) if i > 1 else 0.0 for i in range(k1)]]
+    poly = np.array(powers) @ stacked[segment]             # (3, 10)
+    ahead = max(float(dt[segment]) - tau, 0.0)
+    zeta = np.array([cmath.exp(lam * tau) for lam in lqr._lam_list]
+                    + [cmath.exp(lam * ahead) for lam in lqr._lam_list])
+    zeta *= modes[segment]
+    values = poly[0] - offset
+    values[:8] += zeta.view(float) @ lqr._modes_to_z
+    row = np.empty(POINT_WIDTH)
+    row[0:4] = values[0:4]
+    row[0:2] += zmp_final
+    row[4:8] = values @ lqr._policy_map
+    row[8:12] = values[4:8]
+    row[12:18] = poly[:, 8:].ravel()
+    return row
+
+
+def free_response_change(lqr: 'ZmpLqr', row: np.ndarray, x0: np.ndarray,
+                         tau: np.ndarray) -> np.ndarray:
+    """
+    Return the change (m, 6) of [COM, COM velocity, u] at tau after a restart from x0.
+
+    ``row`` is the plan's sample_block row at the restart (fast path only): the
+    deviation d = x0 - x(start) excites the closed loop's stable modes only
+    (e^{(A + B K1) tau} d, eq. 32 without input; u changes by K1 times that).
+    """
+    # the stable modes of the deviation d = x0 - x(start); s2's modes are zero
+    zeta = (lqr._stable_modes_of_state @ (x0 - row[0:4])).view(complex)
+    modes = np.exp(np.multiply.outer(tau, lqr._lam))
+    modes *= zeta
+    return modes.view(float) @ lqr._free_response_map

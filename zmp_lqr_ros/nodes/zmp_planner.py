@@ -609,6 +609,8 @@ class ZmpPlannerNode(Node):
         self._markers_dirty = True
         self._publish_paths(arrays, replan)
         self.path_seconds = time.perf_counter() - c2
+        # after a solved plan: the placement responses that later replans restart from
+        self.session.prepare_responses()
 
     def _publish_paths(self, arrays: conv.TrajectoryArrays, replan: Replan) -> None:
         """Publish com_reference_path and zmp_reference_path (RViz) at the plan's points."""

@@ -1,0 +1,115 @@
+"""
+Replans of a fixed contact timing as a base plan plus linear responses to the placements.
+
+The knot times of a ZMP reference depend on the step timing only, and its
+coefficients are linear in the feet's xy (``footsteps.placement_coefs``); the
+plan (s2, k2, the nominal COM) is linear in the reference and the initial
+state.  So once, for a plan's timing, :class:`PlacementResponses` solves the
+full reference (from t0) and one unit response per foot and axis, and keeps
+each as one flat vector: the fast path's point data (``ZmpPlan.point_data``),
+y_d(t_f) and the ``sample_block`` rows on the session's grid.  A replan after
+feet moved by d then adds sum d[f, a] * response[f, a] to the base (one product
+per moved foot) and restarts the result from the new COM state at now
+(``zmp_plan.free_response_change``, doc/derivation.md, "Restarting a plan from
+another state"): no reference rebuild, truncation, solve or Horner pass.  The
+result is exactly the plan a fresh solve gives, to rounding (tested in
+test_plan_responses.py against ``ZmpLqr.solve``).  Pure: numpy only.
+"""
+
+from typing import List, Tuple
+
+import numpy as np
+
+from zmp_lqr_ros.footsteps import placement_coefs, ZmpReference
+from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.zmp_plan import fast_row, free_response_change, POINT_WIDTH
+
+__all__ = ['PlacementResponses']
+
+
+class PlacementResponses:
+    """
+    The plan of one reference timing for any placements, restarted at any time.
+
+    ``reference`` is an uncut reference from ``build_zmp_reference`` (its
+    placement map), ``grid_ns`` / ``grid_seg`` / ``grid_t`` the sample stamps,
+    their segments in it and their times (m,).  Needs the LQR's fast path
+    (ValueError otherwise).  The base follows the placements of the last
+    ``restart`` (updated in place).
+    """
+
+    def __init__(self, lqr: ZmpLqr, reference: ZmpReference, grid_ns: np.ndarray,
+                 grid_seg: np.ndarray, grid_t: np.ndarray) -> None:
+        if not lqr.fast_path_available:
+            raise ValueError('placement responses need the fast path (eigenbasis condition '
+                             '%.3g)' % lqr.eigenbasis_condition)
+        self.lqr = lqr
+        self.breaks = reference.breaks
+        # the base from the first knot at rest (any state: a restart replaces it)
+        x0 = np.concatenate((reference.coefs[0, 0], np.zeros(2)))
+        base = lqr.solve_trusted(reference.breaks, reference.coefs, x0)
+        # flat layout: stacked point polynomial, offset, modes (real view), y_d(t_f), block
+        stacked, _, modes, _ = base.point_data()
+        self._shapes = [stacked.shape, (10,), modes.view(float).shape, (2,),
+                        (grid_t.size, POINT_WIDTH)]
+        ends = np.cumsum([int(np.prod(shape)) for shape in self._shapes]).tolist()
+        self._slices = [slice(a, b) for a, b in zip([0] + ends[:-1], ends)]
+        self._grid = (grid_t, grid_seg)
+        self.grid_ns, self.grid_t = grid_ns, grid_t
+        self.xy = [tuple(xy) for xy in reference.schedule.poses[:, :2].tolist()]
+        """The placements [(x, y)] * F of the base plan."""
+        self.base = self._flatten(base, ends[-1])
+        unit = placement_coefs(reference)
+        self.responses = np.empty(unit.shape[:2] + (ends[-1],))
+        """Flat plan per unit x, y of each foot (F, 2, L), from the zero state."""
+        zero = np.zeros(4)
+        for f in range(unit.shape[0]):
+            for axis in (0, 1):
+                plan = lqr.solve_trusted(reference.breaks, unit[f, axis], zero)
+                self.responses[f, axis] = self._flatten(plan, ends[-1])
+        self._views = self._unflatten(self.base)
+
+    def _flatten(self, plan, size: int) -> np.ndarray:
+        stacked, offset, modes, _ = plan.point_data()
+        flat = np.empty(size)
+        parts = (stacked, offset, modes.view(float), plan.zmp_final,
+                 plan.sample_block(*self._grid))
+        for part, where in zip(parts, self._slices):
+            flat[where] = part.ravel()
+        return flat
+
+    def _unflatten(self, flat: np.ndarray) -> tuple:
+        stacked, offset, modes, zmp_final, block = (
+            flat[where].reshape(shape) for where, shape in zip(self._slices, self._shapes))
+        return (stacked, offset, modes.view(complex), self.breaks[1:] - self.breaks[:-1],
+                zmp_final, block)
+
+    def move_to(self, xy: List[Tuple[float, float]]) -> None:
+        """Make the base the plan of the placements xy [(x, y)] * F: a product per moved foot."""
+        for f, (new, old) in enumerate(zip(xy, self.xy)):
+            if new != old:
+                self.base += np.dot((new[0] - old[0], new[1] - old[1]), self.responses[f])
+        self.xy = xy
+
+    def restart(self, xy: List[Tuple[float, float]], start: float, first: int, x0: np.ndarray
+                ) -> Tuple[np.ndarray, np.ndarray]:
+        """
+        Return the plan of the placements xy from x0 at start, at start and the grid's points.
+
+        ``first`` is the first grid point after start.  Returns the block (m, 18)
+        (row 0 at start, then the grid's rows from ``first``) and y_d(t_f).
+        """
+        self.move_to(xy)
+        stacked, offset, modes, dt, zmp_final, grid_block = self._views
+        segment = min(int(np.searchsorted(self.breaks, start, side='right')) - 1,
+                      dt.size - 1)
+        row = fast_row(self.lqr, self.breaks, zmp_final, (stacked, offset, modes, dt),
+                       start, segment)
+        rows = grid_block.shape[0] - first + 1
+        block = np.empty((rows, POINT_WIDTH))
+        block[0] = row
+        block[1:] = grid_block[first:]
+        tau = self._grid[0][first - 1:] - start
+        tau[0] = 0.0
+        block[:, :6] += free_response_change(self.lqr, row, x0, tau)
+        return block, zmp_final.copy()
