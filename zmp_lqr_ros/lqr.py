@@ -287,6 +287,18 @@ class ZmpLqr:
         # [Re, Im] of the stable modes of a state deviation d (s2 unchanged): zeta = Z^-1 [d; 0]
         self._stable_modes_of_state = _interleave_real_imag(self._from_z[:nm, :4])
         self._lam_list = [complex(value) for value in self._lam]
+        # zmp_plan.fast_row: the sample_block row = [poly (3, 10) ravelled, Re/Im of the
+        # weighted modes] @ _row_map + (a plan constant: -offset @ values_to_row + y_f)
+        values_to_row = np.zeros((10, 18))   # [xbar; s2; ybar] -> [x, xd, u, k2, s2]
+        values_to_row[:4, :4] = values_to_row[4:8, 8:12] = np.eye(4)
+        values_to_row[:, 4:8] = self._policy_map
+        self._values_to_row = values_to_row
+        self._row_map = np.zeros((30 + 4 * nm, 18))
+        self._row_map[:10] = values_to_row
+        for order in range(3):              # y_d and its derivatives -> columns 12..17
+            self._row_map[10 * order + 8:10 * order + 10, 12 + 2 * order:14 + 2 * order] = \
+                np.eye(2)
+        self._row_map[30:] = self._modes_to_z @ values_to_row[:8]
         self._chunk_span = CHUNK_EXPONENT / float(np.max(np.abs(lam.real)))
 
     def _polynomial_maps(self, degree: int) -> dict:

@@ -48,9 +48,10 @@ class PlacementResponses:
         # the base from the first knot at rest (any state: a restart replaces it)
         x0 = np.concatenate((reference.coefs[0, 0], np.zeros(2)))
         base = lqr.solve_trusted(reference.breaks, reference.coefs, x0)
-        # flat layout: stacked point polynomial, offset, modes (real view), y_d(t_f), block
-        stacked, _, modes, _ = base.point_data()
-        self._shapes = [stacked.shape, (10,), modes.view(float).shape, (2,),
+        # flat layout: stacked point polynomial, modes (real view), the row offset, y_d(t_f),
+        # the block
+        stacked, _, modes, _, _ = base.point_data()
+        self._shapes = [stacked.shape, modes.view(float).shape, (POINT_WIDTH,), (2,),
                         (grid_t.size, POINT_WIDTH)]
         ends = np.cumsum([int(np.prod(shape)) for shape in self._shapes]).tolist()
         self._slices = [slice(a, b) for a, b in zip([0] + ends[:-1], ends)]
@@ -70,19 +71,20 @@ class PlacementResponses:
         self._views = self._unflatten(self.base)
 
     def _flatten(self, plan, size: int) -> np.ndarray:
-        stacked, offset, modes, _ = plan.point_data()
+        stacked, _, modes, _, row_offset = plan.point_data()
         flat = np.empty(size)
-        parts = (stacked, offset, modes.view(float), plan.zmp_final,
+        parts = (stacked, modes.view(float), row_offset, plan.zmp_final,
                  plan.sample_block(*self._grid))
         for part, where in zip(parts, self._slices):
             flat[where] = part.ravel()
         return flat
 
     def _unflatten(self, flat: np.ndarray) -> tuple:
-        stacked, offset, modes, zmp_final, block = (
+        stacked, modes, row_offset, zmp_final, block = (
             flat[where].reshape(shape) for where, shape in zip(self._slices, self._shapes))
-        return (stacked, offset, modes.view(complex), self.breaks[1:] - self.breaks[:-1],
-                zmp_final, block)
+        point_data = (stacked, None, modes.view(complex), self.breaks[1:] - self.breaks[:-1],
+                      row_offset)
+        return point_data, zmp_final, block
 
     def move_to(self, xy: List[Tuple[float, float]]) -> None:
         """Make the base the plan of the placements xy [(x, y)] * F: a product per moved foot."""
@@ -100,11 +102,10 @@ class PlacementResponses:
         (row 0 at start, then the grid's rows from ``first``) and y_d(t_f).
         """
         self.move_to(xy)
-        stacked, offset, modes, dt, zmp_final, grid_block = self._views
+        point_data, zmp_final, grid_block = self._views
         segment = min(int(np.searchsorted(self.breaks, start, side='right')) - 1,
-                      dt.size - 1)
-        row = fast_row(self.lqr, self.breaks, zmp_final, (stacked, offset, modes, dt),
-                       start, segment)
+                      self.breaks.size - 2)
+        row = fast_row(self.lqr, self.breaks, point_data, start, segment)
         rows = grid_block.shape[0] - first + 1
         block = np.empty((rows, POINT_WIDTH))
         block[0] = row

@@ -762,8 +762,10 @@ class WalkingSession:
         i = int(np.searchsorted(grid_ns, start_ns, side='right'))
         block, zmp_final = responses.restart([(foot.x, foot.y) for foot in feet], start, i, x0)
         c2 = time.perf_counter()
-        offsets = np.concatenate(([0], grid_ns[i:] - start_ns))
-        t = np.concatenate(([start], grid_t[i:]))
+        offsets = grid_ns[i - 1:] - start_ns       # i >= 1: start is at or after t0
+        offsets[0] = 0
+        t = grid_t[i - 1:].copy()
+        t[0] = start
         gains = np.empty((block.shape[0], 32))
         gains[:, 0:6] = block[:, 6:12]              # k2, s2
         gains[:, 6:30] = self._constant_gains()

@@ -215,7 +215,7 @@ class ZmpPlan:
             block[:, 0:2], block[:, 2:4], block[:, 4:6] = com, com_v, u
             block[:, 6:8], block[:, 8:12] = k2, s2
             return block
-        stacked, offset, modes, dt = self.point_data()
+        stacked, offset, modes, dt, _ = self.point_data()
         lqr = self.lqr
         poly = segment_derivatives(stacked, segment, tau, 2)      # (3, m, 10)
         # stable modes referenced at t_j (tau), unstable ones at t_{j+1} (dt_j - tau)
@@ -264,7 +264,7 @@ class ZmpPlan:
 
     def _fast_row(self, t: float, segment: int) -> np.ndarray:
         """Return the sample_block row (18,) at one time t of ``segment`` (few numpy calls)."""
-        return fast_row(self.lqr, self.breaks, self.zmp_final, self.point_data(), t, segment)
+        return fast_row(self.lqr, self.breaks, self.point_data(), t, segment)
 
     def point_data(self) -> tuple:
         """Return the fast path's point data (see _stack_point_data), built on first use."""
@@ -273,7 +273,11 @@ class ZmpPlan:
         return self._point_data
 
     def _stack_point_data(self) -> tuple:
-        """[b | coefs] as one (n, k+1, 10) polynomial, its offsets, rows [q_j, r_j], dt."""
+        """
+        Return [b | coefs] as one (n, k+1, 10) polynomial, its offsets, rows [q_j, r_j], dt.
+
+        And the constant part (18,) of a sample_block row from them (fast_row).
+        """
         b, shift, q, r = self._data
         n, k1 = self.coefs.shape[0], self.coefs.shape[1]
         stacked = np.empty((n, k1, 10))
@@ -284,7 +288,9 @@ class ZmpPlan:
         modes = np.empty((n, 2 * nm), dtype=complex)      # row j: [q_j, r_j]
         modes[:, :nm] = q[:, :n].T
         modes[:, nm:] = r.T
-        return stacked, offset, modes, self.breaks[1:] - self.breaks[:-1]
+        row_offset = -offset @ self.lqr._values_to_row
+        row_offset[:2] += self.zmp_final
+        return stacked, offset, modes, self.breaks[1:] - self.breaks[:-1], row_offset
 
     def s2(self, t: ArrayLike) -> np.ndarray:
         """Linear cost-to-go term s2 of eqs. 22 and 25, (m, 4)."""
@@ -353,34 +359,26 @@ class ZmpPlan:
         return cbar @ self.lqr.K_y.T + self.beta @ self.lqr.K_s2.T
 
 
-def fast_row(lqr: 'ZmpLqr', breaks: np.ndarray, zmp_final: np.ndarray, point_data: tuple,
-             t: float, segment: int) -> np.ndarray:
+def fast_row(lqr: 'ZmpLqr', breaks: np.ndarray, point_data: tuple, t: float,
+             segment: int) -> np.ndarray:
     """
     Return the sample_block row (18,) at one time t of ``segment`` (eq. F1, few numpy calls).
 
-    ``point_data`` is a fast-path plan's (stacked, offset, modes, dt), or any linear
+    ``point_data`` is a fast-path plan's (ZmpPlan.point_data), or any linear
     combination of such data of plans on the same breaks (plan_responses).
     """
-    stacked, offset, modes, dt = point_data
+    stacked, _, modes, dt, row_offset = point_data
     tau = t - float(breaks[segment])
     k1 = stacked.shape[1]
     powers = [[tau ** i for i in range(k1)],               # d^r/dtau^r tau^i at tau
               [i * tau ** (i - 1) if i else 0.0 for i in range(k1)],
               [i * (i - 1) * tau ** (i - 2) if i > 1 else 0.0 for i in range(k1)]]
-    poly = np.array(powers) @ stacked[segment]             # (3, 10)
     ahead = max(float(dt[segment]) - tau, 0.0)
     zeta = np.array([cmath.exp(lam * tau) for lam in lqr._lam_list]
                     + [cmath.exp(lam * ahead) for lam in lqr._lam_list])
     zeta *= modes[segment]
-    values = poly[0] - offset
-    values[:8] += zeta.view(float) @ lqr._modes_to_z
-    row = np.empty(POINT_WIDTH)
-    row[0:4] = values[0:4]
-    row[0:2] += zmp_final
-    row[4:8] = values @ lqr._policy_map
-    row[8:12] = values[4:8]
-    row[12:18] = poly[:, 8:].ravel()
-    return row
+    features = np.concatenate((np.dot(powers, stacked[segment]).ravel(), zeta.view(float)))
+    return features @ lqr._row_map + row_offset
 
 
 def free_response_change(lqr: 'ZmpLqr', row: np.ndarray, x0: np.ndarray,
