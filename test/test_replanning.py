@@ -546,6 +546,8 @@ def test_placement_responses_equal_a_fresh_solve(paper, interpolation):
             s.update_com_state(x0, stamp=t)
             replan = s.replan(t + 0.001, 'contact')
             assert replan._plan is None     # not solved: superposed
+            assert s.prepare_responses()    # as the node does after publishing
+            assert len(s._responses[1].responses) <= 4
             ref = build_zmp_reference(s.initial_feet['left'], s.initial_feet['right'],
                                       s.steps, paper.timing, t0=0.5,
                                       interpolation=interpolation).truncated(replan.start)
@@ -568,6 +570,30 @@ def test_placement_responses_equal_a_fresh_solve(paper, interpolation):
             np.testing.assert_allclose(samples.com[0], x0[:2], atol=1e-12)
             # the plan built on first use is that same solve
             np.testing.assert_allclose(replan.plan.com(t_s), exact.com, atol=1e-12)
+
+
+def test_a_foot_without_a_response_is_solved(paper):
+    """A moved foot whose response was not prepared: the replan solves (and stays exact)."""
+    s = WalkingSession(com_height=0.9, Q=Q, R=0.1 * np.eye(2), timing=paper.timing,
+                       sample_period=0.2)
+    solved = s.set_plan(paper.steps, 0.5, 0.5)
+    assert s.prepare_responses()
+    assert sorted(s._responses[1].responses) == [0, 1, 2, 3]   # the feet in contact, next 2
+    k = 3                                       # steps 0-2 taken without a replan
+    step = paper.steps[k]
+    t = solved.full_reference.schedule.touchdown_times[k] + 0.01
+    s.update_foot_pose(step.side, step.x + 0.02, step.y, 0.0, step.yaw, t)
+    s.contact_changed(step.side, True, t)
+    replan = s.replan(t, 'touchdown')
+    assert replan._plan is not None             # solved: foot 5 had no response
+    np.testing.assert_allclose(replan.samples.com[0], solved.plan.com(t), atol=1e-12)
+    assert s.prepare_responses() and 5 in s._responses[1].responses
+    s.update_foot_pose(step.side, step.x + 0.03, step.y, 0.0, step.yaw, t + 0.1)
+    again = s.replan(t + 0.1, 'moved')
+    assert again._plan is None
+    fresh = ZmpLqr(0.9, Q, 0.1 * np.eye(2)).solve(again.reference.breaks,
+                                                  again.reference.coefs, again.x0)
+    np.testing.assert_allclose(again.samples.com, fresh.com(again.samples.times), atol=1e-10)
 
 
 def test_placement_responses_need_the_fast_path(paper):

@@ -402,27 +402,26 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     return ZmpReference(times, coefs, times, points, interpolation, schedule, layout.point_map)
 
 
-def placement_coefs(reference: ZmpReference) -> np.ndarray:
+def placement_coefs(reference: ZmpReference, foot: int) -> np.ndarray:
     """
-    Return the reference's coefficients per unit x and y of each placement, (F, 2, n, k+1, 2).
+    Return the reference's coefficients per unit x and y of one placement, (2, n, k+1, 2).
 
-    The knot times do not depend on the placements and every interpolation is
-    linear in the knot points (= placement_map @ xy), so the reference of any
-    placements xy (F, 2) is sum_{f, a} xy[f, a] * result[f, a].  Only for an
-    uncut reference from build_zmp_reference (ValueError otherwise).
+    ``foot`` indexes the schedule's feet.  The knot times do not depend on the
+    placements and every interpolation is linear in the knot points
+    (= placement_map @ xy), so the reference of placements xy (F, 2) is
+    sum_{f, a} xy[f, a] * placement_coefs(reference, f)[a].  Only for an uncut
+    reference from build_zmp_reference (ValueError otherwise).
     """
     if reference.placement_map is None:
         raise ValueError('placement_coefs needs an uncut reference from build_zmp_reference')
     times, weights = reference.knot_times, reference.placement_map
     durations = np.diff(times)[:, None]
-    feet = weights.shape[1]
-    out = np.empty((feet, 2) + reference.coefs.shape)
+    out = np.empty((2,) + reference.coefs.shape)
     points = np.zeros((times.size, 2))
-    for f in range(feet):
-        for axis in (0, 1):
-            points[:, axis] = weights[:, f]
-            out[f, axis] = _interpolate(times, points, reference.interpolation, durations)
-            points[:, axis] = 0.0
+    for axis in (0, 1):
+        points[:, axis] = weights[:, foot]
+        out[axis] = _interpolate(times, points, reference.interpolation, durations)
+        points[:, axis] = 0.0
     return out
 
 

@@ -5,18 +5,20 @@ The knot times of a ZMP reference depend on the step timing only, and its
 coefficients are linear in the feet's xy (``footsteps.placement_coefs``); the
 plan (s2, k2, the nominal COM) is linear in the reference and the initial
 state.  So once, for a plan's timing, :class:`PlacementResponses` solves the
-full reference (from t0) and one unit response per foot and axis, and keeps
-each as one flat vector: the fast path's point data (``ZmpPlan.point_data``),
+full reference (from t0), and then the unit responses of the feet that can
+move next (per foot and axis, ``prepare``: the feet in contact and the next
+steps', so memory stays bounded for long plans), and keeps each as one flat
+vector: the fast path's point data (``ZmpPlan.point_data``),
 y_d(t_f) and the ``sample_block`` rows on the session's grid.  A replan after
 feet moved by d then adds sum d[f, a] * response[f, a] to the base (one product
 per moved foot) and restarts the result from the new COM state at now
 (``zmp_plan.free_response_change``, doc/derivation.md, "Restarting a plan from
 another state"): no reference rebuild, truncation, solve or Horner pass.  The
 result is exactly the plan a fresh solve gives, to rounding (tested in
-test_plan_responses.py against ``ZmpLqr.solve``).  Pure: numpy only.
+test_replanning.py against ``ZmpLqr.solve``).  Pure: numpy only.
 """
 
-from typing import List, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -60,15 +62,24 @@ class PlacementResponses:
         self.xy = [tuple(xy) for xy in reference.schedule.poses[:, :2].tolist()]
         """The placements [(x, y)] * F of the base plan."""
         self.base = self._flatten(base, ends[-1])
-        unit = placement_coefs(reference)
-        self.responses = np.empty(unit.shape[:2] + (ends[-1],))
-        """Flat plan per unit x, y of each foot (F, 2, L), from the zero state."""
-        zero = np.zeros(4)
-        for f in range(unit.shape[0]):
-            for axis in (0, 1):
-                plan = lqr.solve_trusted(reference.breaks, unit[f, axis], zero)
-                self.responses[f, axis] = self._flatten(plan, ends[-1])
+        self._reference = reference
+        self.responses: Dict[int, np.ndarray] = {}
+        """Flat plan per unit x and y of a foot (2, L), from the zero state, by foot index."""
         self._views = self._unflatten(self.base)
+
+    def prepare(self, feet: Sequence[int]) -> None:
+        """Solve the responses of these feet (two solves each) and drop the others'."""
+        zero = np.zeros(4)
+        size = self.base.size
+        kept = {}
+        for f in feet:
+            if f not in self.responses:
+                unit = placement_coefs(self._reference, f)
+                self.responses[f] = np.array(
+                    [self._flatten(self.lqr.solve_trusted(self.breaks, unit[axis], zero), size)
+                     for axis in (0, 1)])
+            kept[f] = self.responses[f]
+        self.responses = kept
 
     def _flatten(self, plan, size: int) -> np.ndarray:
         stacked, _, modes, _, row_offset = plan.point_data()
@@ -86,22 +97,32 @@ class PlacementResponses:
                       row_offset)
         return point_data, zmp_final, block
 
-    def move_to(self, xy: List[Tuple[float, float]]) -> None:
-        """Make the base the plan of the placements xy [(x, y)] * F: a product per moved foot."""
-        for f, (new, old) in enumerate(zip(xy, self.xy)):
-            if new != old:
-                self.base += np.dot((new[0] - old[0], new[1] - old[1]), self.responses[f])
+    def move_to(self, xy: List[Tuple[float, float]]) -> bool:
+        """
+        Make the base the plan of the placements xy [(x, y)] * F: a product per moved foot.
+
+        Returns False (and changes nothing) when a moved foot has no response.
+        """
+        moved = [f for f, (new, old) in enumerate(zip(xy, self.xy)) if new != old]
+        if any(f not in self.responses for f in moved):
+            return False
+        for f in moved:
+            new, old = xy[f], self.xy[f]
+            self.base += np.dot((new[0] - old[0], new[1] - old[1]), self.responses[f])
         self.xy = xy
+        return True
 
     def restart(self, xy: List[Tuple[float, float]], start: float, first: int, x0: np.ndarray
-                ) -> Tuple[np.ndarray, np.ndarray]:
+                ) -> Optional[Tuple[np.ndarray, np.ndarray]]:
         """
         Return the plan of the placements xy from x0 at start, at start and the grid's points.
 
         ``first`` is the first grid point after start.  Returns the block (m, 18)
-        (row 0 at start, then the grid's rows from ``first``) and y_d(t_f).
+        (row 0 at start, then the grid's rows from ``first``) and y_d(t_f), or
+        None when a moved foot has no response (see ``prepare``).
         """
-        self.move_to(xy)
+        if not self.move_to(xy):
+            return None
         point_data, zmp_final, grid_block = self._views
         segment = min(int(np.searchsorted(self.breaks, start, side='right')) - 1,
                       self.breaks.size - 2)

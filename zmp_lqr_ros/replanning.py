@@ -509,6 +509,7 @@ class WalkingSession:
         self._gains_cache = None
         self._base: Optional[Tuple[Replan, float]] = None   # last solved replan (restarts)
         self._responses: Optional[Tuple[tuple, PlacementResponses]] = None
+        self.responses_error = ''
         self.last: Optional[Replan] = None
 
     @property
@@ -671,8 +672,10 @@ class WalkingSession:
                     landed.append((side, now, pose[0], pose[1], pose[3]))
         responses = self._responses
         if responses is not None and responses[0] == self._responses_key(steps):
-            return self._replan_from_responses(responses[1], now, cause, c0, taken, steps,
-                                               initial, landed, stale)
+            replan = self._replan_from_responses(responses[1], now, cause, c0, taken, steps,
+                                                 initial, landed, stale)
+            if replan is not None:
+                return replan   # else a moved foot without a response: solve
         key = (initial['left'], initial['right'], steps, self.timing, self._t0,
                self.interpolation, self._touchdown_times)
         if self._full_cache is not None and self._full_cache[0] == key:
@@ -732,23 +735,49 @@ class WalkingSession:
 
         Call it after publishing a replan (it takes one solve and one sampling per
         foot and axis: about 5-10 ms for the paper plan); until then, and without
-        the LQR's fast path, replans solve.  Returns True when they are ready.
+        the LQR's fast path, replans solve.  Returns True when they are ready;
+        False with ``responses_error`` set when a response could not be solved.
         """
         if self.last is None or not self.lqr.fast_path_available or self._full_cache is None:
             return False
         key = self._responses_key(self._steps)
-        if self._responses is None or self._responses[0] != key:
-            full = self._full_cache[1]
-            self._responses = (key, PlacementResponses(self.lqr, full, *self._grid(full)))
+        try:
+            if self._responses is None or self._responses[0] != key:
+                full = self._full_cache[1]
+                self._responses = None
+                self._responses = (key, PlacementResponses(self.lqr, full, *self._grid(full)))
+            self._responses[1].prepare(self._movable_feet())
+        except ValueError as e:   # a response overflowed: replans keep solving
+            self._responses = None
+            self.responses_error = str(e)
+            return False
+        self.responses_error = ''
         return True
 
+    def _movable_feet(self) -> List[int]:
+        """
+        Return the feet whose sensed pose a next replan may use, by schedule index.
+
+        Each side's current placement (its last step taken, else its initial
+        foot) and the feet of the next two steps (rows: 0, 1 the initial
+        feet, 2 + i step i).
+        """
+        taken = self.last.steps_taken
+        feet = []
+        for side, initial in zip(SIDES, (0, 1)):
+            j = next((i for i in range(taken - 1, -1, -1) if self._steps[i].side == side), None)
+            feet.append(initial if j is None else j + 2)
+        return feet + [i + 2 for i in range(taken, min(taken + 2, len(self._steps)))]
+
     def _replan_from_responses(self, responses: PlacementResponses, now: float, cause: str,
-                               c0: float, taken: int, steps, initial, landed, stale) -> Replan:
+                               c0: float, taken: int, steps, initial, landed, stale
+                               ) -> Optional[Replan]:
         """
         Replan from the placement responses: the plan of these placements from x0 at now.
 
         No reference is built (``Replan.full_reference`` is, on first use) and
-        nothing is solved (``Replan.plan`` is, on first use).
+        nothing is solved (``Replan.plan`` is, on first use).  None (nothing
+        changed) when a moved foot has no response.
         """
         full = functools.partial(build_zmp_reference, initial['left'], initial['right'], steps,
                                  self.timing, t0=self._t0, interpolation=self.interpolation,
@@ -760,7 +789,10 @@ class WalkingSession:
         feet = [initial['left'], initial['right']] + steps
         grid_ns, grid_t = responses.grid_ns, responses.grid_t
         i = int(np.searchsorted(grid_ns, start_ns, side='right'))
-        block, zmp_final = responses.restart([(foot.x, foot.y) for foot in feet], start, i, x0)
+        restarted = responses.restart([(foot.x, foot.y) for foot in feet], start, i, x0)
+        if restarted is None:
+            return None
+        block, zmp_final = restarted
         c2 = time.perf_counter()
         offsets = grid_ns[i - 1:] - start_ns       # i >= 1: start is at or after t0
         offsets[0] = 0

@@ -610,7 +610,9 @@ class ZmpPlannerNode(Node):
         self._publish_paths(arrays, replan)
         self.path_seconds = time.perf_counter() - c2
         # after a solved plan: the placement responses that later replans restart from
-        self.session.prepare_responses()
+        if not self.session.prepare_responses() and self.session.responses_error:
+            self._error('placement responses (replans keep solving)',
+                        ValueError(self.session.responses_error))
 
     def _publish_paths(self, arrays: conv.TrajectoryArrays, replan: Replan) -> None:
         """Publish com_reference_path and zmp_reference_path (RViz) at the plan's points."""
