@@ -341,6 +341,8 @@ class WalkingSession:
         self.sensed_touchdowns: List[Tuple[str, float, float, float, float]] = []
         self._clear_plan()
         self.lqr_builds = 1
+        self.solved_replans = 0
+        """Replans that solved their reference (the others restarted an earlier solve)."""
 
     # ------------------------------------------------------------ configuration
 
@@ -700,6 +702,7 @@ class WalkingSession:
             # the arrays are this replan's own (or the cached full reference's, never
             # written): no copies (validated where they were built)
             plan = self.lqr.solve_trusted(breaks, coefs, x0)
+            self.solved_replans += 1
             c2 = time.perf_counter()
             samples, block = self._sample(plan, full, start_ns)
         else:

@@ -201,6 +201,7 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
     samples: List[Dict[str, float]] = []
     points: List[int] = []
     touchdowns: List[bool] = []
+    solved = 0      # the replans among the measured ones that solved their reference
     try:
         for r in range(repeats):
             t_ns = SIM_START_NS + r * 100 * conv.NS_PER_S
@@ -231,11 +232,12 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
                     d.poses[step.side].publish(_pose(step.x + 0.01, step.y, step.yaw, ns))
                     d.spin_until(lambda: planner.session.sensed[step.side][0]
                                  == step.x + 0.01)
-                before = planner.replans
+                before, solved_before = planner.replans, planner.session.solved_replans
                 force = 800.0 if touchdown else 0.0
                 d.wrenches[step.side].publish(_wrench(force, ns - HOLD_NS))
                 d.wrenches[step.side].publish(_wrench(force, ns))  # held one debounce: commits
                 d.spin_until(lambda: planner.replans > before)
+                solved += planner.session.solved_replans - solved_before
                 sample = dict(planner.last_latency)
                 sample['other'] = sample['total'] - sum(sample[k] for k in PARTS)
                 samples.append(sample)
@@ -248,7 +250,8 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
         planner.destroy_node()
         node.destroy_node()
     out = {'contact_changes': len(samples), 'points_median': float(np.median(points)),
-           'points_max': int(max(points)), 'sample_period': sample_period}
+           'points_max': int(max(points)), 'sample_period': sample_period,
+           'solved_replans': solved}
     for key in KEYS:
         vals = np.array([s[key] for s in samples]) * 1e3
         out['%s_ms_median' % key] = float(np.median(vals))
@@ -420,8 +423,9 @@ def main(argv: Optional[List[str]] = None) -> int:
             return 1
         print('Replan latency, contact change received -> com_reference + lqr_gains published')
         print('(16-footstep paper plan, sample_period %g s, %d contact changes, %.0f points '
-              'median, %d max)' % (lat['sample_period'], lat['contact_changes'],
-                                   lat['points_median'], lat['points_max']))
+              'median, %d max; %d of them solved, the others restarted)'
+              % (lat['sample_period'], lat['contact_changes'], lat['points_median'],
+                 lat['points_max'], lat['solved_replans']))
         print('  %-8s %8s %10s %10s' % ('part', 'median', 'touchdown', 'lift-off'))
         for key in KEYS:
             print('  %-8s %6.3f ms %7.3f ms %7.3f ms'

@@ -691,6 +691,7 @@ class ZmpPlannerNode(Node):
             'contact_left': self.detectors['left'].in_contact,
             'contact_right': self.detectors['right'].in_contact,
             'lqr_builds': s.lqr_builds,
+            'solved_replans': s.solved_replans,
             'serialization': 'cdr' if self.fast_serialization else 'objects',
             'contact_changes': self.contact_changes,
             'coalesced_replans': self.coalesced_replans,
