@@ -126,12 +126,9 @@ class PlacementResponses:
         point_data, zmp_final, grid_block = self._views
         segment = min(int(np.searchsorted(self.breaks, start, side='right')) - 1,
                       self.breaks.size - 2)
-        row = fast_row(self.lqr, self.breaks, point_data, start, segment)
-        rows = grid_block.shape[0] - first + 1
-        block = np.empty((rows, POINT_WIDTH))
-        block[0] = row
-        block[1:] = grid_block[first:]
+        block = grid_block[first - 1:].copy()      # row 0 becomes the row at start
+        block[0] = fast_row(self.lqr, self.breaks, point_data, start, segment)
         tau = self._grid[0][first - 1:] - start
         tau[0] = 0.0
-        block[:, :6] += free_response_change(self.lqr, row, x0, tau)
+        block[:, :6] += free_response_change(self.lqr, block[0], x0, tau)
         return block, zmp_final.copy()

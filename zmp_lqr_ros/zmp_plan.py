@@ -374,10 +374,11 @@ def fast_row(lqr: 'ZmpLqr', breaks: np.ndarray, point_data: tuple, t: float,
               [i * tau ** (i - 1) if i else 0.0 for i in range(k1)],
               [i * (i - 1) * tau ** (i - 2) if i > 1 else 0.0 for i in range(k1)]]
     ahead = max(float(dt[segment]) - tau, 0.0)
-    zeta = np.array([cmath.exp(lam * tau) for lam in lqr._lam_list]
-                    + [cmath.exp(lam * ahead) for lam in lqr._lam_list])
-    zeta *= modes[segment]
-    features = np.concatenate((np.dot(powers, stacked[segment]).ravel(), zeta.view(float)))
+    zeta = [cmath.exp(lam * tau) for lam in lqr._lam_list]
+    zeta += [cmath.exp(lam * ahead) for lam in lqr._lam_list]
+    features = np.empty(lqr._row_map.shape[0])      # [poly (3, 10), weighted modes]
+    np.dot(powers, stacked[segment], out=features[:30].reshape(3, 10))
+    np.multiply(zeta, modes[segment], out=features[30:].view(complex))
     return features @ lqr._row_map + row_offset
 
 
