@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from zmp_lqr_ros.footsteps import (build_zmp_reference, distance_outside_polygon, Footstep,
-                                   INTERPOLATIONS, SoleGeometry, StepTiming,
+                                   INTERPOLATIONS, placement_coefs, SoleGeometry, StepTiming,
                                    support_polygon_violations)
 
 LEFT = Footstep('left', 0.0, 0.13)
@@ -487,3 +487,23 @@ def test_vectorized_build_equals_the_straightforward_construction(interpolation,
         same_coefs(cut.coefs[1:], coefs[j + 1:])
         assert [(p.start, p.end, p.support, p.support_feet) for p in cut.schedule.phases] == \
             [(max(p[0], t_cut), p[1], p[2], p[3]) for p in phases if p[1] > t_cut]
+
+
+@pytest.mark.parametrize('interpolation', INTERPOLATIONS)
+def test_reference_is_the_sum_of_its_placement_coefs(interpolation):
+    """Any placements' reference = sum of xy times placement_coefs (linear in the knots)."""
+    ref = build(interpolation)
+    feet = [LEFT, RIGHT] + STEPS
+    total = sum(foot.x * placement_coefs(ref, f)[0] + foot.y * placement_coefs(ref, f)[1]
+                for f, foot in enumerate(feet))
+    np.testing.assert_allclose(total, ref.coefs, atol=1e-12)
+    # a moved foot changes the reference by its coefficients times the move
+    moved = list(STEPS)
+    moved[1] = Footstep('right', 0.53, -0.16, 0.1)
+    other = build_zmp_reference(LEFT, RIGHT, moved, timing=TIMING, t0=2.0,
+                                interpolation=interpolation)
+    unit = placement_coefs(ref, 3)
+    np.testing.assert_allclose(other.coefs - ref.coefs, 0.03 * unit[0] - 0.03 * unit[1],
+                               atol=1e-12)
+    with pytest.raises(ValueError, match='uncut'):
+        placement_coefs(ref.truncated(3.0), 0)
