@@ -603,3 +603,31 @@ def test_placement_responses_need_the_fast_path(paper):
     s.update_foot_pose('left', 0.01, 0.14, 0.0, 0.0)     # a moved foot in contact
     s.contact_changed('left', True, 1.0)
     assert s.replan(1.0, 'test')._plan is not None     # solved
+
+
+def test_placement_responses_follow_the_configuration(paper):
+    """A new interpolation, sample period or LQR: the next replan solves, then restarts."""
+    s = WalkingSession(com_height=0.9, Q=Q, R=0.1 * np.eye(2), timing=paper.timing,
+                       sample_period=0.2)
+    for foot in (paper.initial_left, paper.initial_right):
+        s.update_foot_pose(foot.side, foot.x, foot.y, 0.0, foot.yaw)
+        s.contact_changed(foot.side, True, -1.0)
+    s.set_plan(paper.steps, 0.5, 0.5)
+    assert s.prepare_responses()
+    for change, t in ((lambda: s.set_interpolation('cubic'), 1.0),
+                      (lambda: s.set_sample_period(0.1), 1.1),
+                      (lambda: s.configure_lqr(1.0, Q, 0.1 * np.eye(2)), 1.2)):
+        change()
+        solved = s.replan(t, 'changed')
+        assert solved._plan is not None
+        assert s.prepare_responses()
+        s.update_foot_pose('left', 0.001 + t / 100, 0.131, 0.0, 0.0, t)   # moved each time
+        restarted = s.replan(t + 0.05, 'moved')
+        assert restarted._plan is None
+        assert restarted.reference.schedule.feet[0].x == 0.001 + t / 100
+        fresh = ZmpLqr(s.lqr.com_height, Q, 0.1 * np.eye(2)).solve(
+            restarted.reference.breaks, restarted.reference.coefs, restarted.x0)
+        assert restarted.reference.interpolation == 'cubic'
+        np.testing.assert_allclose(restarted.samples.com, fresh.com(restarted.samples.times),
+                                   atol=1e-10)
+        assert np.diff(restarted.samples.times).max() <= s.sample_period + 1e-9
