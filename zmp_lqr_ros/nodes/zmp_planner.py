@@ -609,6 +609,10 @@ class ZmpPlannerNode(Node):
         self._markers_dirty = True
         self._publish_paths(arrays, replan)
         self.path_seconds = time.perf_counter() - c2
+        # after a solved plan: the placement responses that later replans restart from
+        if not self.session.prepare_responses() and self.session.responses_error:
+            self._error('placement responses (replans keep solving)',
+                        ValueError(self.session.responses_error))
 
     def _publish_paths(self, arrays: conv.TrajectoryArrays, replan: Replan) -> None:
         """Publish com_reference_path and zmp_reference_path (RViz) at the plan's points."""
@@ -687,6 +691,7 @@ class ZmpPlannerNode(Node):
             'contact_left': self.detectors['left'].in_contact,
             'contact_right': self.detectors['right'].in_contact,
             'lqr_builds': s.lqr_builds,
+            'solved_replans': s.solved_replans,
             'serialization': 'cdr' if self.fast_serialization else 'objects',
             'contact_changes': self.contact_changes,
             'coalesced_replans': self.coalesced_replans,
