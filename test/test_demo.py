@@ -153,6 +153,23 @@ def test_stop_kills_the_whole_process_group(tmp_path):
     assert not _group_alive(proc.pid)
 
 
+def test_process_cpu_seconds_count_work_not_waiting(tmp_path):
+    """A process that computes for 0.6 s shows about 0.6 CPU s at its stop; one that sleeps, ~0."""
+    procs = node_processes.ProcessSet(dict(os.environ), tmp_path)
+    busy = ('import time\nt = time.process_time()\nwhile time.process_time() - t < 0.6: pass\n'
+            'time.sleep(60)\n')
+    for name, code in (('busy', busy), ('idle', 'import time\ntime.sleep(60)\n')):
+        procs.procs.append(node_processes.ManagedProcess(name, [sys.executable, '-c', code],
+                                                         dict(os.environ), tmp_path))
+    deadline = time.monotonic() + 20.0
+    while procs.procs[0].cpu_time() < 0.6 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    procs.stop_all()
+    cpu = procs.cpu_seconds()
+    assert 0.6 <= cpu['busy'] < 1.5      # interpreter start-up adds a little
+    assert cpu['idle'] < 0.3
+
+
 def test_process_set_reports_a_dead_node(tmp_path):
     procs = node_processes.ProcessSet(dict(os.environ), tmp_path)
     crasher = ['sh', '-c', 'echo boom; exit 3']

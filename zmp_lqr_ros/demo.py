@@ -199,7 +199,7 @@ def run_walk(opts: WalkOptions) -> dict:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from zmp_lqr_ros.nodes.walk_recorder import make_executor
+    from zmp_lqr_ros.nodes.executors import make_executor
 
     out = opts.output
     out.mkdir(parents=True, exist_ok=True)
@@ -274,12 +274,13 @@ def run_walk(opts: WalkOptions) -> dict:
     finally:
         wall = time.monotonic() - wall_start
         codes = procs.stop_all()
+        cpu = {**procs.cpu_seconds(), 'zmp-lqr-demo (recorder)': time.process_time()}
         if recorder is not None and executor is not None:
             recorder.drain(executor)
         if recorder is not None:
             try:
                 rec = _finish_recording(recorder, wall, push_time, opts)
-                summary = _write_outputs(out, rec, recorder, opts, plan, codes, error)
+                summary = _write_outputs(out, rec, recorder, opts, plan, codes, cpu, error)
             except Exception as err:    # noqa: B902 - outputs are best effort on failure
                 if error is None:
                     raise
@@ -460,7 +461,7 @@ def _write_video(out: Path, rec: wa.WalkRecording, opts: WalkOptions) -> dict:
 
 
 def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions,
-                   plan, codes: dict, error: Optional[str]) -> dict:
+                   plan, codes: dict, cpu: dict, error: Optional[str]) -> dict:
     summary = wa.summarize(rec, recorder.threshold)
     summary['plan'] = plan.name
     summary['options'] = {
@@ -478,6 +479,8 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
     summary['bridge_diagnostics'] = recorder.bridge_diag
     summary['planner_diagnostics'] = recorder.planner_diag
     summary['exit_codes'] = codes
+    # whole processes, start-up included: what the walk cost the machine's cores
+    summary['process_cpu_s'] = cpu
     summary['error'] = error
     steps = summary.pop('steps')
     (out / 'summary.json').write_text(json.dumps(_jsonable(summary), indent=2) + '\n')

@@ -110,6 +110,7 @@ class ManagedProcess:
         self._log.flush()
         self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True)
+        self.cpu_s: Optional[float] = None   # CPU seconds used up to the stop (Linux)
 
     @property
     def pid(self) -> int:
@@ -135,6 +136,17 @@ class ManagedProcess:
             return None
         return None if found is None else f'log {self.log_path}, line {found[0]}: {found[1]}'
 
+    def cpu_time(self) -> Optional[float]:
+        """Return the user + system CPU seconds the process used so far; None if unknown."""
+        try:
+            stat = Path(f'/proc/{self.proc.pid}/stat').read_text()
+        except OSError:
+            return None
+        # the fields after the command name, which is in parentheses and may hold spaces:
+        # utime and stime are fields 14 and 15 of proc(5)
+        fields = stat[stat.rindex(')') + 2:].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
     def _signal_group(self, sig) -> None:
         try:
             os.killpg(self.proc.pid, sig)
@@ -145,6 +157,8 @@ class ManagedProcess:
         """Stop the process group: SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
         steps = ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
                  (signal.SIGKILL, 5.0))
+        if self.proc.poll() is None:
+            self.cpu_s = self.cpu_time()
         for sig, timeout in steps:
             if self.proc.poll() is not None:
                 break
@@ -220,6 +234,10 @@ class ProcessSet:
         for proc in reversed(self.procs):
             codes[proc.name] = proc.stop()
         return codes
+
+    def cpu_seconds(self) -> dict:
+        """Return each stopped process's CPU seconds up to its stop (None if unknown)."""
+        return {proc.name: proc.cpu_s for proc in self.procs}
 
 
 def private_environment(domain_id: Optional[int]) -> dict:

@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
 from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.executors import spin_node
 
 PARAMETERS = {
     'world_frame': ('world', 'frame of the pelvis pose, parent of the broadcast transform'),
@@ -106,7 +107,7 @@ def main(args=None) -> int:
             logger.error(TF2_MISSING.format(reason=err))
             return 1
         node = PelvisTfBroadcaster(TransformBroadcaster)
-        rclpy.spin(node)
+        spin_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as err:

@@ -228,13 +228,3 @@ class WalkRecorder:
             'left_foot_frame': next(k for k, v in self.frames.items() if v == 'left'),
             'right_foot_frame': next(k for k, v in self.frames.items() if v == 'right')})
         self.bag.close()
-
-
-def make_executor(context):
-    """Return the recorder's executor: the C++ events executor if rclpy has it."""
-    try:
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    except ImportError:
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor(context=context)

@@ -21,20 +21,18 @@ sensed feet (S1 is never re-solved; only changing com_height, gravity,
 zmp_weight or input_weight builds a new ZmpLqr).  All logic lives in
 :mod:`zmp_lqr_ros.replanning`; this node converts messages and publishes.
 
-Threads and callback groups.  The sensor subscriptions (foot poses and
-wrenches, com_state) are in their own mutually exclusive group; everything
-else (footsteps, parameter services, timers) is in the node's default
-group, and ``main`` spins a two-thread MultiThreadedExecutor, so a long
-callback of the planning group (a 200-step plan, a support-polygon check, an
-LQR rebuild) never keeps the sensor callbacks from storing their data.  The
-sensor callbacks only parse, store and detect contacts, with one exception:
-a contact change replans inline in the wrench callback, because a hand-off
-to another callback costs 130-180 us in rclpy (measured: about half of the
-whole replan) and that latency is what the bridge waits for.  That inline
-replan is bounded: at most one per ``min_replan_interval`` (changes in
-between are coalesced into one deferred replan by a timer of the planning
-group) and skipped (left to that timer) while the planning group holds the
-session.  A lock guards the session; the sensor callbacks' stores are single
+Threads and callback groups.  ``main`` spins rclpy's C++ events executor
+(:mod:`zmp_lqr_ros.nodes.executors`): one thread dispatches every callback,
+at about a tenth of the CPU of rclpy's Python executors, which took 0.6 CPU s
+per second at the bridge's sensing rates (doc/bridge.md#executors).  A
+contact change replans inline in the wrench callback, because a hand-off to
+another callback costs 130-180 us in rclpy (measured: about half of the whole
+replan) and that latency is what the bridge waits for.  That inline replan is
+bounded: at most one per ``min_replan_interval`` (changes in between are
+coalesced into one deferred replan by a timer).  The sensor subscriptions
+keep their own mutually exclusive callback group and a lock guards the
+session, so the node stays correct under a multi-threaded executor (a host
+application may add it to one); the sensor callbacks' stores are single
 reference assignments, which need none.
 """
 
@@ -54,7 +52,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
                        ReliabilityPolicy)
@@ -66,6 +64,7 @@ from zmp_lqr_ros.footstep_plans import MAX_STEPS
 from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP, SIDES,
                                    StepTiming, support_polygon_violations)
 from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
 from zmp_lqr_ros.replanning import (ContactDetector, LEFT_LIMIT_NS, MIN_CONTACT_DEBOUNCE,
                                     MIN_CONTACT_HYSTERESIS, PlanLimits, Replan, WalkingSession)
 from zmp_lqr_ros.validation import finite_array, spd_matrix
@@ -745,9 +744,9 @@ def main(args=None) -> None:
     code = 0
     try:
         node = ZmpPlannerNode()
-        executor = MultiThreadedExecutor(num_threads=2)  # sensors | planning (module doc)
+        executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None and node.latencies:
             node.get_logger().info('replan latency (ms): %s' % ', '.join(
