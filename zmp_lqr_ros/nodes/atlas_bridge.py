@@ -91,6 +91,8 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from zmp_lqr_ros import resources
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,
+                                             POSE_FIELDS, WRENCH_FIELDS)
 from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
 from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
                                     MIN_CONTACT_HYSTERESIS)
@@ -674,6 +676,13 @@ class AtlasBridge(Node):
             self._m_wrench[side].header.frame_id = world
             self._m_truth_pose[side].header.frame_id = world
         self._publish_count = 0
+        # the 250 Hz messages go out as CDR bytes patched in place (cdr_templates)
+        self._cdr_clock = CdrTemplate(Clock(), (), stamp='clock')
+        self._cdr_pelvis = CdrTemplate(self._m_pelvis, POSE_FIELDS)
+        self._cdr_com = CdrTemplate(self._m_com, COM_STATE_FIELDS)
+        self._cdr_imu = CdrTemplate(self._m_imu, IMU_FIELDS)
+        self._cdr_pose = {s: CdrTemplate(self._m_pose[s], POSE_FIELDS) for s in SIDES}
+        self._cdr_wrench = {s: CdrTemplate(self._m_wrench[s], WRENCH_FIELDS) for s in SIDES}
 
     def _imu_covariances(self) -> None:
         """Fill the imu/data covariances (diagonal) from the sensor parameters."""
@@ -690,64 +699,46 @@ class AtlasBridge(Node):
 
     def _publish(self, s) -> bool:
         """Publish clock and sensing; wrenches last, so a contact change sees fresh state."""
-        stamp = conv.ns_to_time(self.sim_ns)
-        self.pub_clock.publish(Clock(clock=stamp))
+        ns = self.sim_ns
+        self.pub_clock.publish(self._cdr_clock.serialize(ns, ()))
         self._publish_count += 1
         if self._publish_count % self._joint_state_every == 0:
             js = self._joint_msg
-            js.header.stamp = stamp
+            js.header.stamp = conv.ns_to_time(ns)
             js.position = s.q.tolist()
             js.velocity = s.qd.tolist()
             readings = getattr(self.backend, 'readings', None)
             effort = readings.effort if readings is not None else self.backend.torques
             js.effort = np.asarray(effort, float).tolist()
             self.pub_joints.publish(js)
-        self._publish_imu(stamp)
+        self._publish_imu(ns)
         if self._publish_count % self._ground_truth_every == 0:
-            self._publish_ground_truth(stamp)
-        pelvis = self._m_pelvis
-        pelvis.header.stamp = stamp
-        _fill_pose(pelvis.pose, s.pelvis_position, s.pelvis_rotation)
-        self.pub_pelvis.publish(pelvis)
-        odom = self._m_com
-        odom.header.stamp = stamp
-        c, v = s.com_position.tolist(), s.com_velocity.tolist()
-        position, linear = odom.pose.pose.position, odom.twist.twist.linear
-        position.x, position.y, position.z = c
-        linear.x, linear.y, linear.z = v
-        self.pub_com.publish(odom)
+            self._publish_ground_truth(conv.ns_to_time(ns))
+        self.pub_pelvis.publish(self._cdr_pelvis.serialize(
+            ns, _pose_values(s.pelvis_position, s.pelvis_rotation)))
+        self.pub_com.publish(self._cdr_com.serialize(
+            ns, s.com_position.tolist() + s.com_velocity.tolist()))
         for side in SIDES:
-            pose = self._m_pose[side]
-            pose.header.stamp = stamp
-            _fill_pose(pose.pose, s.sole_positions[side], s.sole_rotations[side])
-            self.pub_pose[side].publish(pose)
+            self.pub_pose[side].publish(self._cdr_pose[side].serialize(
+                ns, _pose_values(s.sole_positions[side], s.sole_rotations[side])))
         changed = False
-        t = self.sim_ns * 1e-9
+        t = ns * 1e-9
         for side in SIDES:
             contact = s.contacts[side]
-            f, tau = contact.force.tolist(), contact.torque.tolist()
-            w = self._m_wrench[side]
-            w.header.stamp = stamp
-            force, torque = w.wrench.force, w.wrench.torque
-            force.x, force.y, force.z = f
-            torque.x, torque.y, torque.z = tau
-            self.pub_wrench[side].publish(w)
-            if self._contacts[side].update(f[2], t) is not None:
+            wrench = contact.force.tolist() + contact.torque.tolist()
+            self.pub_wrench[side].publish(self._cdr_wrench[side].serialize(ns, wrench))
+            if self._contacts[side].update(wrench[2], t) is not None:
                 changed = True
         return changed
 
-    def _publish_imu(self, stamp) -> None:
+    def _publish_imu(self, ns: int) -> None:
         readings = getattr(self.backend, 'readings', None)
         if readings is None:
             return
-        m = self._m_imu
-        m.header.stamp = stamp
-        q = m.orientation
-        q.x, q.y, q.z, q.w = (float(v) for v in matrix_to_quat(readings.imu_orientation))
-        w, a = m.angular_velocity, m.linear_acceleration
-        w.x, w.y, w.z = readings.imu_angular_velocity.tolist()
-        a.x, a.y, a.z = readings.imu_linear_acceleration.tolist()
-        self.pub_imu.publish(m)
+        values = (list(matrix_to_quat(readings.imu_orientation))
+                  + readings.imu_angular_velocity.tolist()
+                  + readings.imu_linear_acceleration.tolist())
+        self.pub_imu.publish(self._cdr_imu.serialize(ns, values))
 
     def _publish_ground_truth(self, stamp) -> None:
         """Publish the simulator's truth (analysis only; nothing that controls reads it)."""
@@ -852,6 +843,11 @@ class AtlasBridge(Node):
 def _diagonal(a: float, b: float, c: float) -> list:
     """Return a row-major 3x3 diagonal covariance as the 9 floats of a ROS message."""
     return [float(a), 0.0, 0.0, 0.0, float(b), 0.0, 0.0, 0.0, float(c)]
+
+
+def _pose_values(position, rotation) -> list:
+    """Return the 7 values of a geometry_msgs/Pose: position, then quaternion x y z w."""
+    return position.tolist() + [float(v) for v in matrix_to_quat(rotation)]
 
 
 def _fill_pose(pose, position, rotation) -> None:
