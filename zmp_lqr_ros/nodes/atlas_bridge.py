@@ -76,7 +76,7 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -93,7 +93,6 @@ from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTimi
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,
                                              POSE_FIELDS, WRENCH_FIELDS)
-from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
 from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
                                     MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
@@ -593,10 +592,6 @@ class AtlasBridge(Node):
         """Make :meth:`run` return (from another thread)."""
         self._stop.set()
 
-    def stopped(self) -> bool:
-        """Tell whether :meth:`stop` was called (the executor thread's end too)."""
-        return self._stop.is_set()
-
     def _on_contact_change(self) -> None:
         self._contact_changes += 1
         plan = self._active_plan
@@ -860,7 +855,7 @@ def _fill_pose(pose, position, rotation) -> None:
 
 def main(args=None) -> int:
     """
-    Run the bridge: the events executor in a thread, the simulation loop in the main thread.
+    Run the bridge: executor in a thread, the simulation loop in the main thread.
 
     SIGINT / SIGTERM stop the loop; then the executor, the node, PyBullet and
     rclpy are shut down in order (rclpy's own signal handler is not used, so
@@ -883,9 +878,11 @@ def main(args=None) -> int:
         node = AtlasBridge()
         if stop_requested.is_set():
             node.stop()
-        executor = make_executor(node.context)
+        # not the events executor: at the bridge's low message rates it saves little, and
+        # it was measured to leave latched plan messages untaken (doc/bridge.md#executors)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spin_thread = threading.Thread(target=_spin, args=(executor, node), daemon=True)
+        spin_thread = threading.Thread(target=_spin, args=(executor,), daemon=True)
         spin_thread.start()
         node.run()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -912,10 +909,10 @@ def main(args=None) -> int:
     return code
 
 
-def _spin(executor, node) -> None:
+def _spin(executor) -> None:
     try:
-        spin_until_shutdown(executor, node.context, until=node.stopped)
-    except KeyboardInterrupt:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: B902 - executor stopping during shutdown
         if rclpy.ok():

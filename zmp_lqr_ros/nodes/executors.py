@@ -1,5 +1,5 @@
 """
-The executor every node of the package spins: rclpy's C++ events executor where it exists.
+The executor of the nodes with high-rate subscriptions (the planner, the demo's recorder).
 
 rclpy's Python executors rebuild a wait set for every callback; at the bridge's sensing
 rates (5 topics at 250 Hz plus /clock) that cost the planner about 0.6 CPU s per second,
@@ -46,10 +46,3 @@ def spin_until_shutdown(executor, context: Optional[Context] = None,
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except ExternalShutdownException:
         pass
-
-
-def spin_node(node) -> None:
-    """Spin one node on :func:`make_executor`'s executor until its context shuts down."""
-    executor = make_executor(node.context)
-    executor.add_node(node)
-    spin_until_shutdown(executor, node.context)

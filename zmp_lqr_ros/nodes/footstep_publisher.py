@@ -31,7 +31,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, load_plan
 from zmp_lqr_ros.footsteps import StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
-from zmp_lqr_ros.nodes.executors import spin_node
 from zmp_lqr_ros.resources import config_path
 
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -167,7 +166,7 @@ def main(args=None) -> None:
     code = 0
     try:
         node = FootstepPublisherNode()
-        spin_node(node)
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError, ParameterException) as e:  # bad plan file or parameters

@@ -26,7 +26,6 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
 from zmp_lqr_ros.nodes import ros_conversions as conv
-from zmp_lqr_ros.nodes.executors import spin_node
 
 PARAMETERS = {
     'world_frame': ('world', 'frame of the pelvis pose, parent of the broadcast transform'),
@@ -107,7 +106,7 @@ def main(args=None) -> int:
             logger.error(TF2_MISSING.format(reason=err))
             return 1
         node = PelvisTfBroadcaster(TransformBroadcaster)
-        spin_node(node)
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as err:
