@@ -410,6 +410,40 @@ def test_replan_lag_from_each_contact_change_to_its_plan():
     assert s['replan_lag_ms_max'] == pytest.approx(32.0)
 
 
+def test_a_late_or_missing_replan_shows_as_a_long_lag():
+    """
+    One change replanned 0.3 s late, the last one never: both count, not dropped.
+
+    (The matching before 2026-12-16 took only plans stamped within 50 ms of a change and
+    reported the largest lag of such a walk as 32 ms.)
+    """
+    rec = synthetic_walk()
+    changes = sorted(t for side in wa.SIDES
+                     for interval in wa.contact_intervals(rec.wrench_t[side],
+                                                          rec.wrench[side][:, 2])
+                     for t in interval if 1.0 < t < math.inf)
+    first = rec.plans[0]
+    late = changes[3]
+    plans = [wa.PlanRecord(t + 0.01, t + 0.02, first.t, first.com, first.zmp)
+             for t in changes[:-1] if t != late]
+    plans.append(wa.PlanRecord(late + 0.3, late + 0.304, first.t, first.com, first.zmp))
+    rec.plans = [first] + sorted(plans, key=lambda p: p.stamp)
+    s = wa.summarize(rec)
+    end = max(float(t[-1]) for t in rec.wrench_t.values())
+    # the last change got no plan: its lag runs to the end of the recording
+    assert s['replan_lag_ms_max'] == pytest.approx(1e3 * (end - changes[-1]))
+    lags = wa.lags_to_plans(rec, changes)
+    assert lags[3] == pytest.approx(304.0)
+    assert [lag for i, lag in enumerate(lags) if i not in (3, 7)] == pytest.approx([20.0] * 6)
+
+
+def test_no_lag_without_replanning():
+    rec = synthetic_walk()
+    rec.plans = rec.plans[:1]
+    s = wa.summarize(rec)
+    assert s['replan_lag_ms_median'] is None and s['replan_lag_ms_max'] is None
+
+
 def _touch(rec, side, t_on, duration, xy):
     """Put ``side`` on the ground at ``xy`` carrying weight over [t_on, t_on + duration)."""
     sel = (rec.wrench_t[side] >= t_on) & (rec.wrench_t[side] < t_on + duration)

@@ -556,22 +556,38 @@ def plan_start(rec: WalkRecording) -> float:
     return rec.plans[0].stamp if rec.plans else math.inf
 
 
-def replan_lags(rec: WalkRecording, touchdowns: Sequence[Touchdown],
-                tolerance: float = 0.05) -> list:
-    """
-    Return, per touchdown, the sim time (ms) until the next plan reached the recorder.
+#: how long before a contact change (as the recorded wrench gives it) its replan may be
+#: stamped: the planner's detector (its own hysteresis) may see a slow lift-off earlier
+REPLAN_STAMP_LEAD_S = 0.02
 
-    Only plans stamped within ``tolerance`` s after the touchdown count as its
-    replan (none with replanning off): that is the planner's latency in
-    simulated time (zero in lockstep up to the contact debounce).
+
+def lags_to_plans(rec: WalkRecording, change_times: Sequence[float]) -> list:
     """
+    Return, per contact change, the sim time (ms) until its replan reached the recorder.
+
+    A change's replan is the first plan stamped after ``change_time -
+    REPLAN_STAMP_LEAD_S``, however late: a change that got no plan before the
+    recording ends (or the robot fell) counts up to that end, a lower bound, so
+    a stalled planner shows as a long lag instead of no lag. Empty with
+    replanning off (the first plan is the only one).
+    """
+    if len(rec.plans) < 2:
+        return []
+    last_sample = max((float(t[-1]) for t in rec.wrench_t.values() if len(t)), default=0.0)
+    end = rec.fall_time if rec.fall_time is not None else last_sample
+    stamps = np.array([plan.stamp for plan in rec.plans])
+    received = np.array([plan.received for plan in rec.plans])
     lags = []
-    for td in touchdowns:
-        for plan in rec.plans:
-            if td.time - 1e-9 <= plan.stamp <= td.time + tolerance:
-                lags.append(1e3 * (plan.received - td.time))
-                break
+    for t in sorted(change_times):
+        later = np.flatnonzero(stamps >= t - REPLAN_STAMP_LEAD_S)
+        arrival = received[later[0]] if len(later) else end
+        lags.append(1e3 * max(0.0, float(arrival) - t))
     return lags
+
+
+def replan_lags(rec: WalkRecording, touchdowns: Sequence[Touchdown]) -> list:
+    """Return, per touchdown, the sim time (ms) until its replan reached the recorder."""
+    return lags_to_plans(rec, [td.time for td in touchdowns])
 
 
 def _finite_stats(values) -> tuple:
@@ -745,16 +761,16 @@ def estimation_metrics(rec: WalkRecording, touchdowns: Sequence[Touchdown],
     return out
 
 
-def contact_change_lag_metrics(rec: WalkRecording, t0: float, contact_threshold: float = 50.0,
-                               tolerance: float = 0.05) -> dict:
+def contact_change_lag_metrics(rec: WalkRecording, t0: float,
+                               contact_threshold: float = 50.0) -> dict:
     """
     Return replan_lag_ms_median / _max: sim time from each contact change to its replan.
 
     Contact changes (lift-offs and touchdowns) from the recorded wrenches after
-    the plan start; a change's replan is the first plan stamped within
-    ``tolerance`` s after it, and its lag ends when that plan was received
-    (the bridge takes a plan over at its next physics step, so this is when
-    it is in force in the controller). Zero in lockstep, up to the debounce.
+    the plan start and before a fall, each matched by :func:`lags_to_plans`; the
+    lag ends when the plan was received (the bridge takes a plan over at its
+    next physics step, so this is when it is in force in the controller). Zero
+    in lockstep, up to the debounce.
     """
     changes = []
     end = rec.fall_time if rec.fall_time is not None else math.inf
@@ -765,13 +781,7 @@ def contact_change_lag_metrics(rec: WalkRecording, t0: float, contact_threshold:
         fz = np.asarray(rec.wrench[side], float)[:, 2]
         for t_on, t_off in contact_intervals(times, fz, contact_threshold):
             changes += [t for t in (t_on, t_off) if t0 < t < end and math.isfinite(t)]
-    lags = []
-    for t in sorted(changes):
-        for plan in rec.plans:
-            if t - 1e-9 <= plan.stamp <= t + tolerance:
-                lags.append(1e3 * (plan.received - t))
-                break
-    _, mx, median = _finite_stats(lags)
+    _, mx, median = _finite_stats(lags_to_plans(rec, changes))
     return {'replan_lag_ms_median': median, 'replan_lag_ms_max': mx}
 
 
