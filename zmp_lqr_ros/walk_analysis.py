@@ -21,6 +21,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from zmp_lqr_ros.replanning import ContactDetector
 from zmp_lqr_ros.robot.model import SIDES, SOLE_LENGTH, SOLE_WIDTH
 
 _LOG = logging.getLogger(__name__)
@@ -556,17 +557,11 @@ def plan_start(rec: WalkRecording) -> float:
     return rec.plans[0].stamp if rec.plans else math.inf
 
 
-#: how long before a contact change (as the recorded wrench gives it) its replan may be
-#: stamped: the planner's detector (its own hysteresis) may see a slow lift-off earlier
-REPLAN_STAMP_LEAD_S = 0.02
-
-
 def lags_to_plans(rec: WalkRecording, change_times: Sequence[float]) -> list:
     """
     Return, per contact change, the sim time (ms) until its replan reached the recorder.
 
-    A change's replan is the first plan stamped after ``change_time -
-    REPLAN_STAMP_LEAD_S``, however late: a change that got no plan before the
+    A change's replan is the first plan stamped at or after it, however late: a change that got no plan before the
     recording ends (or the robot fell) counts up to that end, a lower bound, so
     a stalled planner shows as a long lag instead of no lag. Empty with
     replanning off (the first plan is the only one).
@@ -579,7 +574,7 @@ def lags_to_plans(rec: WalkRecording, change_times: Sequence[float]) -> list:
     received = np.array([plan.received for plan in rec.plans])
     lags = []
     for t in sorted(change_times):
-        later = np.flatnonzero(stamps >= t - REPLAN_STAMP_LEAD_S)
+        later = np.flatnonzero(stamps >= t - 1e-9)
         arrival = received[later[0]] if len(later) else end
         lags.append(1e3 * max(0.0, float(arrival) - t))
     return lags
@@ -766,21 +761,25 @@ def contact_change_lag_metrics(rec: WalkRecording, t0: float,
     """
     Return replan_lag_ms_median / _max: sim time from each contact change to its replan.
 
-    Contact changes (lift-offs and touchdowns) from the recorded wrenches after
-    the plan start and before a fall, each matched by :func:`lags_to_plans`; the
-    lag ends when the plan was received (the bridge takes a plan over at its
-    next physics step, so this is when it is in force in the controller). Zero
-    in lockstep, up to the debounce.
+    Contact changes (lift-offs and touchdowns) after the plan start and before
+    a fall, found in the recorded wrenches by the planner's own detector
+    (:class:`~zmp_lqr_ros.replanning.ContactDetector`, its default hysteresis
+    and debounce), so that a tap the planner rightly ignores is not counted as
+    a change waiting for its replan; each is matched by :func:`lags_to_plans`.
+    The lag ends when the plan was received (the bridge takes a plan over at
+    its next physics step, so this is when it is in force in the controller).
+    Zero in lockstep, up to the debounce.
     """
     changes = []
     end = rec.fall_time if rec.fall_time is not None else math.inf
     for side in SIDES:
-        times = np.asarray(rec.wrench_t.get(side, np.zeros(0)), float)
-        if not len(times):
-            continue
-        fz = np.asarray(rec.wrench[side], float)[:, 2]
-        for t_on, t_off in contact_intervals(times, fz, contact_threshold):
-            changes += [t for t in (t_on, t_off) if t0 < t < end and math.isfinite(t)]
+        detector = ContactDetector(contact_threshold)
+        for t, wrench in zip(rec.wrench_t.get(side, ()), rec.wrench.get(side, ())):
+            if not (math.isfinite(t) and math.isfinite(wrench[2])):
+                continue
+            event = detector.update(float(wrench[2]), float(t))
+            if event is not None and t0 < event[1] < end:
+                changes.append(event[1])
     _, mx, median = _finite_stats(lags_to_plans(rec, changes))
     return {'replan_lag_ms_median': median, 'replan_lag_ms_max': mx}
 
