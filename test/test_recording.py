@@ -127,6 +127,7 @@ def recorded(ros_context, tmp_path_factory):  # noqa: F811
     last = SENSING - 1
     caught_up = (recorder.caught_up(0.01 * last), recorder.caught_up(0.01 * last + 0.001))
     last_stamp = dict(recorder.last_stamp)
+    recorder.mark_walk_end()
     recorder.close(12.5, push_time=1.2, push_duration=0.1)
     executor.shutdown()
     node.destroy_node()
@@ -185,6 +186,9 @@ def test_read_mcap_rebuilds_the_walk(recorded):
     assert rec.plans[2].zmp[:, 0] == pytest.approx([20.0 - i for i in range(5)])
     assert rec.sim_time_elapsed == pytest.approx(0.01 * (SENSING - 1))
     assert rec.wall_time_elapsed == 12.5
+    # the walk's end as the recorder saw it live: the last clock, after the first one
+    assert rec.walk_sim_elapsed == pytest.approx(0.01 * (SENSING - 1))
+    assert rec.walk_wall_elapsed > 0.0
     assert rec.push_time == 1.2 and rec.push_duration == 0.1
     assert rec.replan_times_ms == [1.5]
     assert rec.fall_time is None

@@ -437,6 +437,15 @@ def test_a_late_or_missing_replan_shows_as_a_long_lag():
     assert [lag for i, lag in enumerate(lags) if i not in (3, 7)] == pytest.approx([20.0] * 6)
 
 
+def test_real_time_factor_ends_with_the_walk_not_with_the_shutdown():
+    """A drained tail after the walk (clock span 2 s longer in wall time) does not count."""
+    rec = synthetic_walk()
+    rec.sim_time_elapsed, rec.sim_wall_elapsed = 8.0, 10.0     # clock span incl. shutdown
+    assert wa.summarize(rec)['real_time_factor'] == pytest.approx(0.8)
+    rec.walk_sim_elapsed, rec.walk_wall_elapsed = 7.5, 7.5
+    assert wa.summarize(rec)['real_time_factor'] == pytest.approx(1.0)
+
+
 def test_no_lag_without_replanning():
     rec = synthetic_walk()
     rec.plans = rec.plans[:1]

@@ -251,6 +251,7 @@ def run_walk(opts: WalkOptions) -> dict:
         procs.start('footstep_publisher', publisher)
         state.wait_for(lambda: bool(recorder.plans), opts.plan_timeout, 'the first plan')
         state.walk()
+        recorder.mark_walk_end()
         _catch_up(state, recorder)
     except KeyboardInterrupt:
         interrupted = True

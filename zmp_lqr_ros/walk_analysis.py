@@ -87,6 +87,8 @@ class WalkRecording:
     sim_time_elapsed: float = 0.0
     wall_time_elapsed: float = 0.0      # the whole run, node start-up included
     sim_wall_elapsed: float = 0.0       # wall time while the sim clock advanced
+    walk_sim_elapsed: float = 0.0       # sim / wall time from the start to the walk's end,
+    walk_wall_elapsed: float = 0.0      # before catch-up and shutdown (recorder metadata)
     replan_times_ms: list = field(default_factory=list)     # planner-reported, per replan
     push_time: Optional[float] = None
     push_duration: float = 0.0
@@ -212,6 +214,9 @@ def read_mcap(path) -> WalkRecording:
     if advance_ns is not None:
         rec.sim_wall_elapsed = 1e-9 * (last_clock_ns - advance_ns)
     rec.wall_time_elapsed = float(meta.get('wall_time_elapsed', 0.0))
+    if meta.get('walk_wall_s', 'none') != 'none':
+        rec.walk_sim_elapsed = float(meta['walk_sim_s'])
+        rec.walk_wall_elapsed = float(meta['walk_wall_s'])
     push = meta.get('push_time', 'none')
     rec.push_time = None if push == 'none' else float(push)
     rec.push_duration = float(meta.get('push_duration', 0.0))
@@ -652,8 +657,12 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
     summary['replan_lag_sim_ms_max'] = _finite_stats(lags)[1]
     # simulation speed while the sim clock runs; node start-up is in wall_time_s only
     walk_wall = rec.sim_wall_elapsed if rec.sim_wall_elapsed > 0 else rec.wall_time_elapsed
-    summary['real_time_factor'] = (float(rec.sim_time_elapsed / walk_wall)
-                                   if walk_wall > 0 else None)
+    if rec.walk_wall_elapsed > 0:
+        # up to the walk's end: the shutdown's drained tail is not walking time
+        summary['real_time_factor'] = float(rec.walk_sim_elapsed / rec.walk_wall_elapsed)
+    else:
+        summary['real_time_factor'] = (float(rec.sim_time_elapsed / walk_wall)
+                                       if walk_wall > 0 else None)
     summary['sim_time_s'] = float(rec.sim_time_elapsed)
     summary['wall_time_s'] = float(rec.wall_time_elapsed)
     summary['sim_wall_time_s'] = float(walk_wall)

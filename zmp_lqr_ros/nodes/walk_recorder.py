@@ -92,6 +92,7 @@ class WalkRecorder:
         self.first_clock_sim = None
         self.advance_wall = None        # wall time the sim clock first moved on
         self.last_clock_wall = None
+        self.walk_end = None            # (sim, wall) when the walk proper ended (mark_walk_end)
         self.footsteps = None           # planned sides, in walking order
         self.plans = []                 # (stamp, t_final) of each received plan
         self.fallen = False
@@ -217,6 +218,17 @@ class WalkRecorder:
         """Return the end time of the latest plan (sim s; -inf before the first)."""
         return self.plans[-1][1] if self.plans else -math.inf
 
+    def mark_walk_end(self) -> None:
+        """
+        Note the sim and wall time the walk ended at, before catch-up and node shutdown.
+
+        The real-time factor is measured up to here: messages drained while the nodes
+        stop arrive in a burst, late, and would count the shutdown as walking time.
+        """
+        if self.advance_wall is not None and self.sim_time is not None:
+            self.walk_end = (self.sim_time - self.first_clock_sim,
+                             time.monotonic() - self.advance_wall)
+
     def close(self, wall_elapsed: float, push_time: Optional[float] = None,
               push_duration: float = 0.0) -> None:
         """Write the run's metadata (not on any topic) and finish the file."""
@@ -225,6 +237,8 @@ class WalkRecorder:
             'push_time': 'none' if push_time is None else repr(float(push_time)),
             'push_duration': repr(float(push_duration)),
             'contact_threshold': repr(float(self.threshold)),
+            'walk_sim_s': 'none' if self.walk_end is None else repr(self.walk_end[0]),
+            'walk_wall_s': 'none' if self.walk_end is None else repr(self.walk_end[1]),
             'left_foot_frame': next(k for k, v in self.frames.items() if v == 'left'),
             'right_foot_frame': next(k for k, v in self.frames.items() if v == 'right')})
         self.bag.close()
