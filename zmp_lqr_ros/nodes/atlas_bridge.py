@@ -853,6 +853,10 @@ def _fill_pose(pose, position, rotation) -> None:
 
 # ----------------------------------------------------------------------------- main
 
+#: Python's GIL switch interval in the bridge process (default 5 ms)
+GIL_SWITCH_INTERVAL_S = 0.0002
+
+
 def main(args=None) -> int:
     """
     Run the bridge: executor in a thread, the simulation loop in the main thread.
@@ -862,6 +866,11 @@ def main(args=None) -> int:
     nothing is published on a context being torn down).
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # The simulation loop keeps the GIL busy; each time the executor thread gives the GIL
+    # up in a C call (wait, take) it waits up to one switch interval to get it back. With
+    # Python's 5 ms default the plans reached the QP walk's controller up to 274-488 ms
+    # after a contact change, against 28-54 ms at 0.2 ms (doc/bridge.md#executors).
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     node = None
     executor = None
     spin_thread = None
