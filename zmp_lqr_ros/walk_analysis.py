@@ -569,8 +569,8 @@ def lags_to_plans(rec: WalkRecording, change_times: Sequence[float]) -> list:
     A change's replan is the first plan stamped at or after it, however late:
     a change that got no plan before the recording ends (or the robot fell)
     counts up to that end, a lower bound, so a stalled planner shows as a long
-    lag instead of no lag. Empty with
-    replanning off (the first plan is the only one).
+    lag instead of no lag. Empty with replanning off (the first plan is the
+    only one).
     """
     if len(rec.plans) < 2:
         return []

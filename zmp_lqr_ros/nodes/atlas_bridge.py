@@ -869,7 +869,7 @@ def main(args=None) -> int:
     # The simulation loop keeps the GIL busy; each time the executor thread gives the GIL
     # up in a C call (wait, take) it waits up to one switch interval to get it back. With
     # Python's 5 ms default the plans reached the QP walk's controller up to 274-488 ms
-    # after a contact change, against 28-54 ms at 0.2 ms (doc/bridge.md#executors).
+    # after a contact change, against 28-54 ms at 0.2 ms (doc/bridge.md, GIL switch interval).
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     node = None
     executor = None

@@ -32,17 +32,16 @@ def make_executor(context: Optional[Context] = None):
     return EventsExecutor(context=context)
 
 
-def spin_until_shutdown(executor, context: Optional[Context] = None,
-                        until=None) -> None:
+def spin_until_shutdown(executor, context: Optional[Context] = None) -> None:
     """
-    Dispatch callbacks until the context shuts down (or ``until()`` is true).
+    Dispatch callbacks until the context shuts down.
 
     Returns normally on shutdown: an ExternalShutdownException raised by a wait that the
     shutdown interrupted is the normal way out here, not an error.
     """
     context = context or rclpy.get_default_context()
     try:
-        while context.ok() and not (until is not None and until()):
+        while context.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except ExternalShutdownException:
         pass
