@@ -45,6 +45,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.walk_bench_results',
     'zmp_lqr_ros.resources',
     'zmp_lqr_ros.node_processes',
+    'zmp_lqr_ros.process_scheduling',
     'zmp_lqr_ros.robot.pybullet_check',
 ]
 

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from zmp_lqr_ros import demo, node_processes, resources
+from zmp_lqr_ros import demo, node_processes, process_scheduling, resources
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH = ROOT / 'launch' / 'walk.launch.py'
@@ -235,6 +235,70 @@ def test_private_environment():
     assert node_processes.private_environment(7)['ROS_DOMAIN_ID'] == '7'
 
 
+def _fifo_permitted() -> bool:
+    """Tell whether this user may put a process on SCHED_FIFO (tried on a throwaway child)."""
+    child = subprocess.Popen(['sleep', '30'])
+    try:
+        return process_scheduling.set_fifo(child.pid, 1)[1] is None
+    finally:
+        child.kill()
+        child.wait()
+
+
+THREADS_CHILD = (
+    'import threading, time\n'
+    'for _ in range(3):\n'
+    '    threading.Thread(target=time.sleep, args=(30,), daemon=True).start()\n'
+    'print("ready", flush=True)\n'
+    'time.sleep(30)\n')
+
+
+def test_set_fifo_reaches_every_thread_or_says_why_not():
+    child = subprocess.Popen([sys.executable, '-c', THREADS_CHILD], stdout=subprocess.PIPE,
+                             text=True)
+    try:
+        assert child.stdout.readline().strip() == 'ready'
+        tids = process_scheduling.thread_ids(child.pid)
+        assert len(tids) >= 4 and child.pid in tids
+        assert 'SCHED_OTHER' in process_scheduling.describe(child.pid)
+        changed, problem = process_scheduling.set_fifo(child.pid, 7)
+        policies = {(os.sched_getscheduler(t), os.sched_getparam(t).sched_priority)
+                    for t in tids}
+        if problem is None:
+            assert changed == len(tids)
+            assert policies == {(os.SCHED_FIFO, 7)}
+            assert process_scheduling.describe(child.pid) == f'SCHED_FIFO 7 ({len(tids)} threads)'
+        else:
+            assert 'ulimit -r' in problem and changed == 0
+            assert policies == {(os.SCHED_OTHER, 0)}
+    finally:
+        child.kill()
+        child.wait()
+    assert process_scheduling.thread_ids(child.pid) == []
+    gone = f'process {child.pid} has no threads (exited?)'
+    assert process_scheduling.set_fifo(child.pid, 7) == (0, gone)
+    with pytest.raises(ValueError, match=r'\[1, 99\]'):
+        process_scheduling.set_fifo(os.getpid(), 0)
+
+
+def test_without_permission_the_planner_keeps_the_default_scheduler(monkeypatch, tmp_path):
+    def refuse(tid, policy, param):
+        raise PermissionError(1, 'Operation not permitted')
+    monkeypatch.setattr(os, 'sched_setscheduler', refuse)
+    child = subprocess.Popen(['sleep', '30'])
+    try:
+        opts = demo.WalkOptions(output=tmp_path, quiet=True)
+        assert opts.planner_priority == demo.PLANNER_PRIORITY > 0
+        text = demo._schedule_planner(child.pid, opts)
+        assert text.startswith('SCHED_OTHER (1 threads); SCHED_FIFO 10 asked: SCHED_FIFO not '
+                               'permitted (Operation not permitted)')
+        assert demo._schedule_planner(child.pid, demo.WalkOptions(
+            output=tmp_path, planner_priority=0)) == 'SCHED_OTHER (1 threads)'
+    finally:
+        child.kill()
+        child.wait()
+
+
 def test_bad_arguments_exit_with_usage(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         demo.main(['--push', '-5', '--output', str(tmp_path)])
@@ -242,6 +306,11 @@ def test_bad_arguments_exit_with_usage(tmp_path, capsys):
     with pytest.raises(SystemExit):
         demo.main(['--plan', str(tmp_path / 'missing.yaml')])
     assert 'no such file' in capsys.readouterr().err
+    for priority in ('100', '-1'):
+        with pytest.raises(SystemExit):
+            demo.main(['--planner-priority', priority, '--output', str(tmp_path)])
+        assert '--planner-priority must be 0 or in [1, 99]' in capsys.readouterr().err
+    assert demo.parse_args(['--planner-priority', '0']).planner_priority == 0
 
 
 def test_plan_only_prints_solve_time_and_writes_the_figure(tmp_path, capsys):
@@ -364,6 +433,14 @@ def test_four_step_walk_with_a_push_completes(walks):
     assert 0.0 < s['estimated_com_error_rms_m'] < 0.01
     assert s['estimator_drift_final_m'] < 0.03
     assert s['replan_lag_ms_median'] is not None and s['replan_lag_ms_max'] >= 0.0
+    # the planner on SCHED_FIFO where allowed, else the reason (doc/demo.md)
+    planner = s['scheduling']['zmp_planner']
+    if _fifo_permitted():
+        assert planner.startswith('SCHED_FIFO %d (' % demo.PLANNER_PRIORITY), planner
+    else:
+        assert 'SCHED_FIFO not permitted' in planner, planner
+    diag = s['planner_diagnostics']
+    assert 0.0 < float(diag['cpu_ms_median']) <= float(diag['total_ms_median'])
     for name in ('summary.json', 'steps.json', 'walk.mcap', 'walk.png',
                  'foot_tracking.png', 'plan.png'):
         assert (out / name).is_file(), name

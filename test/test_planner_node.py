@@ -246,6 +246,20 @@ def test_touchdown_away_from_the_plan_moves_the_zmp_onto_the_sensed_foot(harness
     assert np.abs(single - planned).max() > 0.04
 
 
+def test_replan_latency_reports_the_cpu_time_within_the_wall_time(harness, paper):
+    _send_plan(harness, plan_to_path(paper, T_START))
+    liftoff = paper.zmp_reference().schedule.liftoff_times[0]
+    lift_ns = T_START + int((liftoff + 0.05) * 1e9)
+    harness.set_time(lift_ns)
+    _force_change(harness, paper.steps[0].side, 0.0, lift_ns)
+    latency = harness.planner.last_latency
+    # the same thread from the same wrench: its CPU time cannot exceed the wall time
+    assert 0.0 < latency['cpu'] <= latency['total'] + 1e-6
+    values = harness.planner.status()[2]
+    assert 0.0 < float(values['cpu_ms']) <= float(values['total_ms']) + 1e-3
+    assert float(values['cpu_ms_median']) > 0.0
+
+
 def test_contact_chatter_does_not_storm(harness, paper):
     _send_plan(harness, plan_to_path(paper, T_START))
     base = T_START + NS

@@ -36,7 +36,7 @@ from typing import Optional
 
 import numpy as np
 
-from zmp_lqr_ros import resources
+from zmp_lqr_ros import process_scheduling, resources
 from zmp_lqr_ros import walk_analysis as wa
 from zmp_lqr_ros.footstep_plans import plan_timing_parameters
 from zmp_lqr_ros.node_processes import NODE_CONFIGS, private_environment, ProcessSet, RunError
@@ -50,6 +50,8 @@ EXPERIMENT_RUNS = (
     ('poor tracking, no replanning', dict(poor_foot_tracking=True, replan=False)),
 )
 POOR_TRACKING_SCALE = 0.1
+#: the planner's SCHED_FIFO priority (doc/demo.md#scheduling-the-planner); 0 = not real time
+PLANNER_PRIORITY = 10
 RECORDING_FILE = 'walk.mcap'
 VIDEO_FILE = 'walk.mp4'
 
@@ -76,6 +78,7 @@ class WalkOptions:
     planner_params: dict = field(default_factory=dict)
     quiet: bool = False
     video: bool = False
+    planner_priority: int = PLANNER_PRIORITY    # SCHED_FIFO priority, 0 = default scheduling
 
 
 # ----------------------------------------------------------------------------- plan helpers
@@ -230,6 +233,7 @@ def run_walk(opts: WalkOptions) -> dict:
     error = None
     wall_start = time.monotonic()
     summary = {}
+    scheduling = {}
     interrupted = False
     stop = _StopRequest()
     try:
@@ -244,6 +248,7 @@ def run_walk(opts: WalkOptions) -> dict:
         state.wait_for(lambda: all(recorder.node.count_publishers(topic) >= 1
                                    for topic in ('com_reference', 'lqr_gains')),
                        opts.plan_timeout, 'the planner')
+        scheduling = {'zmp_planner': _schedule_planner(procs.procs[-1].pid, opts)}
         # the bridge holds sim time at its start until the planner and this recorder
         # subscribe and the first plan arrived (wait_for_plan): the walk starts from the
         # standing robot, however long start-up and discovery take
@@ -269,7 +274,8 @@ def run_walk(opts: WalkOptions) -> dict:
         if recorder is not None:
             try:
                 rec = _finish_recording(recorder, wall, push_time, opts)
-                summary = _write_outputs(out, rec, recorder, opts, plan, codes, cpu, error)
+                summary = _write_outputs(out, rec, recorder, opts, plan, codes, cpu, error,
+                                         scheduling)
             except Exception as err:    # noqa: B902 - outputs are best effort on failure
                 if error is None:
                     raise
@@ -290,6 +296,17 @@ def run_walk(opts: WalkOptions) -> dict:
     if error is not None:
         raise RunError(error)
     return summary
+
+
+def _schedule_planner(pid: int, opts: WalkOptions) -> str:
+    """Put the planner's threads on SCHED_FIFO (if asked and allowed); say how they run."""
+    if opts.planner_priority and process_scheduling.is_linux():
+        _, problem = process_scheduling.set_fifo(pid, opts.planner_priority)
+        if problem:
+            _say(opts, f'zmp_planner stays on the default scheduler: {problem}')
+            return (f'{process_scheduling.describe(pid)}; SCHED_FIFO '
+                    f'{opts.planner_priority} asked: {problem}')
+    return process_scheduling.describe(pid)
 
 
 def _make_recorder(context, out: Path):
@@ -450,7 +467,8 @@ def _write_video(out: Path, rec: wa.WalkRecording, opts: WalkOptions) -> dict:
 
 
 def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions,
-                   plan, codes: dict, cpu: dict, error: Optional[str]) -> dict:
+                   plan, codes: dict, cpu: dict, error: Optional[str],
+                   scheduling: Optional[dict] = None) -> dict:
     summary = wa.summarize(rec, recorder.threshold)
     summary['plan'] = plan.name
     summary['options'] = {
@@ -458,7 +476,8 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
         'push_newtons': opts.push, 'poor_foot_tracking': opts.poor_foot_tracking,
         'foot_tracking_gain_scale': POOR_TRACKING_SCALE if opts.poor_foot_tracking else 1.0,
         'replan_on_contact': opts.replan, 'feedback_gain_scale': opts.feedback_gain_scale,
-        'real_time_factor_limit': opts.real_time_factor, 'controller': opts.controller}
+        'real_time_factor_limit': opts.real_time_factor, 'controller': opts.controller,
+        'planner_priority': opts.planner_priority}
     summary['sensing'] = str(opts.bridge_params.get('sensing', 'estimated'))
     configured_seed = _yaml_params('atlas_bridge').get('sensor_seed')
     summary['sensor_seed'] = opts.bridge_params.get('sensor_seed', configured_seed)
@@ -470,6 +489,7 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
     summary['exit_codes'] = codes
     # whole processes, start-up included: what the walk cost the machine's cores
     summary['process_cpu_s'] = cpu
+    summary['scheduling'] = scheduling or {}
     summary['error'] = error
     steps = summary.pop('steps')
     (out / 'summary.json').write_text(json.dumps(_jsonable(summary), indent=2) + '\n')
@@ -597,6 +617,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument('--timeout', type=float, default=600.0, help='wall seconds per walk')
     p.add_argument('--domain-id', type=int, default=None,
                    help='ROS_DOMAIN_ID of the run (default: a random private one)')
+    p.add_argument('--planner-priority', type=int, default=PLANNER_PRIORITY, metavar='N',
+                   help='run the planner\'s threads on SCHED_FIFO at priority N (1-99; '
+                        f'default {PLANNER_PRIORITY}; needs CAP_SYS_NICE or ulimit -r >= N, '
+                        'else the planner stays on the default scheduler); 0 = never')
     p.add_argument('--quiet', action='store_true', help='no progress output')
     p.add_argument('--video', action='store_true',
                    help='after the walk, render walk.mp4 offscreen from walk.mcap')
@@ -605,6 +629,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         p.error('--push must be a finite force >= 0')
     if args.timeout <= 0:
         p.error('--timeout must be > 0')
+    low, high = process_scheduling.FIFO_PRIORITY_RANGE
+    if args.planner_priority != 0 and not low <= args.planner_priority <= high:
+        p.error(f'--planner-priority must be 0 or in [{low}, {high}]')
     if args.plan is not None and not args.plan.is_file():
         p.error(f'--plan {args.plan}: no such file')
     for flag in ('bridge_param', 'planner_param'):
@@ -664,6 +691,7 @@ def main(argv=None) -> int:
                        feedback_gain_scale=args.feedback_gain_scale,
                        controller=args.controller, domain_id=args.domain_id,
                        quiet=args.quiet, video=args.video,
+                       planner_priority=args.planner_priority,
                        bridge_params=args.bridge_param, planner_params=args.planner_param)
     try:
         if args.experiment:

@@ -255,6 +255,8 @@ class ZmpPlannerNode(Node):
         self.coalesced_replans = 0
         self.deferred_replans = 0
         self.path_seconds = 0.0
+        # per thread: the CPU time at the input that started a replan (wall - CPU = waiting)
+        self._replan_clock = threading.local()
         self._lock = threading.Lock()
 
         self.pub_com = self.create_publisher(MultiDOFJointTrajectory, 'com_reference',
@@ -348,7 +350,7 @@ class ZmpPlannerNode(Node):
 
     def _on_footsteps_raw(self, data: bytes) -> None:
         """Check the pose count of a serialized plan first, then decode it."""
-        received = time.perf_counter()
+        received = self._start_clock()
         try:
             # the peek only understands little-endian CDR; anything else is decoded fully
             count = conv.path_pose_count(data) if data[:2] == b'\x00\x01' else 0
@@ -362,7 +364,7 @@ class ZmpPlannerNode(Node):
         self._on_footsteps(msg, received)
 
     def _on_footsteps(self, msg: Path, received: Optional[float] = None) -> None:
-        received = time.perf_counter() if received is None else received
+        received = self._start_clock() if received is None else received
         with self._lock:
             replan = self._new_plan(msg, received)
         if replan is not None:
@@ -426,7 +428,7 @@ class ZmpPlannerNode(Node):
             self._error('ignored com_state', e)
 
     def _on_wrench(self, side: str, data: bytes) -> None:
-        received = time.perf_counter()
+        received = self._start_clock()
         self.wrench_count += 1
         try:
             stamp_ns, force, _ = conv.normal_force_from_cdr(data, '%s_foot/wrench' % side)
@@ -559,7 +561,7 @@ class ZmpPlannerNode(Node):
             now = self._t(self.now_ns())
             self._apply_contact_events(now)
             if s.active(now):
-                received = time.perf_counter()
+                received = self._start_clock()
                 try:
                     replan = s.replan(now, 'parameters: ' + ', '.join(sorted(changed)))
                 except ValueError as e:
@@ -571,6 +573,12 @@ class ZmpPlannerNode(Node):
         return None
 
     # ------------------------------------------------------------ publishing
+
+    def _start_clock(self) -> float:
+        """Start timing a possible replan in this thread: return the wall clock (s)."""
+        wall = time.perf_counter()
+        self._replan_clock.cpu = time.thread_time()   # read inside the wall interval
+        return wall
 
     def _arrays(self, replan: Replan) -> conv.TrajectoryArrays:
         s = replan.samples
@@ -593,13 +601,16 @@ class ZmpPlannerNode(Node):
         c1 = time.perf_counter()
         self.pub_com.publish(com)
         self.pub_gains.publish(gains)
+        cpu_end = time.thread_time()
         c2 = time.perf_counter()
+        cpu = cpu_end - getattr(self._replan_clock, 'cpu', cpu_end)
         self.replans += 1
         self.last_cause = replan.cause
         latency = dict(replan.durations)
         latency['message'] = c1 - c0
         latency['publish'] = c2 - c1
         latency['total'] = c2 - received
+        latency['cpu'] = cpu
         if record_latency:  # a deferred replan's wait is the rate limit's, not a latency
             self.last_latency = latency
             self.latencies.append(latency)
@@ -700,7 +711,7 @@ class ZmpPlannerNode(Node):
         for key, name in (('com_state', 'com_state_age_s'), ('left', 'left_pose_age_s'),
                           ('right', 'right_pose_age_s')):
             values[name] = '' if ages[key] is None else '%.3f' % ages[key]
-        for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total'):
+        for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total', 'cpu'):
             values['%s_ms' % key] = '%.3f' % (1e3 * lat[key]) if key in lat else ''
         values.update(self.latency_summary())
         warnings = list(self.warnings.values())
@@ -725,7 +736,7 @@ class ZmpPlannerNode(Node):
         if not recent:
             return {}
         out = {}
-        for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total'):
+        for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total', 'cpu'):
             out['%s_ms_median' % key] = '%.3f' % (1e3 * float(np.median([r[key] for r in recent])))
         total = 1e3 * np.array([r['total'] for r in recent])
         for q in (90, 99):
