@@ -37,6 +37,24 @@ def test_cdr_self_test_passes():
     assert conv.cdr_self_test() is None
 
 
+def test_cdr_self_test_catches_a_wrong_length_or_a_wrong_byte(monkeypatch):
+    """The start-up check fails (and the node falls back to objects) on any byte-level fault."""
+    right = conv.com_reference_to_cdr
+    monkeypatch.setattr(conv, 'com_reference_to_cdr', lambda a, f: right(a, f) + b'\x00' * 8)
+    assert conv.cdr_self_test() == ('MultiDOFJointTrajectory: 388 bytes, rclpy 380 '
+                                    "(frame 'w', 1 points)")
+    right_path = conv.path_to_cdr
+
+    def nonzero_padding(*args):
+        # the 4-byte encapsulation options field: never read by the decoder, not a zero
+        data = bytearray(right_path(*args))
+        data[2] = 0x5A
+        return bytes(data)
+    monkeypatch.setattr(conv, 'com_reference_to_cdr', right)
+    monkeypatch.setattr(conv, 'path_to_cdr', nonzero_padding)
+    assert conv.cdr_self_test() == "Path: byte 2 differs from rclpy's (frame 'w', 1 points)"
+
+
 @pytest.mark.parametrize('frame', ['world', 'odom', 'w'])
 def test_cdr_bytes_equal_the_object_messages(arrays, frame):
     com = deserialize_message(conv.com_reference_to_cdr(arrays, frame), MultiDOFJointTrajectory)

@@ -717,10 +717,23 @@ def cdr_self_test() -> Optional[str]:
 
     Returns None when the bytes (com_reference, lqr_gains and the reference
     Paths) deserialize to exactly the messages that the object path builds
-    (for several frame-id lengths, i.e. all paddings), else a string
+    (for several frame-id lengths, i.e. all paddings) and equal rclpy's
+    serialization of those messages byte for byte, except where ours hold a
+    zero (alignment padding, which rclpy leaves as it finds it in its buffer)
+    and past our end (rclpy's JointTrajectory bytes run 16 bytes per point
+    longer than the content, bytes that no decoder reads), else a string
     describing the mismatch.
     """
-    from rclpy.serialization import deserialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    def bytes_differ(ours: bytes, msg) -> Optional[str]:
+        theirs = serialize_message(msg)
+        if len(ours) > len(theirs):
+            return '%d bytes, rclpy %d' % (len(ours), len(theirs))
+        mine = np.frombuffer(ours, np.uint8)
+        other = np.frombuffer(theirs, np.uint8)[:len(ours)]
+        wrong = np.flatnonzero((mine != other) & (mine != 0))
+        return None if wrong.size == 0 else 'byte %d differs from rclpy\'s' % wrong[0]
     rng = np.random.default_rng(1)
     for frame in ('w', 'wo', 'wor', 'worl', 'world', 'map_frame_x'):
         for m in (1, 2, 3, 7):
@@ -735,8 +748,12 @@ def cdr_self_test() -> Optional[str]:
                     got = deserialize_message(build_bytes(arr, frame), kind)
                 except Exception as e:  # noqa: B902 - report any failure as a mismatch
                     return '%s: %s' % (kind.__name__, e)
-                if got != build_msg(arr, frame):
+                expected = build_msg(arr, frame)
+                if got != expected:
                     return '%s differs (frame %r, %d points)' % (kind.__name__, frame, m)
+                problem = bytes_differ(build_bytes(arr, frame), expected)
+                if problem:
+                    return '%s: %s (frame %r, %d points)' % (kind.__name__, problem, frame, m)
             path = (arr.stamp_ns, frame, arr.offsets_ns, arr.com, arr.com_z)
             try:
                 got = deserialize_message(path_to_cdr(*path), Path)
@@ -744,6 +761,9 @@ def cdr_self_test() -> Optional[str]:
                 return 'Path: %s' % e
             if got != path_to_msg(*path):
                 return 'Path differs (frame %r, %d points)' % (frame, m)
+            problem = bytes_differ(path_to_cdr(*path), got)
+            if problem:
+                return 'Path: %s (frame %r, %d points)' % (problem, frame, m)
     return None
 
 
