@@ -55,6 +55,8 @@ def generate_launch_description():
         'push_force': '0.0',
         'push_time': '-1.0',
         'rviz': 'false',
+        # > 0: the planner under 'chrt -f N' (SCHED_FIFO; needs CAP_SYS_NICE or ulimit -r)
+        'planner_priority': '0',
     }
     declared = [DeclareLaunchArgument(name, default_value=value) for name, value in args.items()]
 
@@ -65,7 +67,8 @@ def generate_launch_description():
         """Return the three nodes, with the step timing of the plan file given at launch."""
         plan_file = resolve_plan_file(LaunchConfiguration('plan_file').perform(context))
         timing = plan_timing_parameters(load_plan(plan_file))
-        return _walk_nodes(config, arg, plan_file, timing)
+        priority = int(LaunchConfiguration('planner_priority').perform(context))
+        return _walk_nodes(config, arg, plan_file, timing, priority)
 
     with_rviz = IfCondition(LaunchConfiguration('rviz'))
     with open(os.path.join(share, 'urdf', 'atlas_like.urdf')) as f:
@@ -85,7 +88,7 @@ def generate_launch_description():
                                          robot_state_publisher, pelvis_tf, rviz])
 
 
-def _walk_nodes(config, arg, plan_file, timing):
+def _walk_nodes(config, arg, plan_file, timing, planner_priority=0):
     """Return atlas_bridge, zmp_planner and footstep_publisher; timing: the plan's."""
     bridge = Node(
         package=PACKAGE, executable='atlas_bridge', name='atlas_bridge', output='screen',
@@ -104,9 +107,11 @@ def _walk_nodes(config, arg, plan_file, timing):
             'push_time': arg('push_time', float),
             **timing,
         }])
+    # doc/demo.md#scheduling-the-planner: SCHED_FIFO keeps the replans off the other loads
+    realtime = {'prefix': 'chrt -f %d' % planner_priority} if planner_priority > 0 else {}
     planner = Node(
         package=PACKAGE, executable='zmp_planner', name='zmp_planner', output='screen',
-        parameters=[os.path.join(config, 'planner.yaml'), {
+        **realtime, parameters=[os.path.join(config, 'planner.yaml'), {
             'use_sim_time': True,
             'replan_on_contact': arg('replan_on_contact', bool),
             **timing,

@@ -144,6 +144,12 @@ def test_launch_file_passes_the_plan_files_timing_to_the_planner_and_the_bridge(
     _, _, _, nodes = _run_launch_file(monkeypatch, tmp_path / 'default')
     overrides = nodes['zmp_planner']['parameters'][1]
     assert overrides['double_support_duration'] == 0.4
+    # off by default (chrt needs privileges); planner_priority:=N runs it under chrt -f N
+    assert 'prefix' not in nodes['zmp_planner']
+    (tmp_path / 'fifo').mkdir()
+    _, _, _, nodes = _run_launch_file(monkeypatch, tmp_path / 'fifo', {'planner_priority': '10'})
+    assert nodes['zmp_planner']['prefix'] == 'chrt -f 10'
+    assert all('prefix' not in nodes[exe] for exe in ('atlas_bridge', 'footstep_publisher'))
 
 
 def test_launch_file_rviz_argument_starts_rviz_and_the_transforms(monkeypatch, tmp_path):
