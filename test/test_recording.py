@@ -238,3 +238,29 @@ def test_the_live_stamps_read_from_the_raw_bytes_are_the_published_ones(recorded
         header = published[topic][-1].header.stamp
         assert stamp == pytest.approx(header.sec + 1e-9 * header.nanosec, abs=1e-12), topic
     assert caught_up == (True, False)
+
+
+def test_the_live_counts_read_the_clock_and_wrench_bytes(ros_context, tmp_path):  # noqa: F811
+    """Touchdowns and sim time from CDR bytes, as the analysis counts them; bad bytes skipped."""
+    from rclpy.serialization import serialize_message
+    recorder = WalkRecorder(ros_context, tmp_path / 'walk.mcap', contact_threshold=50.0)
+    try:
+        clock = Clock()
+        clock.clock.sec, clock.clock.nanosec = 7, 250_000_000
+        recorder._on_clock('/clock', serialize_message(clock))
+        assert recorder.sim_time == pytest.approx(7.25)
+        recorder.plans = [(0.0, 10.0)]
+        # stance, lift-off at 1.0 s, touchdown at 1.5 s, weight carried to 1.8 s
+        for t, force in ((0.5, 800.0), (1.0, 0.0), (1.5, 800.0), (1.6, 800.0), (1.8, 800.0)):
+            recorder._on_wrench('left_foot/wrench',
+                                serialize_message(wrench_msg(force, int(t * 1e9))))
+            if t < 1.8:
+                assert recorder.touchdowns == 0
+        assert recorder.touchdowns == 1
+        recorder._on_wrench('left_foot/wrench',
+                            serialize_message(wrench_msg(float('nan'), int(2e9))))
+        recorder._on_wrench('right_foot/wrench', b'\x00\x01\x00\x00\x01')   # truncated
+        assert recorder.touchdowns == 1
+    finally:
+        recorder.close(1.0)
+        recorder.node.destroy_node()

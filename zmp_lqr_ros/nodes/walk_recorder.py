@@ -10,8 +10,9 @@ message's CDR bytes, unchanged, with its ROS 2 type and receive time to
 Log time = publish time = the wall-clock receive time in ns since the epoch
 (rclpy's events executor does not hand out the publisher's source timestamp).
 The few messages the demo's live loop needs (clock, wrenches, fall flag,
-footsteps, plans, diagnostics) are also deserialized for the progress line
-and the end-of-walk decision; the analysis reads everything back from the
+footsteps, plans, diagnostics) are also read for the progress line and the
+end-of-walk decision: the clock and the wrenches (750 a second) straight from
+their CDR bytes, the rare others deserialized; the analysis reads everything back from the
 file (:func:`zmp_lqr_ros.walk_analysis.read_mcap`).
 """
 
@@ -23,6 +24,7 @@ from typing import Dict, Optional
 
 from zmp_lqr_ros import rosbag_mcap
 from zmp_lqr_ros import walk_analysis as wa
+from zmp_lqr_ros.nodes.ros_conversions import normal_force_from_cdr
 
 # QoS per kind: depth, transient local. Deep sensing queues: the recorder must not drop.
 QOS_KINDS = {
@@ -108,6 +110,8 @@ class WalkRecorder:
         self.topic_names: Dict[str, str] = {}
         self.last_stamp = {topic: -math.inf for topic in STAMPED}    # sim s, per topic
         self.received = 0
+        # the clock and wrench handlers take the CDR bytes, the others the message
+        self._raw_handlers = {'/clock', 'left_foot/wrench', 'right_foot/wrench'}
         live = {'/clock': self._on_clock, 'left_foot/wrench': self._on_wrench,
                 'right_foot/wrench': self._on_wrench, 'fallen': self._on_fallen,
                 'footsteps': self._on_footsteps, 'com_reference': self._on_reference,
@@ -122,6 +126,7 @@ class WalkRecorder:
 
     def _writer(self, topic: str, cls, handler):
         name = None
+        raw = topic in self._raw_handlers
 
         def callback(data: bytes) -> None:
             nonlocal name
@@ -139,15 +144,20 @@ class WalkRecorder:
                     self.write_error = f'writing {self.path} failed: {err}'
                     self.node.get_logger().error(self.write_error)
             if handler is not None:
-                handler(topic, self._deserialize(data, cls))
+                handler(topic, data if raw else self._deserialize(data, cls))
         return callback
 
     @staticmethod
     def _stamp(msg) -> float:
         return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
-    def _on_clock(self, topic, msg) -> None:
-        t = msg.clock.sec + 1e-9 * msg.clock.nanosec
+    def _on_clock(self, topic, data: bytes) -> None:
+        if data[:2] != b'\x00\x01' or len(data) < 12:     # not little-endian CDR
+            msg = self._deserialize(data, message_class('rosgraph_msgs/msg/Clock'))
+            t = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        else:
+            sec, nanosec = _CDR_STAMP.unpack_from(data, 4)
+            t = sec + 1e-9 * nanosec
         wall = time.monotonic()
         if self.first_clock_wall is None:
             self.first_clock_wall, self.first_clock_sim = wall, t
@@ -156,11 +166,14 @@ class WalkRecorder:
         self.last_clock_wall = wall
         self.sim_time = t
 
-    def _on_wrench(self, topic, msg) -> None:
+    def _on_wrench(self, topic, data: bytes) -> None:
         """Count touchdowns live, as the analysis does: weight carried for a minimum time."""
         side = 'left' if topic.startswith('left') else 'right'
-        fz = msg.wrench.force.z
-        t = self._stamp(msg)
+        try:
+            stamp_ns, fz, _ = normal_force_from_cdr(data, topic)
+        except ValueError:
+            return      # recorded as it is; the analysis reports what it makes of it
+        t = 1e-9 * stamp_ns
         if not self.plans or t < self.plans[0][0]:
             self._contact[side] = fz > self.threshold
             return
