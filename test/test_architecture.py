@@ -43,6 +43,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.walk_bench',
     'zmp_lqr_ros.walk_bench_plans',
     'zmp_lqr_ros.walk_bench_results',
+    'zmp_lqr_ros.walk_bench_loop',
     'zmp_lqr_ros.resources',
     'zmp_lqr_ros.node_processes',
     'zmp_lqr_ros.robot.pybullet_check',

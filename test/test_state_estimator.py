@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from sim_plans import SampledPlan
-from zmp_lqr_ros.estimation.kinematics import EstimatorKinematics
+from zmp_lqr_ros.estimation.kinematics import EstimatorKinematics, PinocchioKinematics
 from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.lqr import ZmpLqr
@@ -31,6 +31,8 @@ DRIFT_BOUND_M = 0.03
 YAW_BOUND_RAD = 0.01
 COM_RMS_BOUND_M = 0.01
 FOOT_BOUND_M = 0.02
+#: The URDF's l_sole / r_sole links: 1 g each, at the sole centre
+SOLE_FRAME_MASS = 0.001
 
 
 def test_kinematics_match_the_leg_fk_and_the_com_derivative():
@@ -81,6 +83,36 @@ def test_kinematics_with_the_trunk_moved_match_pinocchio():
         assert np.linalg.norm(kinematics.evaluate(trunk_still, qd).com - result.com) > 0.005
 
 
+def test_pinocchio_kinematics_match_the_analytic_chains():
+    """The estimator's default (Pinocchio FK) against the analytic chains, trunk moved too."""
+    pytest.importorskip('pinocchio')
+    rng = np.random.default_rng(2)
+    analytic, fast = EstimatorKinematics(), PinocchioKinematics()
+    total = sum(inertia.mass for inertia in fast.model.inertias)
+    h = 1e-6
+    for _ in range(5):
+        q = nominal_joint_positions() + rng.normal(0.0, 0.2, 16)
+        qd = rng.normal(0.0, 1.0, 16)
+        reference, result = analytic.evaluate(q, qd), fast.evaluate(q, qd)
+        for side in SIDES:
+            np.testing.assert_allclose(result.sole_positions[side],
+                                       reference.sole_positions[side], atol=1e-12)
+            np.testing.assert_allclose(result.sole_rotations[side],
+                                       reference.sole_rotations[side], atol=1e-12)
+        # Pinocchio also counts the two 1 g sole frames (at the sole centres), as PyBullet
+        # does: with them added to the analytic sums the COMs agree to rounding
+        moment = analytic.total_mass * reference.com + sum(
+            SOLE_FRAME_MASS * result.sole_positions[side] for side in SIDES)
+        np.testing.assert_allclose(total, analytic.total_mass + 2 * SOLE_FRAME_MASS,
+                                   atol=1e-12)
+        np.testing.assert_allclose(result.com, moment / total, atol=1e-12)
+        assert np.linalg.norm(result.com - reference.com) < 2e-5
+        np.testing.assert_allclose(result.com_rate, reference.com_rate, atol=2e-5)
+        # and the rate is the derivative of the COM along qd
+        numeric = (fast.evaluate(q + h * qd, qd).com - fast.evaluate(q - h * qd, qd).com) / (2 * h)
+        np.testing.assert_allclose(result.com_rate, numeric, atol=1e-8)
+
+
 def _readings(t, q, rot, accel=(0.0, 0.0, 9.81), fz=(800.0, 800.0)):
     return SensorReadings(time=t, q=q, qd=np.zeros(16), effort=np.zeros(16),
                           imu_orientation=rot, imu_angular_velocity=np.zeros(3),
@@ -112,8 +144,12 @@ def test_standing_on_exact_data_the_estimate_is_the_kinematic_pose():
     for side in SIDES:
         assert np.allclose(state.sole_positions[side][:2], feet[side][:2], atol=1e-6)
         assert state.contacts[side].normal_force == 800.0
-    assert np.allclose(state.com_position, pelvis + rot @ body.com_in_pelvis(
-        q[LEG_SLICE['left']], q[LEG_SLICE['right']]), atol=1e-6)
+    # the COM of the estimator's kinematics (Pinocchio's, which counts the 1 g sole frames
+    # that com_in_pelvis leaves out: test_pinocchio_kinematics_match_the_analytic_chains)
+    local = estimator.kinematics.evaluate(q, np.zeros(16)).com
+    assert np.allclose(state.com_position, pelvis + rot @ local, atol=1e-6)
+    assert np.allclose(local, body.com_in_pelvis(q[LEG_SLICE['left']], q[LEG_SLICE['right']]),
+                       atol=2e-5)
 
 
 def test_leg_odometry_rejects_a_biased_accelerometer_dead_reckoning_does_not():

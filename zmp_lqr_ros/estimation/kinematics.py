@@ -1,11 +1,20 @@
 """
 Kinematics the state estimator needs, in the pelvis frame: sole poses, COM and its rate.
 
-Built on :mod:`zmp_lqr_ros.robot.leg_ik` (the analytic leg chains read from
-the URDF) and, for the upper body, :class:`TrunkKinematics`: the links above
-the hips moved by the measured trunk joints (TRUNK_JOINTS). The J^T
-controller holds those at zero, but the QP tilts the trunk (hip strategy, up
-to 0.2 rad on back_bky over a 4-step walk), which moves the COM by several cm.
+Two implementations of one interface (``evaluate(q, qd)`` ->
+:class:`PelvisFrameKinematics`), tested against each other:
+
+- :class:`PinocchioKinematics`, the estimator's default: Pinocchio's forward
+  kinematics on the free-flyer model of robot.dynamics with the base held at
+  the origin, at rest (about 4 us a call, against 50 us for the one below);
+- :class:`EstimatorKinematics`, the analytic reference: the leg chains of
+  :mod:`zmp_lqr_ros.robot.leg_ik` and, for the upper body,
+  :class:`TrunkKinematics`: the links above the hips moved by the measured
+  trunk joints (TRUNK_JOINTS). The J^T controller holds those at zero, but
+  the QP tilts the trunk (hip strategy, up to 0.2 rad on back_bky over a
+  4-step walk), which moves the COM by several cm. It leaves out the 1 g
+  sole frames, which Pinocchio (and PyBullet) count: the COMs differ by
+  about 1e-5 m.
 """
 
 from typing import Dict, NamedTuple, Tuple
@@ -123,8 +132,41 @@ class PelvisFrameKinematics(NamedTuple):
     com_rate: np.ndarray        # (3,) d/dt of com from the joint velocities
 
 
+class PinocchioKinematics:
+    """The pelvis-frame kinematics from Pinocchio: forward kinematics with the base at rest."""
+
+    def __init__(self, dynamics=None):
+        """Use the model of a robot.dynamics.WholeBodyDynamics (default: the package's URDF)."""
+        import pinocchio   # the sim extra, as the QP controller's dynamics
+        from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
+        self._pin = pinocchio
+        dynamics = dynamics or WholeBodyDynamics()
+        self.model = dynamics.model
+        self.data = self.model.createData()     # its own: the controller keeps its data
+        self._idx_q, self._idx_v = dynamics.idx_q, dynamics.idx_v
+        self._frames = dynamics.sole_frames
+        self._velocity_level = pinocchio.KinematicLevel.VELOCITY
+        # the base at the origin, still: world quantities are pelvis-frame ones
+        self._q = pinocchio.neutral(self.model)
+        self._v = np.zeros(self.model.nv)
+
+    def evaluate(self, q: np.ndarray, qd: np.ndarray) -> PelvisFrameKinematics:
+        """Return the pelvis-frame kinematics at joint positions q and velocities qd."""
+        pin, model, data = self._pin, self.model, self.data
+        self._q[self._idx_q] = q
+        self._v[self._idx_v] = qd
+        pin.forwardKinematics(model, data, self._q, self._v)
+        soles, rotations = {}, {}
+        for side, frame in self._frames.items():
+            placement = pin.updateFramePlacement(model, data, frame)
+            soles[side] = placement.translation.copy()
+            rotations[side] = placement.rotation.copy()
+        com = pin.centerOfMass(model, data, self._velocity_level, False).copy()
+        return PelvisFrameKinematics(soles, rotations, com, data.vcom[0].copy())
+
+
 class EstimatorKinematics:
-    """Leg forward kinematics and the COM Jacobian of the leg joints."""
+    """Leg forward kinematics and the COM Jacobian of the leg joints (the analytic reference)."""
 
     def __init__(self, kinematics: BodyKinematics = None):
         """Use the given body kinematics (default: the package's URDF)."""

@@ -39,11 +39,12 @@ import math
 from typing import Dict, Optional
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
-from zmp_lqr_ros.estimation.kinematics import EstimatorKinematics
+from zmp_lqr_ros.estimation.kinematics import PinocchioKinematics
 from zmp_lqr_ros.replanning import ContactDetector, MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.robot.robot_state import cop_from_wrench, FootContact, RobotState
-from zmp_lqr_ros.robot.model import SIDES
+from zmp_lqr_ros.robot.model import load_model, SIDES
 from zmp_lqr_ros.robot.sensors import cross, GRAVITY_VECTOR, SensorReadings
 
 P, V, B = slice(0, 3), slice(3, 6), slice(6, 9)
@@ -83,14 +84,20 @@ class StateEstimator:
     """The linear Kalman filter on pelvis position, velocity, accelerometer bias and feet."""
 
     def __init__(self, params: Optional[EstimatorParameters] = None, dt: float = 0.002,
-                 kinematics: Optional[EstimatorKinematics] = None):
-        """Set the filter parameters and the update period dt (s)."""
+                 kinematics=None):
+        """
+        Set the filter parameters and the update period dt (s).
+
+        ``kinematics``: anything with ``evaluate(q, qd)`` returning the
+        pelvis-frame kinematics (estimation.kinematics; default
+        PinocchioKinematics).
+        """
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt must be positive, got {dt}')
         self.params = params or EstimatorParameters()
         self.dt = float(dt)
-        self.kinematics = kinematics or EstimatorKinematics()
-        model = self.kinematics.body.model
+        self.kinematics = kinematics or PinocchioKinematics()
+        model = load_model()
         # RobotState.pelvis_velocity is that of the pelvis link's COM (the filter's v is the
         # frame origin's, where the IMU sits)
         self._pelvis_com = np.array(model.links[model.root].com, dtype=float)
@@ -221,7 +228,13 @@ class StateEstimator:
         z[3:6] = rot @ local.sole_positions['right']
         innovation = z - H @ self.x
         PHt = self.covariance @ H.T
-        gain = np.linalg.solve(H @ PHt + R, PHt.T).T
+        # H P H^T + R is symmetric positive definite: Cholesky (LAPACK's posv), a third of
+        # np.linalg.solve's cost at this size; solve only if posv fails (then it raises)
+        innovation_covariance = H @ PHt + R
+        _, gain_t, info = dposv(innovation_covariance, PHt.T)
+        if info != 0:
+            gain_t = np.linalg.solve(innovation_covariance, PHt.T)
+        gain = gain_t.T
         self.x = self.x + gain @ innovation
         # Joseph form: keeps P symmetric positive definite
         IKH = self._identity - gain @ H
@@ -251,12 +264,19 @@ class StateEstimator:
             sole_positions=soles, sole_rotations=sole_rotations, contacts=contacts)
 
 
+#: The readings the filter takes, checked for NaN and inf (the feet's wrenches besides).
+_READING_FIELDS = ('q', 'qd', 'imu_orientation', 'imu_angular_velocity',
+                   'imu_linear_acceleration')
+
+
 def _non_finite(readings: SensorReadings) -> str:
     """Return the names of the readings that hold NaN or inf ('' if none)."""
-    fields = {'q': readings.q, 'qd': readings.qd, 'imu_orientation': readings.imu_orientation,
-              'imu_angular_velocity': readings.imu_angular_velocity,
-              'imu_linear_acceleration': readings.imu_linear_acceleration,
-              **{f'{side} force': readings.forces[side] for side in SIDES},
-              **{f'{side} torque': readings.torques[side] for side in SIDES}}
+    fields = {name: getattr(readings, name) for name in _READING_FIELDS}
+    for side in SIDES:
+        fields[f'{side} force'] = readings.forces[side]
+        fields[f'{side} torque'] = readings.torques[side]
+    # one sum first (NaN or inf anywhere makes it non-finite): the check runs every tick
+    if math.isfinite(sum(np.add.reduce(value, axis=None) for value in fields.values())):
+        return ''
     return ', '.join(name for name, value in fields.items()
                      if not math.isfinite(float(np.sum(value))))

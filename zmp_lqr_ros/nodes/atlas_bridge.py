@@ -184,6 +184,8 @@ PARAMETERS = {
                   None, None, True),
     'sensor_seed': (0, 'seed of the sensor noise and biases', 0, 2 ** 31 - 1, True),
 }
+#: Read by the simulation loop at every physics step (from a cache, see AtlasBridge.__init__).
+LOOP_PARAMETERS = ('real_time_factor', 'push_time', 'push_force', 'push_duration')
 #: Sensor model parameters (robot.sensors.SensorParameters): description, upper bound.
 SENSOR_PARAMETERS = {
     'joint_position_resolution': ('encoder quantization step (rad)', 0.1),
@@ -232,6 +234,10 @@ class AtlasBridge(Node):
             self.declare_parameter(name, default, _descriptor(text, lo, hi, read_only,
                                                               integer))
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # the parameters the loop reads every physics step, refreshed once set (get_parameter
+        # costs more than the rest of the loop's step)
+        self._loop_params = {name: self.get_parameter(name).value for name in LOOP_PARAMETERS}
+        self.add_post_set_parameters_callback(self._after_set_parameters)
         self._lock = threading.Lock()
         self._errors = 0
         self._controller_errors_reported = 0
@@ -361,6 +367,10 @@ class AtlasBridge(Node):
             except ValueError as err:
                 return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params) -> None:
+        """Refresh the loop's cache once new values are set (post-set callback)."""
+        self._loop_params.update({p.name: p.value for p in params if p.name in LOOP_PARAMETERS})
 
     # -- errors
     def _report_controller_errors(self) -> None:
@@ -528,7 +538,8 @@ class AtlasBridge(Node):
         sim0 = self.sim_ns
         self._loop_start = (time.thread_time(), self.sim_ns)
         tick = 0
-        while rclpy.ok(context=self.context) and not self._stop.is_set():
+        context = self.context      # context.ok() is rclpy.ok(context=...) less a call
+        while context.ok() and not self._stop.is_set():
             if self._waiting_since is not None and not self._lockstep_done():
                 time.sleep(0.0002)
                 continue
@@ -547,7 +558,7 @@ class AtlasBridge(Node):
             if tick % diag_every == 0:
                 self._loop_cpu_s = time.thread_time() - self._loop_start[0]
                 self._publish_diagnostics()
-            rtf = self._p('real_time_factor')
+            rtf = self._loop_params['real_time_factor']
             if rtf > 0 and tick % 10 == 0:
                 ahead = (self.sim_ns - sim0) * 1e-9 / rtf - (time.monotonic() - wall0)
                 if ahead > 0.0005:
@@ -573,7 +584,8 @@ class AtlasBridge(Node):
         if not self._p('wait_for_plan') and self._p('wait_for_subscribers') <= 0:
             return
         announced = False
-        while rclpy.ok(context=self.context) and not self._stop.is_set():
+        context = self.context      # context.ok() is rclpy.ok(context=...) less a call
+        while context.ok() and not self._stop.is_set():
             subscribers = self.count_subscribers(self.pub_com.topic_name)
             ready = subscribers >= self._p('wait_for_subscribers')
             if ready and self._p('wait_for_plan'):
@@ -620,15 +632,17 @@ class AtlasBridge(Node):
         """Start the configured push once, ``push_time`` s after the plan start."""
         if self._push_done or self._schedule_t0 is None:
             return
-        t_push, force = self._p('push_time'), self._p('push_force')
-        if t_push < 0.0 or force == 0.0 or self._p('push_duration') <= 0.0:
+        params = self._loop_params
+        t_push, force = params['push_time'], params['push_force']
+        duration = params['push_duration']
+        if t_push < 0.0 or force == 0.0 or duration <= 0.0:
             return
         if self.sim_ns * 1e-9 >= self._schedule_t0 + t_push:
             self._push_done = True
-            self.backend.push((0.0, force, 0.0), self._p('push_duration'))
+            self.backend.push((0.0, force, 0.0), duration)
             self._push_start = self.sim_ns * 1e-9
             self.get_logger().info(f'push {force:.0f} N along y for '
-                                   f'{self._p("push_duration"):.3f} s at {self._push_start:.3f} s')
+                                   f'{duration:.3f} s at {self._push_start:.3f} s')
 
     def _check_fall(self) -> None:
         if self._fallen:

@@ -19,7 +19,9 @@ and gravity: M vd + h = S^T tau + J_c^T f), ``com``/``com_velocity`` (3,),
 the sole centre), ``sole_drift[side]`` = Jdot v (6,) (classical
 acceleration of the sole at vd = 0), ``sole_position``/``sole_rotation``.
 The same for the pelvis frame (``pelvis_jacobian``, ``pelvis_drift``).
-The actuated joints occupy ``joint_v`` (a slice of v) in ACTUATED_JOINTS order.
+The actuated joints occupy ``joint_v`` (a slice of v) in ACTUATED_JOINTS order;
+``idx_q`` / ``idx_v`` index them in q and v, ``sole_frames`` are the soles'
+frame ids (estimation.kinematics.PinocchioKinematics uses the same model).
 """
 
 from typing import Dict, Optional
@@ -49,14 +51,14 @@ class WholeBodyDynamics:
         ids = [self.model.getJointId(name) for name in ACTUATED_JOINTS]
         if any(i >= self.model.njoints for i in ids):
             raise ValueError(f'URDF {path} lacks some of {ACTUATED_JOINTS}')
-        self._idx_q = np.array([self.model.joints[i].idx_q for i in ids])
-        self._idx_v = np.array([self.model.joints[i].idx_v for i in ids])
-        first = int(self._idx_v[0])
-        if not np.array_equal(self._idx_v, np.arange(first, first + len(ids))):
+        self.idx_q = np.array([self.model.joints[i].idx_q for i in ids])
+        self.idx_v = np.array([self.model.joints[i].idx_v for i in ids])
+        first = int(self.idx_v[0])
+        if not np.array_equal(self.idx_v, np.arange(first, first + len(ids))):
             raise ValueError('actuated joints must be contiguous in the Pinocchio model')
         self.joint_v = slice(first, first + len(ids))
         self.effort_limits = robot.efforts()
-        self._sole_frames = {side: self.model.getFrameId(SOLE_LINKS[side]) for side in SIDES}
+        self.sole_frames = {side: self.model.getFrameId(SOLE_LINKS[side]) for side in SIDES}
         self._pelvis_frame = self.model.getFrameId(robot.root)
         self.q = pin.neutral(self.model)
         self.v = np.zeros(self.nv)
@@ -84,10 +86,10 @@ class WholeBodyDynamics:
             wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx)    # - w x (R c)
         self.q[:3] = state.pelvis_position
         self.q[3:7] = matrix_to_quat(rot)               # x, y, z, w
-        self.q[self._idx_q] = state.q
+        self.q[self.idx_q] = state.q
         self.v[:3] = rot.T @ origin_velocity
         self.v[3:6] = rot.T @ omega_world
-        self.v[self._idx_v] = state.qd
+        self.v[self.idx_v] = state.qd
 
     def update(self, state) -> None:
         """Compute every term at a RobotState (about 30 us)."""
@@ -105,7 +107,7 @@ class WholeBodyDynamics:
         self.com[:] = pin.centerOfMass(model, data, pin.KinematicLevel.POSITION, False)
         np.dot(self.J_com, v, out=self.com_velocity)
         pin.updateFramePlacements(model, data)
-        for side, frame in self._sole_frames.items():
+        for side, frame in self.sole_frames.items():
             self.sole_jacobian[side] = pin.getFrameJacobian(model, data, frame, WORLD_ALIGNED)
             placement = data.oMf[frame]
             self.sole_position[side] = placement.translation.copy()
@@ -114,7 +116,7 @@ class WholeBodyDynamics:
                                                        WORLD_ALIGNED)
         # drifts Jdot v: the accelerations at vd = 0 (one more kinematics pass)
         pin.forwardKinematics(model, data, q, v, self._zero_v)
-        for side, frame in self._sole_frames.items():
+        for side, frame in self.sole_frames.items():
             acc = pin.getFrameClassicalAcceleration(model, data, frame, WORLD_ALIGNED)
             self.sole_drift[side] = np.concatenate([acc.linear, acc.angular])
         acc = pin.getFrameClassicalAcceleration(model, data, self._pelvis_frame, WORLD_ALIGNED)

@@ -28,16 +28,18 @@ from zmp_lqr_ros.robot.qp_problem import (
 from zmp_lqr_ros.robot.walking_controller import ReferenceSample
 
 GRAVITY = 9.81
+SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 #: The planner's default input weight R (Q = I): for gains that are no LQR's only.
 DEFAULT_R = 1e-3
 
 
 def _finite_state(state) -> bool:
     """Return True if every number of the state the QP uses is finite."""
-    total = (float(np.sum(state.q)) + float(np.sum(state.qd))
-             + float(np.sum(state.pelvis_position)) + float(np.sum(state.pelvis_rotation))
-             + float(np.sum(state.pelvis_velocity)) + float(np.sum(state.pelvis_angular_velocity))
-             + float(np.sum(state.com_position)) + float(np.sum(state.com_velocity))
+    reduce = np.add.reduce      # not np.sum: its wrapper costs more than the sums (every tick)
+    total = (reduce(state.q) + reduce(state.qd) + reduce(state.pelvis_position)
+             + reduce(state.pelvis_rotation, axis=None) + reduce(state.pelvis_velocity)
+             + reduce(state.pelvis_angular_velocity) + reduce(state.com_position)
+             + reduce(state.com_velocity)
              + sum(c.normal_force for c in state.contacts.values()))
     return math.isfinite(total)
 
@@ -86,6 +88,7 @@ class QpController:
         self.mass = self.dyn.total_mass
         self.problem = QpProblem(self.gains, self.dyn, friction, com_height)
         self.efforts = self.problem.efforts
+        self._torque_tolerance = 1.01 * self.efforts + 1e-3
         self.roles = ContactRoles(self.gains.contact_force, self.gains.early_touchdown_fraction,
                                   self.gains.release_force, self.gains.bounce_window)
         self.qp = None
@@ -160,15 +163,15 @@ class QpController:
         out = self.output
         out.t, out.com_state, out.support, out.solved, out.status = (
             t, x, self.support, solved, status)
-        out.u_lqr = -0.5 * np.linalg.solve(R1, g_u)
+        out.u_lqr = -0.5 * (self._R1_inverse @ g_u)
         out.torques = tau
         return tau
 
     def _lqr(self, reference):
         """Return R1, N^T of the sample's S1, K1 (recomputed only when they change)."""
         S1, K1, R1, NT = self._lqr_cache
-        if S1 is None or not (np.array_equal(S1, reference.S1)
-                              and np.array_equal(K1, reference.K1)):
+        # (shapes checked by ReferenceSample; == then all() costs less than np.array_equal)
+        if S1 is None or not ((S1 == reference.S1).all() and (K1 == reference.K1).all()):
             try:
                 R1, NT = lqr_terms(reference.S1, reference.K1)
                 recovered = np.all(np.isfinite(R1)) and np.all(np.linalg.eigvalsh(R1) > 0.0)
@@ -179,6 +182,7 @@ class QpController:
                 self.lqr_gain_mismatches += 1
                 R1, NT = self._default_R1, None
             self._lqr_cache = (reference.S1.copy(), reference.K1.copy(), R1, NT)
+            self._R1_inverse = np.linalg.inv(R1)
         return R1, NT
 
     def _contact_events(self, state, phase, t: float) -> None:
@@ -222,23 +226,25 @@ class QpController:
                                update_preconditioner=False)
             self.qp.solve()
             result = self.qp.results
-            status = str(result.info.status).rsplit('.', 1)[-1]
+            code = result.info.status
+            ok = code == SOLVED
+            status = 'PROXQP_SOLVED' if ok else str(code).rsplit('.', 1)[-1]
             x = result.x
-            ok = (result.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
-                  and np.all(np.isfinite(x)))
+            ok = ok and math.isfinite(np.add.reduce(x))
         except (RuntimeError, ValueError):
             ok = False
         self.solve_ms[self.solve_count % len(self.solve_ms)] = 1e3 * (time.perf_counter()
                                                                       - start)
         self.solve_count += 1
         if ok:
-            vd = x[:NV]
+            vd = x[:NV].copy()      # results.x is a view of the solver's memory
             # beta to its bounds (it is within the solver's tolerance of them): a swing
             # foot's force is exactly zero, a stance foot's edge weights never negative
-            beta = np.clip(x[NV:], self.problem.lower[-NB:], self.problem.upper[-NB:])
-            tau = self.dyn.joint_torques(vd, self.problem.G @ beta)
+            problem = self.problem
+            beta = np.minimum(np.maximum(x[NV:], problem.lower[-NB:]), problem.upper[-NB:])
+            tau = self.dyn.joint_torques(vd, problem.G @ beta)
             # the QP's limits hold to its tolerance; more than 1 % over is a failure
-            ok = bool(np.all(np.abs(tau) <= 1.01 * self.efforts + 1e-3))
+            ok = bool((np.abs(tau) <= self._torque_tolerance).all())
             if not ok:
                 status = 'torque limits violated'
         if not ok:
@@ -246,12 +252,12 @@ class QpController:
             self.qp = None            # the next tick starts the solver afresh
             return self._fallback(state, stance, t), False, status
         out = self.output
-        out.vd, out.beta = vd.copy(), beta.copy()
+        out.vd, out.beta = vd, beta     # both new arrays
         out.u = self.dyn.J_com[:2] @ vd + self.dyn.com_drift[:2]
-        W = self.problem.W
+        W = problem.W
         out.wrenches = {side: W[side] @ beta[i * BETAS_PER_SOLE:(i + 1) * BETAS_PER_SOLE]
                         for i, side in enumerate(SIDES)}
-        tau = np.clip(tau, -self.efforts, self.efforts)
+        tau = np.minimum(np.maximum(tau, -self.efforts), self.efforts)
         self._last_good, self._last_good_time = tau, t
         return tau, True, status
 

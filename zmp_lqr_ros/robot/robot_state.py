@@ -39,7 +39,7 @@ class RobotState:
     pelvis_rotation: np.ndarray     # (3, 3)
     pelvis_velocity: np.ndarray     # (3,) linear velocity of the pelvis COM
     pelvis_angular_velocity: np.ndarray
-    com_position: np.ndarray        # (3,) whole-body COM
+    com_position: np.ndarray        # (3,) whole-body COM (None: Simulator.state(with_com=False))
     com_velocity: np.ndarray        # (3,)
     sole_positions: Dict[str, np.ndarray]
     sole_rotations: Dict[str, np.ndarray]
@@ -70,10 +70,10 @@ def cop_from_wrench(force: np.ndarray, torque: np.ndarray, origin: np.ndarray,
     The wrench (force, torque about ``origin``) acts on the foot; the COP is
     the point of that plane about which the horizontal moment vanishes.
     """
-    fx, fy, fz = (float(v) for v in force)
+    fx, fy, fz = map(float, force)      # plain floats: this runs four times a tick
     if fz <= 1e-6:
         return None
-    ox, oy, oz = (float(v) for v in origin)
+    ox, oy, oz = map(float, origin)
     dz = ground_z - oz
     return np.array([ox + (-float(torque[1]) + dz * fx) / fz,
                      oy + (float(torque[0]) + dz * fy) / fz, ground_z])

@@ -148,7 +148,8 @@ class PyBulletBackend:
 
     def _estimate(self, reset: bool = False):
         """Sample the sensors and run the estimator (or pass the truth through, if ideal)."""
-        truth = self.sim.state()
+        # the sensors read no COM: the simulator's is computed only for the ideal sensing
+        truth = self.sim.state(with_com=self.sensing == 'ideal')
         self.readings = self.sensors.sample(truth, self.torques)
         if self.sensing == 'ideal':
             self._estimated = truth

@@ -91,6 +91,7 @@ class Simulator:
         self.leg_link_ids = {side: [link_index[name] for name in self.model.subtree_links(
             f'{SIDE_PREFIX[side]}_uglut') if name in link_index] for side in SIDES}
         self.sole_link_ids = {side: link_index[SOLE_LINKS[side]] for side in SIDES}
+        self._sole_link_list = list(self.sole_link_ids.values())
         self._foot_side = {v: k for k, v in self.foot_link_ids.items()}
         # torque control: switch off the default velocity motors
         pybullet.setJointMotorControlArray(
@@ -101,6 +102,7 @@ class Simulator:
                                     physicsClientId=c)
         self.time = 0.0
         self._torques = np.zeros(len(self.joint_ids))
+        self._torque_list = self._torques.tolist()
         self._push_force = np.zeros(3)
         self._push_until = -1.0
         self._push_link = -1
@@ -153,10 +155,13 @@ class Simulator:
     # ---- actuation ---------------------------------------------------------------
     def set_torques(self, torques: np.ndarray) -> np.ndarray:
         """Set the joint torques (ACTUATED_JOINTS order), clipped to the effort limits."""
-        tau = np.clip(np.asarray(torques, dtype=float), -self.efforts, self.efforts)
-        if tau.shape != self._torques.shape or not np.all(np.isfinite(tau)):
+        tau = np.minimum(np.maximum(np.asarray(torques, dtype=float), -self.efforts),
+                         self.efforts)
+        # inf is clipped to the limit; a NaN survives the clip and makes the sum NaN
+        if tau.shape != self._torques.shape or not math.isfinite(np.add.reduce(tau)):
             raise ValueError(f'torques must be {self._torques.shape[0]} finite values')
         self._torques = tau
+        self._torque_list = tau.tolist()    # what every physics step hands PyBullet
         return tau
 
     def push(self, force, duration: float, link: str = 'pelvis') -> None:
@@ -175,7 +180,7 @@ class Simulator:
         for _ in range(int(steps)):
             pybullet.setJointMotorControlArray(
                 self.robot, self.joint_ids, pybullet.TORQUE_CONTROL,
-                forces=self._torques.tolist(), physicsClientId=c)
+                forces=self._torque_list, physicsClientId=c)
             if self.time < self._push_until:
                 if self._push_link == -1:
                     pos = pybullet.getBasePositionAndOrientation(self.robot,
@@ -191,51 +196,45 @@ class Simulator:
         self._state = None
 
     # ---- sensing -----------------------------------------------------------------
-    def state(self) -> RobotState:
-        """Return what the robot senses now; cached until the next physics step."""
-        if self._state is not None:
-            return self._state
+    def state(self, with_com: bool = True) -> RobotState:
+        """
+        Return what the robot senses now; cached until the next physics step.
+
+        ``with_com=False`` may leave the whole-body COM and its velocity None
+        (the sensor models do not read them, and they take a velocity
+        kinematics pass over every link): asked for later before the next
+        step, they are filled in from the same instant.
+        """
+        cached = self._state
+        if cached is not None:
+            if with_com and cached.com_position is None:
+                cached.com_position, cached.com_velocity = self._com_state()
+            return cached
         c, body = self.client, self.robot
         joint_states = pybullet.getJointStates(body, self.joint_ids, physicsClientId=c)
         q = np.array([s[0] for s in joint_states])
         qd = np.array([s[1] for s in joint_states])
         base_pos, base_orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=c)
         base_vel, base_omega = pybullet.getBaseVelocity(body, physicsClientId=c)
-        links = pybullet.getLinkStates(body, self.all_links, computeLinkVelocity=1,
-                                       computeForwardKinematics=1,
+        com = com_vel = None
+        if with_com:
+            com, com_vel = self._com_state(base_pos, base_vel)
+        soles = pybullet.getLinkStates(body, self._sole_link_list, computeForwardKinematics=1,
                                        physicsClientId=c)
-        # whole-body COM and its velocity: mass-weighted link COM states (scalar sums)
-        masses = self._mass_list
-        m = masses[0]
-        cx, cy, cz = m * base_pos[0], m * base_pos[1], m * base_pos[2]
-        vx, vy, vz = m * base_vel[0], m * base_vel[1], m * base_vel[2]
-        for m, link in zip(masses[1:], links):
-            p, v = link[0], link[6]
-            cx += m * p[0]
-            cy += m * p[1]
-            cz += m * p[2]
-            vx += m * v[0]
-            vy += m * v[1]
-            vz += m * v[2]
-        inv = 1.0 / self.total_mass
-        com = np.array([cx * inv, cy * inv, cz * inv])
-        com_vel = np.array([vx * inv, vy * inv, vz * inv])
         rot_p = quat_to_matrix(base_orn)
         pelvis = np.array(base_pos) - rot_p @ self.base_inertial_offset
         sole_pos, sole_rot = {}, {}
-        for side, index in self.sole_link_ids.items():
-            sole_pos[side] = np.array(links[index][4])
-            sole_rot[side] = quat_to_matrix(links[index][5])
+        for side, link in zip(self.sole_link_ids, soles):
+            sole_pos[side] = np.array(link[4])
+            sole_rot[side] = quat_to_matrix(link[5])
         # contact sums in plain floats (this loop runs every tick)
         sums = {index: [0.0] * 7 for index in self._foot_side}   # fx fy fz mx my mz n
-        non_foot = False
-        for point in pybullet.getContactPoints(bodyA=body, bodyB=self.ground,
-                                               physicsClientId=c):
+        points = pybullet.getContactPoints(bodyA=body, bodyB=self.ground, physicsClientId=c)
+        self._note_non_foot_contact(points)
+        for point in points:
             acc = sums.get(point[3])
             fn, n = point[9], point[7]
             if acc is None:
-                if fn > 1e-6:
-                    non_foot = True
                 continue
             f1, d1, f2, d2 = point[10], point[11], point[12], point[13]
             fx = fn * n[0] + f1 * d1[0] + f2 * d2[0]
@@ -260,13 +259,36 @@ class Simulator:
                                acc[5] - (ox * acc[1] - oy * acc[0])])
             contacts[side] = FootContact(force, torque, cop_from_wrench(force, torque, origin),
                                          int(acc[6]))
-        self._non_foot_contact = self._non_foot_contact or non_foot
         self._state = RobotState(
             time=self.time, q=q, qd=qd, pelvis_position=pelvis, pelvis_rotation=rot_p,
             pelvis_velocity=np.array(base_vel), pelvis_angular_velocity=np.array(base_omega),
             com_position=com, com_velocity=com_vel, sole_positions=sole_pos,
             sole_rotations=sole_rot, contacts=contacts)
         return self._state
+
+    def _com_state(self, base_pos=None, base_vel=None) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the whole-body COM and its velocity: mass-weighted link COM states."""
+        c, body = self.client, self.robot
+        if base_pos is None:
+            base_pos = pybullet.getBasePositionAndOrientation(body, physicsClientId=c)[0]
+            base_vel = pybullet.getBaseVelocity(body, physicsClientId=c)[0]
+        links = pybullet.getLinkStates(body, self.all_links, computeLinkVelocity=1,
+                                       computeForwardKinematics=1, physicsClientId=c)
+        masses = self._mass_list    # scalar sums: cheaper than numpy on 22 links
+        m = masses[0]
+        cx, cy, cz = m * base_pos[0], m * base_pos[1], m * base_pos[2]
+        vx, vy, vz = m * base_vel[0], m * base_vel[1], m * base_vel[2]
+        for m, link in zip(masses[1:], links):
+            p, v = link[0], link[6]
+            cx += m * p[0]
+            cy += m * p[1]
+            cz += m * p[2]
+            vx += m * v[0]
+            vy += m * v[1]
+            vz += m * v[2]
+        inv = 1.0 / self.total_mass
+        return (np.array([cx * inv, cy * inv, cz * inv]),
+                np.array([vx * inv, vy * inv, vz * inv]))
 
     def leg_clearance(self, max_distance: float = 0.3) -> Tuple[float, str, str]:
         """
@@ -286,13 +308,34 @@ class Simulator:
                         best = (float(point[8]), names[left], names[right])
         return best
 
+    def _note_non_foot_contact(self, points) -> None:
+        """Remember (for good) a ground contact point with load on a link other than the feet."""
+        if not self._non_foot_contact:
+            feet = self._foot_side
+            self._non_foot_contact = any(point[3] not in feet and point[9] > 1e-6
+                                         for point in points)
+
     def fall_reason(self) -> Optional[str]:
-        """Return why the robot counts as fallen (None while it stands or walks)."""
-        state = self.state()
-        height = state.pelvis_position[2]
+        """
+        Return why the robot counts as fallen (None while it stands or walks).
+
+        From the sensed state when it is current, else from the three reads
+        the test needs (base pose, ground contacts): the same numbers at a
+        fraction of the cost of :meth:`state`.
+        """
+        c, body = self.client, self.robot
+        if self._state is not None:
+            height, rot_zz = self._state.pelvis_position[2], self._state.pelvis_rotation[2, 2]
+        else:
+            base_pos, base_orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=c)
+            row = quat_to_matrix(base_orn)[2]   # the pelvis origin's height and the tilt
+            height = base_pos[2] - float(row @ self.base_inertial_offset)
+            rot_zz = row[2]
+            self._note_non_foot_contact(pybullet.getContactPoints(
+                bodyA=body, bodyB=self.ground, physicsClientId=c))
         if height < self.fall_pelvis_height:
             return f'pelvis height {height:.2f} m below {self.fall_pelvis_height:.2f} m'
-        tilt = math.acos(max(-1.0, min(1.0, state.pelvis_rotation[2, 2])))
+        tilt = math.acos(max(-1.0, min(1.0, rot_zz)))
         if tilt > self.fall_tilt:
             return f'trunk tilt {math.degrees(tilt):.0f} deg'
         if self._non_foot_contact:

@@ -81,13 +81,17 @@ class ReferenceSample:
         self.t = float(self.t)
         if not math.isfinite(self.t):
             raise ValueError('reference time must be finite')
+        total = 0.0
         for name, shape in self._SHAPES:
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != shape:
                 raise ValueError(f'reference {name} must have shape {shape}, got {value.shape}')
-            if not math.isfinite(value.sum()):    # NaN or inf anywhere makes the sum non-finite
-                raise ValueError(f'reference {name} must be finite')
+            total += np.add.reduce(value, axis=None)
             setattr(self, name, value)
+        if not math.isfinite(total):     # NaN or inf anywhere makes the sum non-finite
+            for name, _ in self._SHAPES:
+                if not math.isfinite(getattr(self, name).sum()):
+                    raise ValueError(f'reference {name} must be finite')
 
     @classmethod
     def trusted(cls, t, com, com_velocity, com_acceleration, zmp, k2, s2, K1, S1, zmp_final
