@@ -60,7 +60,13 @@ class SoleCone:
         """``points`` (4, 3) about the sole centre in the sole frame, ``edges`` (4, 3) world."""
         self.points = np.asarray(points, dtype=float)
         self.forces = np.tile(edges.T, CORNERS_PER_SOLE)       # column 4 i + k = edge k
-        self._r = np.empty((3, BETAS_PER_SOLE))
+        # the moments (R p_i) x d_k = -[d_k]x R p_i are linear in R: one (48, 9) map of R's
+        # entries (row major), L[c, 4 i + k, a, b] = -[d_k]x[c, a] p_i[b]
+        skew = np.zeros((len(edges), 3, 3))
+        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -edges[:, 2], edges[:, 1], -edges[:, 0]
+        skew -= skew.transpose(0, 2, 1)
+        self._moment_map = -np.einsum('kca,ib->cikab', skew, self.points).reshape(
+            3 * BETAS_PER_SOLE, 9)
 
     def wrench_basis(self, sole_rotation: np.ndarray, out: np.ndarray) -> np.ndarray:
         """
@@ -69,14 +75,8 @@ class SoleCone:
         Column 4 i + k is edge k at contact point i; ``sole_rotation`` is the
         sole's world rotation.
         """
-        r = self._r
-        r.reshape(3, CORNERS_PER_SOLE, EDGES_PER_CORNER)[:] = (
-            np.asarray(sole_rotation) @ self.points.T)[:, :, None]
-        d = self.forces
-        out[:3] = d
-        out[3] = r[1] * d[2] - r[2] * d[1]      # r_i x d_k
-        out[4] = r[2] * d[0] - r[0] * d[2]
-        out[5] = r[0] * d[1] - r[1] * d[0]
+        out[:3] = self.forces
+        out[3:] = (self._moment_map @ np.ravel(sole_rotation)).reshape(3, BETAS_PER_SOLE)
         return out
 
 
