@@ -4,7 +4,7 @@ The benchmark zmp-lqr-bench: its reference, its measurement logic and its table.
 No speed is asserted (the machine's load is unknown).  The measurement logic is
 checked with an injected clock: each planner call advances it by a known
 duration (ours 100 us, Drake 400 us), so the bench must report exactly those, in
-both modes; a bench that swapped the planners, timed the wrong call, or (in
+every mode; a bench that swapped the planners, timed the wrong call, or (in
 cold_times) timed the other work between calls would report other numbers.
 """
 
@@ -64,7 +64,7 @@ def test_table_layout():
     assert len(table) == 3 and re.split(r'\s{2,}', table[2].strip())[6] == '-'
 
 
-@pytest.mark.parametrize('modes', [('warm', 'cold'), ('cold',)])
+@pytest.mark.parametrize('modes', [('warm', 'cold', 'cold-heap'), ('cold',)])
 def test_run_reports_the_measured_durations(monkeypatch, modes):
     """The injected durations come back exactly, per size and mode, ratio 0.25."""
     planning = pytest.importorskip('pydrake.planning')
@@ -122,19 +122,30 @@ def test_cold_times_interleave_and_exclude_the_scratch_work(monkeypatch):
             order.append('scratch')
             clock.now += 1.0
             return self
+
+    def consolidate():
+        order.append('consolidate')
+        clock.now += 1.0
+    monkeypatch.setattr(bench, 'consolidate_heap', consolidate)
     medians = bench.cold_times((call('a', 2e-4), call('b', 5e-4)), 5, Scratch())
     assert medians == pytest.approx([2e-4, 5e-4], rel=1e-9)
-    assert order == ['scratch', 'a', 'scratch', 'b'] * 5
+    assert order == ['consolidate', 'scratch', 'a', 'consolidate', 'scratch', 'b'] * 5
+    # cold-heap: the same without the consolidating allocation
+    order.clear()
+    medians = bench.cold_times((call('a', 2e-4), call('b', 5e-4)), 3, Scratch(),
+                               consolidate=False)
+    assert medians == pytest.approx([2e-4, 5e-4], rel=1e-9)
+    assert order == ['scratch', 'a', 'scratch', 'b'] * 3
 
 
-def test_console_script_prints_both_modes(capsys):
+def test_console_script_prints_every_mode(capsys):
     pytest.importorskip('pydrake.planning')
     assert main(['--segments', '4', '9', '--budget', '0.02', '--markdown']) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert len(lines) == 6 and lines[0].startswith('| segments | mode | ZmpLqr.solve |')
+    assert len(lines) == 8 and lines[0].startswith('| segments | mode | ZmpLqr.solve |')
     cells = [[c.strip() for c in line.strip('|').split('|')] for line in lines[2:]]
-    assert [(c[0], c[1]) for c in cells] == [('4', 'warm'), ('4', 'cold'), ('9', 'warm'),
-                                             ('9', 'cold')]
+    assert [(c[0], c[1]) for c in cells] == [(n, mode) for n in ('4', '9')
+                                             for mode in ('warm', 'cold', 'cold-heap')]
     for c in cells:
         ours, drake, ratio = float(c[2].split()[0]), float(c[3].split()[0]), float(c[4])
         assert ratio == pytest.approx(ours / drake, rel=0.02, abs=2e-3)

@@ -447,7 +447,7 @@ def test_segment_parameters_against_the_odes(lqr, pm, method):
 
 
 def test_long_horizon_10000_segments(lqr):
-    """10,000 segments over 4,000 s: finite, matches the reference path (many chunks)."""
+    """10,000 segments over 4,000 s: finite, matches the reference path."""
     rng = np.random.default_rng(9)
     n = 10000
     # Three segment durations (footstep-like), so the reference path's expm cache works.
@@ -459,7 +459,9 @@ def test_long_horizon_10000_segments(lqr):
     x0 = np.array([0.0, 0.0, 0.1, 0.0])
     fast = lqr.solve(breaks, coefs, x0, method='fast')
     ref = lqr.solve(breaks, coefs, x0, method='reference')
-    assert breaks[-1] - breaks[0] > 10 * lqr._chunk_span   # many chunks
+    # e^{|Re lam| t} over the plan overflows a float many times over (e^709.8): every
+    # exponential must stay referenced to a nearby break.
+    assert (breaks[-1] - breaks[0]) * np.max(-lqr.eigenvalues.real) > 5 * 709.8
     # At every break (the recurrences' own points).
     scale = np.max(np.abs(ref.com_state(breaks)))
     assert np.max(np.abs(fast.com_state(breaks) - ref.com_state(breaks))) <= 1e-10 * scale
@@ -472,7 +474,7 @@ def test_long_horizon_10000_segments(lqr):
 
 
 def test_long_segment_and_tiny_segments(lqr, pm):
-    """A 300 s hold (several chunks in one segment) and 1e-4 s segments."""
+    """A 300 s hold (e^{|Re lam| 300 s} overflows) and 1e-4 s segments."""
     breaks = np.r_[0.0, 1.0, 1.0001, 1.0002, 1.0003, 301.0003, 301.0004, 302.0]
     rng = np.random.default_rng(12)
     coefs = rng.normal(scale=0.3, size=(7, 2, 2))

@@ -151,7 +151,7 @@ def test_tiny_segments_match_drake(lqr):
 
 
 def test_10000_segments_match_drake(lqr):
-    """Long horizon: 10,000 footstep-like segments over 4,000 s (fast path, many chunks)."""
+    """Long horizon: 10,000 footstep-like segments over 4,000 s (fast path)."""
     n = 10000
     rng = np.random.default_rng(11)
     times = np.r_[0.0, np.cumsum(np.where(np.arange(n) % 2 == 0, 0.2, 0.6))]

@@ -55,13 +55,15 @@ def test_long_holds_against_integration(hold, r_scale):
     """
     COM state and s2 on every path; the fast path refuses when its basis is bad.
 
-    A 300 s hold is longer than one chunk of the fast path's recurrences, so the
-    carry from chunk to chunk inside one segment is exercised.
+    A 300 s hold: any exponential of the fast path's recurrences referenced at
+    the hold's far end would overflow or lose all precision.
     """
     lqr = ZmpLqr(HEIGHT, np.eye(2), r_scale * np.eye(2))
     breaks, coefs = long_hold_reference(hold)
-    if hold == 300.0 and lqr.fast_path_available:
-        assert hold > lqr._chunk_span
+    if hold == 300.0:
+        # e^{|Re lam| hold} > e^200: an exponential referenced at the hold's other end
+        # would leave nothing of float precision.
+        assert hold * np.max(-lqr.eigenvalues.real) > 200.0
     ts, s2_ref, x_ref = integrated(hold, r_scale)
     assert np.max(np.abs(s2_ref)) > 0.1 and np.max(np.abs(x_ref[:, 2:])) > 0.05
     methods = ['auto', 'reference'] + (['fast'] if lqr.fast_path_available else [])

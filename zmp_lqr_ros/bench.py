@@ -3,13 +3,19 @@ Benchmark ``zmp-lqr-bench``: ZmpLqr.solve against Drake's ZmpPlanner.Plan.
 
 Both planners get the same footstep-like piecewise-linear ZMP references
 (holds on alternating feet, ramps between them, the last segment stationary) of
-35, 200, 1,000 and 10,000 segments, in two modes measured in the same run:
+35, 200, 1,000 and 10,000 segments, in three modes measured in the same run:
 
 * ``warm``: the median of many back-to-back calls (caches hot, as in a loop);
 * ``cold``: every timed call is preceded by other work, as in a node that does
-  other things between replans: the other planner's call and a write over
-  ``COLD_SCRATCH_BYTES`` of memory (evicting the CPU's L1 and L2 caches).  Each
-  call is timed alone; the median over the calls is reported.
+  other things between replans: the other planner's call, one allocation of
+  ``CONSOLIDATE_BYTES`` (glibc's malloc then merges the small chunks that call
+  freed: see below) and a write over ``COLD_SCRATCH_BYTES`` of memory (evicting
+  the CPU's L1 and L2 caches).  Each call is timed alone; the median over the
+  calls is reported;
+* ``cold-heap``: the same without that allocation, so that the timed call's
+  first allocation of 1 KiB or more also pays for glibc merging the chunks the
+  other planner's call freed (after Drake's ``Plan`` on 1,000 segments that
+  one allocation took 420-510 us on this machine, against 1 us otherwise).
 
 The ratio ours / Drake and the time per segment are reported for each size and
 mode.  Drake (the ``drake`` wheel) is imported only here, so the package does
@@ -26,10 +32,14 @@ import numpy as np
 from zmp_lqr_ros.lqr import ZmpLqr
 
 DEFAULT_SEGMENTS = (35, 200, 1000, 10000)
-MODES = ('warm', 'cold')
-#: Memory written between two timed calls in the cold mode (more than this machine's
+MODES = ('warm', 'cold', 'cold-heap')
+#: Memory written between two timed calls in the cold modes (more than this machine's
 #: per-core L2 cache of 2 MiB).
 COLD_SCRATCH_BYTES = 8 << 20
+#: Allocated and freed after the other planner's call in the ``cold`` mode: glibc's
+#: malloc merges its freed small ("fast bin") chunks on the first request of at least
+#: 1 KiB, a cost of the other planner's frees that would else fall on the timed call.
+CONSOLIDATE_BYTES = 8 << 10
 #: The clock of every measurement (a module attribute so that a test can replace it).
 clock = time.perf_counter
 
@@ -74,18 +84,27 @@ def median_time(func: Callable[[], object], repeats: int) -> float:
     return float(np.median(times))
 
 
+def consolidate_heap() -> None:
+    """Allocate and free ``CONSOLIDATE_BYTES``: glibc's malloc merges its freed small chunks."""
+    np.empty(CONSOLIDATE_BYTES, dtype=np.uint8)
+
+
 def cold_times(funcs: Sequence[Callable[[], object]], samples: int,
-               scratch: np.ndarray) -> List[float]:
+               scratch: np.ndarray, consolidate: bool = True) -> List[float]:
     """
     Return the median single-call time of each of funcs, caches cold.
 
     The calls are interleaved (funcs[0], funcs[1], funcs[0], ...), and before each
     timed call ``scratch`` is written over, so that every call starts after other
-    work, like a replan in a busy node.
+    work, like a replan in a busy node.  With ``consolidate`` one allocation of
+    ``CONSOLIDATE_BYTES`` comes first (untimed), so that no call pays for merging
+    the heap chunks the call before it freed.
     """
     times = [[] for _ in funcs]
     for _ in range(samples):
         for func, record in zip(funcs, times):
+            if consolidate:
+                consolidate_heap()
             scratch += 1.0                               # other work between calls
             start = clock()
             func()
@@ -107,7 +126,7 @@ def run(segments: Sequence[int] = DEFAULT_SEGMENTS, com_height: float = 1.0,
 
     ``budget`` seconds of repeats per planner, size and mode.  In the warm mode they
     are split into ``rounds`` interleaved rounds (ours, Drake, ours, ...) so that
-    load changes hit both; in the cold mode every single call alternates.
+    load changes hit both; in the cold modes every single call alternates.
     """
     unknown = set(modes) - set(MODES)
     if unknown or not modes:
@@ -153,11 +172,14 @@ def run(segments: Sequence[int] = DEFAULT_SEGMENTS, com_height: float = 1.0,
                 theirs_t.append(median_time(theirs, reps_theirs))
             rows.append(_row(n, 'warm', float(np.median(ours_t)), float(np.median(theirs_t)),
                              rounds * reps_ours, err))
-        if 'cold' in modes:
+        for mode in ('cold', 'cold-heap'):
+            if mode not in modes:
+                continue
             # The scratch write costs about as much as Drake's call: count it in the budget.
             samples = max(11, int(budget / (t_ours + 2 * t_theirs)))
-            cold_ours, cold_theirs = cold_times((ours, theirs), samples, scratch)
-            rows.append(_row(n, 'cold', cold_ours, cold_theirs, samples, err))
+            cold_ours, cold_theirs = cold_times((ours, theirs), samples, scratch,
+                                                consolidate=mode == 'cold')
+            rows.append(_row(n, mode, cold_ours, cold_theirs, samples, err))
     return rows
 
 
@@ -207,8 +229,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--height', type=float, default=1.0,
                         help='COM height in m (default: %(default)s)')
     parser.add_argument('--modes', nargs='+', choices=MODES, default=list(MODES),
-                        help='warm: back-to-back calls; cold: other work between calls '
-                             '(default: %(default)s)')
+                        help='warm: back-to-back calls; cold: other work between calls; '
+                             'cold-heap: also glibc merging the other call\'s freed heap '
+                             'chunks (default: %(default)s)')
     parser.add_argument('--markdown', action='store_true', help='print a markdown table')
     args = parser.parse_args(argv)
     try:

@@ -24,29 +24,23 @@ Two solvers produce the same plan, both exact for segments of any length:
 """
 
 import cmath
-from typing import List, NamedTuple, Optional, Tuple
+from typing import Tuple
 
 import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_sylvester
+from scipy.linalg.lapack import ztbtrs
 
 from zmp_lqr_ros.polynomials import segment_values
 from zmp_lqr_ros.validation import finite_array, positive_float, spd_matrix
 from zmp_lqr_ros.zmp_plan import ArrayLike, PlanSamples, PointSamples, ZmpPlan
 
-__all__ = ['ZmpLqr', 'ZmpPlan', 'PlanSamples', 'PointSamples', 'CHUNK_EXPONENT',
-           'MAX_EIGENBASIS_CONDITION']
+__all__ = ['ZmpLqr', 'ZmpPlan', 'PlanSamples', 'PointSamples', 'MAX_EIGENBASIS_CONDITION']
 
-#: Largest |Re(lam)| * (time span) inside one chunk of the fast path's recurrences, so
-#: every weight e^{lam (t - T_chunk)} lies in [e^-CHUNK_EXPONENT, 1] (no overflow).
-CHUNK_EXPONENT = 200.0
 #: Largest condition number of Z (the eigenbasis of Az) for which the fast path is used:
 #: its results carry errors of about (condition) * 1e-16 relative to the plan's scale.
 MAX_EIGENBASIS_CONDITION = 1e6
 #: Largest |Z diag(lam, -lam) Z^-1 - Az|, relative to max(1, |Az|), accepted as a basis.
 MAX_EIGENBASIS_RESIDUAL = 1e-9
-#: Plans of at most this many segments fold the final-ZMP rows into the one product of
-#: the particular solution (cheaper than a second call for small plans).
-SMALL_PLAN_SEGMENTS = 256
 #: Largest rows * inner * columns per matrix product: bigger products make OpenBLAS
 #: start threads, which for these skinny products is much slower on a busy machine.
 BLAS_BLOCK_ELEMENTS = 1 << 17
@@ -59,21 +53,29 @@ THETA13 = 5.371920351148152
 
 
 def _blocked_product(mat: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Return mat @ cols for a small ``mat`` and a wide ``cols``, in column blocks."""
+    """Return mat @ cols for a small real ``mat`` and a wide real ``cols``, in column blocks."""
     n = cols.shape[1]
-    if n > 256 and np.iscomplexobj(mat) and not np.iscomplexobj(cols):
-        # complex @ real: two real products (numpy's mixed product avoids BLAS).
-        out = np.empty((mat.shape[0], n), dtype=complex)
-        out.real = _blocked_product(np.ascontiguousarray(mat.real), cols)
-        out.imag = _blocked_product(np.ascontiguousarray(mat.imag), cols)
-        return out
     block = max(64, BLAS_BLOCK_ELEMENTS // (mat.shape[0] * mat.shape[1]))
     if n <= block:
         return mat @ cols
-    out = np.empty((mat.shape[0], n), dtype=np.result_type(mat, cols))
+    out = np.empty((mat.shape[0], n))
     for s in range(0, n, block):
-        out[:, s:s + block] = mat @ cols[:, s:s + block]
+        np.matmul(mat, cols[:, s:s + block], out=out[:, s:s + block])
     return out
+
+
+def _unit_bidiagonal_solve(band: np.ndarray, rhs: np.ndarray, trans: str) -> None:
+    """
+    Solve U x = rhs ('N') or U^T x = rhs ('T') in place, U unit upper bidiagonal.
+
+    ``band`` (2, m) is U in LAPACK band storage (U[j, j+1] at band[0, j+1]; the
+    diagonal is not read), ``rhs`` (m, k) Fortran-ordered.  This is the first-order
+    recurrence x_j = rhs_j - U[j, j+1] x_{j+1} (or its transpose, forward), run
+    in compiled code (LAPACK ztbtrs).
+    """
+    x, _ = ztbtrs(band, rhs, uplo='U', trans=trans, diag='U', overwrite_b=1)
+    if x.ctypes.data != rhs.ctypes.data:        # not in place (f2py copied): copy back
+        rhs[...] = x
 
 
 class _BatchedExpm:
@@ -141,17 +143,6 @@ def _interleave_real_imag(mat: np.ndarray) -> np.ndarray:
     out = np.empty((2 * mat.shape[0], mat.shape[1]))
     out[0::2], out[1::2] = mat.real, mat.imag
     return out
-
-
-class _Chunks(NamedTuple):
-    """Time chunks of the fast path (doc/derivation.md, "Vectorisation and chunking")."""
-
-    weights: np.ndarray
-    """e^{lam (t_j - T_j)} at every break, T_j the start of t_j's chunk, (modes, n+1)."""
-    start: Optional[np.ndarray]
-    """T_j per break, None when the whole plan is one chunk (T_j = t_0)."""
-    cuts: List[int]
-    """Break indices where a new chunk starts (empty for one chunk)."""
 
 
 class ZmpLqr:
@@ -261,7 +252,20 @@ class ZmpLqr:
             else:
                 kept, weight = list(range(4)), [1.0] * 4
                 break
-        kept, weight = np.array(kept), np.array(weight)
+        # Kept modes with equal eigenvalues (x and y for an isotropic cost) share the
+        # recurrences' coefficients e^{lam dt_j}: ordered by eigenvalue, so that each
+        # distinct eigenvalue is one banded solve per pass over contiguous modes.
+        distinct = []
+        for i in kept:
+            if not any(lam[i] == value for value in distinct):
+                distinct.append(lam[i])
+        group = [next(d for d, value in enumerate(distinct) if lam[i] == value) for i in kept]
+        order = np.argsort(group, kind='stable')
+        kept, weight = np.array(kept)[order], np.array(weight)[order]
+        counts = np.bincount(group).tolist()
+        bounds = np.cumsum([0] + counts).tolist()
+        self._mode_groups = list(zip(bounds[:-1], bounds[1:]))
+        self._distinct_lam_col = np.array(distinct)[:, None]
         nm = kept.size
         modes = np.r_[kept, kept + 4]
         self._n_modes = nm
@@ -299,7 +303,6 @@ class ZmpLqr:
             self._row_map[10 * order + 8:10 * order + 10, 12 + 2 * order:14 + 2 * order] = \
                 np.eye(2)
         self._row_map[30:] = self._modes_to_z @ values_to_row[:8]
-        self._chunk_span = CHUNK_EXPONENT / float(np.max(np.abs(lam.real)))
 
     def _polynomial_maps(self, degree: int) -> dict:
         """Return (cached) coefficient maps for polynomial references of ``degree``."""
@@ -316,16 +319,6 @@ class ZmpLqr:
             'end': np.ascontiguousarray(
                 b_map.reshape(k1, 8, 2 * k1).transpose(1, 0, 2).reshape(8, 2 * k1 * k1)),
         }
-        # [b; b(dt)] = b_end @ vec(dt^i c_{j,l}): rows i = 0 of the vector are c itself.
-        b_pad = np.zeros((8 * k1, 2 * k1 * k1))
-        b_pad[:, :2 * k1] = b_map
-        maps['b_end'] = np.vstack([b_pad, maps['end']])
-        # y_d(t_f) = sum_i dt^i c_{n-1,i} and b00 y_d(t_f) from the last column.
-        pick = np.zeros((2, 2 * k1 * k1))
-        for i in range(k1):
-            pick[:, i * 2 * k1 + 2 * i:i * 2 * k1 + 2 * i + 2] = np.eye(2)
-        maps['last'] = np.vstack([pick, maps['b00'] @ pick])
-        maps['b_end_last'] = np.vstack([maps['b_end'], maps['last']])
         if self.fast_path_available:
             # q_0 (eq. F5) as one linear map of [x0; y_f; c_0; Re, Im of e^{lam dt_0} r_0]:
             # q_0 = [Z^-1]_s (z(t0) - b_0(0)) with z(t0) = [x0 - (y_f, 0); s2(t0)],
@@ -341,6 +334,19 @@ class ZmpLqr:
                 K @ _interleave_real_imag(Zs[nm:] @ b0_map) - Zs[:nm] @ b0_map,
                 K[:, 0::2], K[:, 1::2],
             ])
+            maps['q0'] = _interleave_real_imag(maps['q0'])     # real product, complex view
+            # One real product of the features (see _solve_fast) gives b_j, the modes of
+            # b_j(dt_j) and those of b_j(0): rows [b; Re, Im end; Re, Im start].
+            ends = self._jumps_to_modes @ maps['end']
+            starts = np.zeros_like(ends)
+            starts[:, :2 * k1] = self._jumps_to_modes @ b0_map
+            b_pad = np.zeros((8 * k1, 2 * k1 * k1))      # b_{j,i} from the rows dt^0 c_j
+            b_pad[:, :2 * k1] = b_map
+            maps['features'] = np.vstack([b_pad, ends.real, ends.imag, starts.real, starts.imag])
+            # y_d(t_f) = sum_i dt_{n-1}^i c_{n-1,i}: the held column [y_d(t_f); 0] (eq. 6)
+            maps['held'] = np.zeros((2 * k1 * k1, 2 * k1 * k1))
+            for i in range(k1):
+                maps['held'][:2, i * 2 * k1 + 2 * i:i * 2 * k1 + 2 * i + 2] = np.eye(2)
         self._maps[degree] = maps
         return maps
 
@@ -427,134 +433,56 @@ class ZmpLqr:
         """
         Eigen-coordinate solve of all segments at once (doc/derivation.md, "The fast path").
 
-        Arrays are laid out (component, segment) so that every product is a small
-        matrix times a wide one.  Non-finite inputs are detected at the end (they
+        One product maps every segment's coefficients to b_j and to its jump in
+        modes (F2); two unit bidiagonal solves per distinct eigenvalue run the
+        backward (F3) and forward (F4) recurrences.  Arrays are laid out
+        (component, segment).  Non-finite inputs are detected at the end (they
         reach the last forward coefficient), keeping the common path short.
         """
+        n, k1 = coefs.shape[0], coefs.shape[1]
         dt = breaks[1:] - breaks[:-1]
         if not np.minimum.reduce(dt) > 0.0:
             self._check_values(breaks, coefs, x0)
-        maps = self._polynomial_maps(coefs.shape[1] - 1)
-        b, jumps, y_f, shift = self._particular_solution(maps, coefs, dt)
-        nm = self._n_modes
-        jumps_in_modes = (self._jumps_to_modes @ jumps if dt.size <= SMALL_PLAN_SEGMENTS
-                          else _blocked_product(self._jumps_to_modes, jumps))
-        chunks = self._chunk_weights(breaks)
-        r, r_at_start = self._backward_unstable_pass(jumps_in_modes[nm:], chunks, breaks)
-        q0 = maps['q0'] @ np.concatenate(
-            (x0, y_f, coefs[0].ravel(), r_at_start.real, r_at_start.imag))
-        q = self._forward_stable_pass(q0, jumps_in_modes[:nm], chunks, breaks)
-        # Every input reaches q_n (through q_0 and the jumps), and a NaN or inf in any
-        # mode makes the sum non-finite: one scalar test suffices.
-        if not cmath.isfinite(np.add.reduce(q[:, -1])):
-            self._raise_not_finite(breaks, coefs, x0, 'fast')
-        return ZmpPlan(self, breaks, coefs, y_f, 'fast', (b, shift, q, r))
-
-    def _particular_solution(self, maps: dict, coefs: np.ndarray, dt: np.ndarray
-                             ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """
-        Return b (eq. 37's polynomial part), its jumps g_j (eq. F2), y_d(t_f), the shift.
-
-        b (8(k+1), n) holds b_{j,i} (rows i-major) for the raw coefficients; ybar_d's
-        shift c_{j,0} - y_d(t_f) only moves b_{j,0}, by -shift = -b00 y_d(t_f).
-        g_j = b_j(dt_j) - b_{j+1}(0) with b_n = 0 (nothing is driven after t_f); the
-        shifts cancel for j < n-1.
-        """
-        n, k1 = coefs.shape[0], coefs.shape[1]
-        c = coefs.reshape(n, 2 * k1).T                      # (2(k+1), n): c_{j,i} columns
-        # Rows (i, l) of dt_j^i c_{j,l}, i-major: the particular solution is linear in them.
+        maps = self._polynomial_maps(k1 - 1)
+        # Column j: dt_j^i c_{j,l}, rows i-major (the particular solution is linear in
+        # them); column n: the reference held at y_d(t_f) after t_f (eq. 6), so that
+        # b_n(0) is the shift b00 y_d(t_f) that the last jump subtracts.
         rows = 2 * k1
-        products = np.empty((k1 * rows, n))
-        products[:rows] = c
+        features = np.empty((k1 * rows, n + 1))
+        features[:rows, :n] = coefs.reshape(n, rows).T
         for i in range(1, k1):
-            np.multiply(products[(i - 1) * rows:i * rows], dt,
-                        out=products[i * rows:(i + 1) * rows])
-        if n <= SMALL_PLAN_SEGMENTS:
-            out = maps['b_end_last'] @ products
-            last = out[8 * k1 + 8:, -1]
-        else:
-            out = _blocked_product(maps['b_end'], products)
-            last = maps['last'] @ products[:, -1]
-        y_f = last[:2].copy()                               # y_d(t_f) (eq. 6)
-        b = out[:8 * k1]
-        jumps = out[8 * k1:8 * k1 + 8]
-        jumps[:, :-1] -= b[:8, 1:]
-        jumps[:, -1] -= last[2:]
-        return b, jumps, y_f, last[2:]
-
-    def _chunk_weights(self, breaks: np.ndarray) -> _Chunks:
-        """Return e^{lam (t_j - T_j)}, T_j the start of t_j's chunk (see _Chunks)."""
-        t0 = breaks[0]
-        if not breaks[-1] - t0 >= self._chunk_span:
-            return _Chunks(np.exp(self._lam_col * (breaks - t0)), None, [])
-        chunk = np.floor((breaks - t0) / self._chunk_span)
-        start = t0 + self._chunk_span * chunk
-        cuts = (np.flatnonzero(chunk[1:] != chunk[:-1]) + 1).tolist()
-        return _Chunks(np.exp(self._lam_col * (breaks - start)), start, cuts)
-
-    def _backward_unstable_pass(self, minus_jumps: np.ndarray, chunks: _Chunks,
-                                breaks: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        """
-        Propagate s2's modes backward from s2(t_f) = 0 (eqs. 22, F3): r_j, e^{lam dt_0} r_0.
-
-        On segment j the unstable modes are e^{-lam (t - t_{j+1})} r_j + p_j(t): r_j is
-        referenced at the segment's end, so no factor grows.  Continuity at t_{j+1}
-        gives r_j = e^{lam dt_{j+1}} r_{j+1} - g^u_j, r_{n-1} = -g^u_{n-1}, i.e.
-        r_j e^{lam (t_{j+1} - T)} = sum_{m >= j} e^{lam (t_{m+1} - T)} (-g^u_m): a
-        reversed cumulative sum per chunk (T its start), carried chunk to chunk.
-        """
-        weights_end = chunks.weights[:, 1:]                 # r_j lives at t_{j+1}
-        weighted = minus_jumps * weights_end
-        r = np.empty(weighted.shape, dtype=complex)
-        n = r.shape[1]
-        if not chunks.cuts:
-            weighted[:, ::-1].cumsum(axis=1, out=r[:, ::-1])
-            return r / weights_end, r[:, 0]                 # r[:, 0] = e^{lam dt_0} r_0
-        # Chunks of r's index: one index before the breaks' chunks.
-        starts = [cut - 1 for cut in chunks.cuts if cut > 1]
-        bounds = list(zip([0] + starts, starts + [n]))
-        ends = np.array([end for _, end in bounds[:-1]], dtype=int)
-        # r_{e-1} gets e^{lam dt_e} r_e, in chunk weights: e^{lam (t_{e+1} - T_{e-1 chunk})}.
-        carry = np.exp(self._lam_col * (breaks[ends + 1] - chunks.start[ends]))
-        for index in range(len(bounds) - 1, -1, -1):
-            s, e = bounds[index]
-            if e < n:
-                weighted[:, e - 1] += carry[:, index] * r[:, e]
-            r_chunk = r[:, s:e]
-            weighted[:, s:e][:, ::-1].cumsum(axis=1, out=r_chunk[:, ::-1])
-            r_chunk /= weights_end[:, s:e]
-        return r, np.exp(self._lam * (breaks[1] - breaks[0])) * r[:, 0]
-
-    def _forward_stable_pass(self, q0: np.ndarray, jumps: np.ndarray, chunks: _Chunks,
-                             breaks: np.ndarray) -> np.ndarray:
-        """
-        Propagate the COM's modes forward from x0 (eqs. 32, F4): q_j for j = 0..n.
-
-        On segment j the stable modes are e^{lam (t - t_j)} q_j + p_j(t): q_j is
-        referenced at the segment's start, so no factor grows.  Continuity at t_{j+1}
-        gives q_{j+1} = e^{lam dt_j} q_j + g^s_j, i.e.
-        q_j e^{-lam (t_j - T)} = q_0 e^{-lam (t_0 - T)} + sum_{m < j} e^{-lam (t_{m+1} - T)}
-        g^s_m: a cumulative sum per chunk.  q_n is the closed-loop decay after t_f.
-        """
-        weights = chunks.weights
-        weighted = np.empty(weights.shape, dtype=complex)
-        weighted[:, 0] = q0
-        np.divide(jumps, weights[:, 1:], out=weighted[:, 1:])
-        q = np.empty(weights.shape, dtype=complex)
-        if not chunks.cuts:
-            weighted.cumsum(axis=1, out=q)
-            q *= weights
-            return q
-        starts = np.array(chunks.cuts, dtype=int)
-        # q_s gets e^{lam dt_{s-1}} q_{s-1}, in chunk weights: e^{lam (T_s - t_{s-1})}.
-        carry = np.exp(self._lam_col * (chunks.start[starts] - breaks[starts - 1]))
-        for index, (s, e) in enumerate(zip([0] + chunks.cuts, chunks.cuts + [q.shape[1]])):
-            if s > 0:
-                weighted[:, s] += carry[:, index - 1] * q[:, s - 1]
-            q_chunk = q[:, s:e]
-            weighted[:, s:e].cumsum(axis=1, out=q_chunk)
-            q_chunk *= weights[:, s:e]
-        return q
+            np.multiply(features[(i - 1) * rows:i * rows, :n], dt,
+                        out=features[i * rows:(i + 1) * rows, :n])
+        np.matmul(maps['held'], features[:, n - 1], out=features[:, n])
+        out = _blocked_product(maps['features'], features)
+        nb, nm = 8 * k1, self._n_modes
+        m2 = 2 * nm
+        # zeta[:, j+1] = g_j = b_j(dt_j) - b_{j+1}(0) in modes (eq. F2; unstable rows
+        # negated); column 0 becomes [q_0; e^{lam dt_0} r_0].
+        zeta = np.empty((m2, n + 1), dtype=complex)
+        np.subtract(out[nb:nb + m2, :n], out[nb + 2 * m2:nb + 3 * m2, 1:],
+                    out=zeta.real[:, 1:])
+        np.subtract(out[nb + m2:nb + 2 * m2, :n], out[nb + 3 * m2:, 1:], out=zeta.imag[:, 1:])
+        zeta[nm:, 0] = 0.0
+        # Per distinct eigenvalue, the band of the unit upper bidiagonal U with
+        # U[j, j+1] = -e^{lam dt_j} (LAPACK band storage: row 0, column j+1).
+        bands = np.empty((len(self._mode_groups), n + 1, 2), dtype=complex)
+        np.negative(np.exp(self._distinct_lam_col * dt), out=bands[:, 1:, 0])
+        for band, (s, e) in zip(bands, self._mode_groups):
+            # F3 backward: U [e^{lam dt_0} r_0; r_0; ...; r_{n-1}] = [0; -g^u_0; ...]
+            _unit_bidiagonal_solve(band.T, zeta[nm + s:nm + e].T, 'N')
+        y_f = features[:2, n]                               # y_d(t_f) (eq. 6)
+        zeta[:nm, 0] = (maps['q0'] @ np.concatenate(
+            (x0, y_f, coefs[0].ravel(), zeta.real[nm:, 0], zeta.imag[nm:, 0]))).view(complex)
+        for band, (s, e) in zip(bands, self._mode_groups):
+            # F4 forward: U^T [q_0; ...; q_n] = [q_0; g^s_0; ...; g^s_{n-1}]
+            _unit_bidiagonal_solve(band.T, zeta[s:e].T, 'T')
+        # Every input reaches q_n (through q_0 and the jumps) or the b_j, and a NaN or inf
+        # (or an overflow) in any of them makes the sum non-finite: one scalar test.
+        if not cmath.isfinite(np.add.reduce(zeta[:nm, -1]) + np.add.reduce(out[:nb].ravel())):
+            self._raise_not_finite(breaks, coefs, x0, 'fast')
+        return ZmpPlan(self, breaks, coefs, y_f, 'fast',
+                       (out[:nb, :n], out[:8, n], zeta[:nm], zeta[nm:, 1:]))
 
     # ------------------------------------------------------------- reference path
     def _solve_reference(self, breaks: np.ndarray, coefs: np.ndarray,
