@@ -21,7 +21,11 @@ PURE_MODULES = [
     'zmp_lqr_ros.contact_schedule',
     'zmp_lqr_ros.replanning',
     'zmp_lqr_ros.trajectory_interpolation',
+    'zmp_lqr_ros.angles',
+    'zmp_lqr_ros.walk_recording',
+    'zmp_lqr_ros.walk_contacts',
     'zmp_lqr_ros.walk_analysis',
+    'zmp_lqr_ros.walk_plots',
     'zmp_lqr_ros.rosbag_mcap',
     'zmp_lqr_ros.video',
     'zmp_lqr_ros.plotting',
@@ -98,7 +102,8 @@ def test_every_node_with_parameters_has_a_doc_page():
 
 #: The only modules that may name the simulator's truth: the bridge publishes it, the
 #: backend provides it, the recorder and the analysis read it back after the fact.
-GROUND_TRUTH_READERS = {'nodes/atlas_bridge.py', 'nodes/walk_recorder.py', 'walk_analysis.py',
+GROUND_TRUTH_READERS = {'nodes/atlas_bridge.py', 'nodes/walk_recorder.py', 'walk_recording.py',
+                        'walk_analysis.py',
                         'robot/sim_backend.py'}
 
 

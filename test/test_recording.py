@@ -27,8 +27,8 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
 
 from ros_fixtures import odom_msg, pose_msg, ros_context, wrench_msg  # noqa: F401
 from zmp_lqr_ros import rosbag_mcap
-from zmp_lqr_ros import walk_analysis as wa
 from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.walk_recording import read_mcap
 from zmp_lqr_ros.nodes.walk_recorder import message_class, TOPICS, WalkRecorder
 
 NS = conv.NS_PER_S
@@ -173,7 +173,7 @@ def test_the_decoded_values_are_the_published_ones(recorded):
 
 def test_read_mcap_rebuilds_the_walk(recorded):
     path, published = recorded[:2]
-    rec = wa.read_mcap(path)
+    rec = read_mcap(path)
     assert rec.joint_names == ['a', 'b']
     assert rec.joint_position[:, 0] == pytest.approx([0.1 * i for i in range(SENSING)])
     assert rec.pelvis[:, 0] == pytest.approx([0.002 * i for i in range(SENSING)])

@@ -14,7 +14,7 @@ from scipy.spatial import ConvexHull
 
 from zmp_lqr_ros.footsteps import (build_zmp_reference, Footstep, SoleGeometry, StepTiming,
                                    support_polygon_violations, ZmpReference)
-from zmp_lqr_ros.sole_geometry import sole_overlap_depth
+from zmp_lqr_ros.sole_geometry import sole_corners, sole_overlap_depth
 
 SOLE = SoleGeometry()
 
@@ -44,6 +44,16 @@ def intersection(p, q, a, b):
     d1, d2 = q - p, b - a
     t = ((a[0] - p[0]) * d2[1] - (a[1] - p[1]) * d2[0]) / (d1[0] * d2[1] - d1[1] * d2[0])
     return p + t * d1
+
+
+def test_sole_corners_rotate_counter_clockwise_about_the_sole_centre():
+    # a quarter turn: the front-left corner (+l/2, +w/2) goes to (-w/2, +l/2)
+    corners = sole_corners([1.0, 2.0, math.pi / 2], length=0.2, width=0.1)
+    assert corners[0] == pytest.approx([1.0 - 0.05, 2.0 + 0.1])
+    # counter-clockwise: positive signed area (shoelace), equal to length * width
+    x, y = corners[:, 0], corners[:, 1]
+    area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    assert area == pytest.approx(0.2 * 0.1)
 
 
 def test_sole_overlap_is_exact_against_the_intersection_area():

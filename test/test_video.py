@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from zmp_lqr_ros import video
-from zmp_lqr_ros import walk_analysis as wa
+from zmp_lqr_ros.walk_recording import WalkRecording
 from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
 from zmp_lqr_ros.robot.simulator import Simulator
@@ -26,7 +26,7 @@ def standing():
 def sliding_recording(standing, duration=0.5, distance=2.0):
     """Return the standing robot carried ``distance`` m forward in ``duration`` s."""
     state, quat, _ = standing
-    rec = wa.WalkRecording()
+    rec = WalkRecording()
     t = np.arange(0.0, duration + 1e-9, 0.004)
     rec.pelvis_t = rec.joint_t = t
     rec.pelvis = np.tile(np.append(state.pelvis_position, 0.0), (len(t), 1))
@@ -103,6 +103,6 @@ def test_bad_inputs_are_refused(standing):
         video.resample(rec, fps=0.0)
     with pytest.raises(ValueError, match='even'):
         video.WalkRenderer(161, 96)
-    empty = wa.WalkRecording()
+    empty = WalkRecording()
     with pytest.raises(ValueError, match='pelvis/pose and joint_states'):
         video.resample(empty)

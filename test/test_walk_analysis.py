@@ -6,6 +6,12 @@ import numpy as np
 import pytest
 
 from zmp_lqr_ros import walk_analysis as wa
+from zmp_lqr_ros.robot.model import SIDES, SOLE_WIDTH
+from zmp_lqr_ros.walk_contacts import (
+    active_reference, contact_intervals, desired_zmp_outside_support, measured_zmp,
+    MIN_STANCE_DURATION_S, sensed_touchdowns)
+from zmp_lqr_ros.walk_plots import plot_experiment, plot_foot_tracking, plot_walk
+from zmp_lqr_ros.walk_recording import PlanRecord, read_mcap, WalkRecording
 
 DT = 0.005
 WEIGHT = 1700.0
@@ -17,7 +23,7 @@ def synthetic_walk(n_steps=4, offset=(0.0, 0.0), fall_after=None, length=0.25, w
 
     Timeline: plan start 1.0 s, each step 0.8 s swing then 0.4 s double support.
     """
-    rec = wa.WalkRecording()
+    rec = WalkRecording()
     feet = {'left': [0.0, width / 2], 'right': [0.0, -width / 2]}
     sides = ['left' if i % 2 == 0 else 'right' for i in range(n_steps)]
     planned = [((i + 1) * length if i < n_steps - 1 else (i) * length,
@@ -28,13 +34,13 @@ def synthetic_walk(n_steps=4, offset=(0.0, 0.0), fall_after=None, length=0.25, w
     t0 = 1.0
     t_end = t0 + 1.0 + 1.2 * n_steps + 1.5
     t = np.arange(0.0, t_end, DT)
-    pose = {s: np.zeros((len(t), 4)) for s in wa.SIDES}
-    wrench = {s: np.zeros((len(t), 6)) for s in wa.SIDES}
+    pose = {s: np.zeros((len(t), 4)) for s in SIDES}
+    wrench = {s: np.zeros((len(t), 6)) for s in SIDES}
     swing = []
     for i, side in enumerate(sides):
         lift = t0 + 1.0 + 1.2 * i
         swing.append((lift, lift + 0.8, side, i))
-    current = {s: list(feet[s]) for s in wa.SIDES}
+    current = {s: list(feet[s]) for s in SIDES}
     for k, tk in enumerate(t):
         in_air = None
         for lift, land, side, i in swing:
@@ -42,17 +48,17 @@ def synthetic_walk(n_steps=4, offset=(0.0, 0.0), fall_after=None, length=0.25, w
                 in_air = side
             if tk >= land:
                 current[side] = [planned[i][0] + offset[0], planned[i][1] + offset[1]]
-        for side in wa.SIDES:
+        for side in SIDES:
             pose[side][k, :2] = current[side]
             if side == in_air:
                 pose[side][k, 2] = 0.05
-        stance = [s for s in wa.SIDES if s != in_air]
+        stance = [s for s in SIDES if s != in_air]
         for side in stance:
             wrench[side][k, 2] = WEIGHT / len(stance)
     fall_time = None
     if fall_after is not None:
         fall_time = swing[fall_after][1] + 0.3
-    for side in wa.SIDES:
+    for side in SIDES:
         rec.foot_t[side] = t
         rec.wrench_t[side] = t
         rec.foot_pose[side] = pose[side]
@@ -65,11 +71,11 @@ def synthetic_walk(n_steps=4, offset=(0.0, 0.0), fall_after=None, length=0.25, w
     rec.pelvis = np.zeros((len(t), 4))
     rec.pelvis[:, 0] = com[:, 0] + 0.01
     plan_t = np.linspace(t0, t_end - 1.0, 50)
-    rec.plans = [wa.PlanRecord(t0, t0, plan_t, np.column_stack([np.interp(
+    rec.plans = [PlanRecord(t0, t0, plan_t, np.column_stack([np.interp(
         plan_t, [t0, t_end - 1.0], [0.0, planned[-1][0]]), np.zeros(50)]),
         np.zeros((50, 2)))]
-    rec.plans.append(wa.PlanRecord(t0 + 2.0, t0 + 2.0, plan_t[10:], rec.plans[0].com[10:],
-                                   np.zeros((40, 2)) + 0.01))
+    rec.plans.append(PlanRecord(t0 + 2.0, t0 + 2.0, plan_t[10:], rec.plans[0].com[10:],
+                                np.zeros((40, 2)) + 0.01))
     rec.fall_time = fall_time
     rec.sim_time_elapsed = t_end
     rec.wall_time_elapsed = t_end / 2.0
@@ -80,9 +86,9 @@ def synthetic_walk(n_steps=4, offset=(0.0, 0.0), fall_after=None, length=0.25, w
 def test_contact_intervals_use_hysteresis():
     t = np.arange(11.0)
     fz = np.array([0, 60, 40, 30, 60, 20, 45, 60, 10, 0, 100], float)
-    assert wa.contact_intervals(t, fz, 50.0) == [(1.0, 5.0), (7.0, 8.0), (10.0, math.inf)]
+    assert contact_intervals(t, fz, 50.0) == [(1.0, 5.0), (7.0, 8.0), (10.0, math.inf)]
     with pytest.raises(ValueError, match='off_threshold'):
-        wa.contact_intervals(t, fz, 50.0, 60.0)
+        contact_intervals(t, fz, 50.0, 60.0)
 
 
 def test_perfect_walk_summary():
@@ -132,7 +138,7 @@ def test_no_plan_gives_empty_metrics():
 
 
 def test_centre_of_pressure_from_wrenches():
-    rec = wa.WalkRecording()
+    rec = WalkRecording()
     t = np.array([0.0, 1.0])
     for side, y in (('left', 0.1), ('right', -0.1)):
         rec.foot_t[side] = t
@@ -141,14 +147,14 @@ def test_centre_of_pressure_from_wrenches():
     # left foot: 400 N, torque about its centre moving the CoP by (+0.02, +0.01)
     rec.wrench['left'] = np.array([[0, 0, 400.0, 0.01 * 400.0, -0.02 * 400.0, 0]] * 2)
     rec.wrench['right'] = np.array([[0, 0, 400.0, 0, 0, 0], [0, 0, 0.0, 0, 0, 0]])
-    _, zmp = wa.measured_zmp(rec)
+    _, zmp = measured_zmp(rec)
     assert zmp[0] == pytest.approx([0.01, 0.005])
     assert zmp[1] == pytest.approx([0.02, 0.11])
 
 
 def test_active_reference_switches_at_arrival():
     rec = synthetic_walk()
-    ref = wa.active_reference(rec.plans, np.array([0.5, 2.0, 3.5]))
+    ref = active_reference(rec.plans, np.array([0.5, 2.0, 3.5]))
     assert np.isnan(ref[0]).all()
     assert ref[1] == pytest.approx([0.0, 0.0], abs=1e-12)
     assert ref[2][1] == pytest.approx(0.01)
@@ -212,7 +218,7 @@ def write_walk_mcap(rec, path, wall_offset_s=1.7e9):
                 plan.received)
         for k, t in enumerate(rec.com_t):
             put('/clock', {'clock': _time(t)}, t)
-            for side in wa.SIDES:
+            for side in SIDES:
                 x, y, z, yaw = rec.foot_pose[side][k]
                 put(f'/{side}_foot/pose', {'header': _header(t), 'pose': _pose(x, y, z, yaw)}, t)
                 w = rec.wrench[side][k]
@@ -246,7 +252,7 @@ def test_summary_from_the_mcap_file_equals_the_summary_of_the_arrays(tmp_path):
     rec.sim_wall_elapsed = rec.sim_time_elapsed - DT
     rec.replan_times_ms = [2.0]
     write_walk_mcap(rec, tmp_path / 'walk.mcap')
-    back = wa.read_mcap(tmp_path / 'walk.mcap')
+    back = read_mcap(tmp_path / 'walk.mcap')
     # the fall time is the bridge's, not the sim time the flag was received at
     assert back.fall_time == pytest.approx(rec.fall_time, abs=1e-9)
     expected, got = wa.summarize(rec), wa.summarize(back)
@@ -273,9 +279,9 @@ def test_plots_are_written(tmp_path):
         runs.append((name, rec, wa.summarize(rec)))
     rec, summary = runs[0][1], runs[0][2]
     rec.push_time, rec.push_duration = 3.0, 0.1
-    wa.plot_walk(rec, summary, tmp_path / 'walk.png')
-    wa.plot_foot_tracking(runs[1][1], runs[1][2], tmp_path / 'feet.png')
-    wa.plot_experiment(runs, tmp_path / 'experiment.png')
+    plot_walk(rec, summary, tmp_path / 'walk.png')
+    plot_foot_tracking(runs[1][1], runs[1][2], tmp_path / 'feet.png')
+    plot_experiment(runs, tmp_path / 'experiment.png')
     import imageio.v2 as imageio
     dpi = 110       # walk_analysis figures
     for name, inches in (('walk.png', (13, 6)), ('feet.png', (13, 6)),
@@ -310,17 +316,12 @@ def test_push_metrics_are_the_injected_com_error():
     assert s['push_com_error_active_after_m'] == pytest.approx(0.01)
 
 
-def test_sole_corners_rotate():
-    c = wa.sole_corners(1.0, 2.0, math.pi / 2, length=0.2, width=0.1)
-    assert c[0] == pytest.approx([1.0 - 0.05, 2.0 + 0.1])
-
-
 def test_replan_lag_per_touchdown():
     rec = synthetic_walk()
     base = rec.plans[0]
-    tds = wa.sensed_touchdowns(rec, base.stamp)
-    rec.plans = [base] + [wa.PlanRecord(td.time + 0.01, td.time + 0.014, base.t, base.com,
-                                        base.zmp) for td in tds]
+    tds = sensed_touchdowns(rec, base.stamp)
+    rec.plans = [base] + [PlanRecord(td.time + 0.01, td.time + 0.014, base.t, base.com,
+                                     base.zmp) for td in tds]
     s = wa.summarize(rec)
     assert s['replans'] == 4
     assert s['replan_lag_sim_ms_median'] == pytest.approx(14.0)
@@ -331,7 +332,7 @@ def test_replan_lag_per_touchdown():
 
 def test_desired_zmp_against_the_sensed_support_polygon():
     # 0-1 s both feet down, 1-2 s right foot only (sensed at y = -0.13, yawed 90 deg)
-    rec = wa.WalkRecording()
+    rec = WalkRecording()
     t = np.arange(0.0, 2.0, 0.01)
     for side, y in (('left', 0.13), ('right', -0.13)):
         rec.foot_t[side] = rec.wrench_t[side] = t
@@ -343,15 +344,15 @@ def test_desired_zmp_against_the_sensed_support_polygon():
     grid = np.array([0.0, 0.99, 1.0, 2.0])
     on_sensed = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, -0.13], [0.0, -0.13]])
     planned = on_sensed + [0.2, 0.0]          # the foot landed 20 cm behind its plan
-    after = wa.PlanRecord(0.0, 0.0, grid, on_sensed, on_sensed)
-    before = wa.PlanRecord(0.0, 0.0, grid, planned, planned)
+    after = PlanRecord(0.0, 0.0, grid, on_sensed, on_sensed)
+    before = PlanRecord(0.0, 0.0, grid, planned, planned)
     rec.plans = [after]
-    ts, d_after = wa.desired_zmp_outside_support(rec, plans=[after])
-    _, d_before = wa.desired_zmp_outside_support(rec, plans=[before])
+    ts, d_after = desired_zmp_outside_support(rec, plans=[after])
+    _, d_before = desired_zmp_outside_support(rec, plans=[before])
     assert np.nanmax(d_after) == 0.0
     single = ts >= 1.0
     # the right sole is yawed 90 deg: its length runs along y, its width along x
-    assert d_before[single] == pytest.approx(0.2 - wa.SOLE_WIDTH / 2, abs=1e-9)
+    assert d_before[single] == pytest.approx(0.2 - SOLE_WIDTH / 2, abs=1e-9)
     # double support: (0.2, 0) is outside the hull of both soles too
     assert np.all(d_before[ts < 0.95] > 0.05)
 
@@ -359,14 +360,14 @@ def test_desired_zmp_against_the_sensed_support_polygon():
 def test_a_bounce_at_touchdown_is_one_contact():
     t = np.arange(0.0, 1.0, 0.01)
     fz = np.where((t > 0.3) & ~((t > 0.33) & (t < 0.36)), 800.0, 0.0)   # 30 ms bounce
-    assert wa.contact_intervals(t, fz) == [(pytest.approx(0.31), math.inf)]
-    assert len(wa.contact_intervals(t, fz, min_gap=0.0)) == 2
+    assert contact_intervals(t, fz) == [(pytest.approx(0.31), math.inf)]
+    assert len(contact_intervals(t, fz, min_gap=0.0)) == 2
 
 
 def _with_truth(rec, foot_offset=(0.003, -0.004), com_offset=0.002, drift=(0.006, 0.008)):
     """Give a synthetic walk a ground truth: the estimate is off by known amounts."""
     t = rec.com_t[::4]                                       # the truth at a lower rate
-    for side in wa.SIDES:
+    for side in SIDES:
         rec.truth[f'{side}_foot_t'] = t
         pose = rec.foot_pose[side][::4].copy()
         pose[:, :2] -= foot_offset
@@ -395,15 +396,15 @@ def test_estimator_errors_against_the_recorded_truth():
 def test_replan_lag_from_each_contact_change_to_its_plan():
     rec = synthetic_walk()
     changes = []
-    for side in wa.SIDES:
+    for side in SIDES:
         fz = rec.wrench[side][:, 2]
-        changes += [t for interval in wa.contact_intervals(rec.wrench_t[side], fz)
+        changes += [t for interval in contact_intervals(rec.wrench_t[side], fz)
                     for t in interval if 1.0 < t < math.inf]
     changes.sort()
     assert len(changes) == 8                                  # 4 lift-offs, 4 touchdowns
     lags = np.linspace(0.004, 0.032, len(changes))            # s
     first = rec.plans[0]
-    rec.plans = [first] + [wa.PlanRecord(t, t + lag, first.t, first.com, first.zmp)
+    rec.plans = [first] + [PlanRecord(t, t + lag, first.t, first.com, first.zmp)
                            for t, lag in zip(changes, lags)]
     s = wa.summarize(rec)
     assert s['replan_lag_ms_median'] == pytest.approx(1e3 * np.median(lags))
@@ -418,15 +419,15 @@ def test_a_late_or_missing_replan_shows_as_a_long_lag():
     reported the largest lag of such a walk as 32 ms.)
     """
     rec = synthetic_walk()
-    changes = sorted(t for side in wa.SIDES
-                     for interval in wa.contact_intervals(rec.wrench_t[side],
-                                                          rec.wrench[side][:, 2])
+    changes = sorted(t for side in SIDES
+                     for interval in contact_intervals(rec.wrench_t[side],
+                                                       rec.wrench[side][:, 2])
                      for t in interval if 1.0 < t < math.inf)
     first = rec.plans[0]
     late = changes[3]
-    plans = [wa.PlanRecord(t + 0.01, t + 0.02, first.t, first.com, first.zmp)
+    plans = [PlanRecord(t + 0.01, t + 0.02, first.t, first.com, first.zmp)
              for t in changes[:-1] if t != late]
-    plans.append(wa.PlanRecord(late + 0.3, late + 0.304, first.t, first.com, first.zmp))
+    plans.append(PlanRecord(late + 0.3, late + 0.304, first.t, first.com, first.zmp))
     rec.plans = [first] + sorted(plans, key=lambda p: p.stamp)
     s = wa.summarize(rec)
     end = max(float(t[-1]) for t in rec.wrench_t.values())
@@ -481,7 +482,7 @@ def test_a_tap_or_bounce_does_not_use_up_a_planned_step(contact):
     assert s['foot_placement_error_max_m'] == pytest.approx(0.0, abs=1e-12)
     assert [step['touchdown_time_s'] for step in s['steps']] == [
         step['touchdown_time_s'] for step in clean['steps']]
-    tds = wa.sensed_touchdowns(rec, rec.plans[0].stamp, min_stance=0.0)
+    tds = sensed_touchdowns(rec, rec.plans[0].stamp, min_stance=0.0)
     wrong = [td for td in tds if td.side == 'right']
     assert len(wrong) == 3 and wrong[0].x == pytest.approx(0.4)   # the tap took step 1
 
@@ -492,9 +493,9 @@ def test_min_stance_drops_short_contacts_only():
     fz[(t >= 0.2) & (t < 0.35)] = 800.0     # 0.15 s: below the minimum
     fz[(t >= 0.8) & (t < 1.05)] = 800.0     # 0.25 s: above it
     fz[t >= 1.9] = 800.0                    # open at the end, 0.09 s long so far
-    intervals = wa.contact_intervals(t, fz, min_duration=wa.MIN_STANCE_DURATION_S)
+    intervals = contact_intervals(t, fz, min_duration=MIN_STANCE_DURATION_S)
     assert intervals == [(pytest.approx(0.8), pytest.approx(1.05))]
-    assert len(wa.contact_intervals(t, fz)) == 3
+    assert len(contact_intervals(t, fz)) == 3
 
 
 def test_final_errors_name_pelvis_and_com_and_gate_completed():
@@ -516,7 +517,7 @@ def test_final_errors_name_pelvis_and_com_and_gate_completed():
 
 
 def test_foot_placement_limit_is_half_the_sole_width():
-    limit = wa.SOLE_WIDTH / 2
+    limit = SOLE_WIDTH / 2
     inside = wa.summarize(synthetic_walk(offset=(0.0, limit - 0.001)))
     outside = wa.summarize(synthetic_walk(offset=(0.0, limit + 0.001)))
     assert inside['foot_placement_error_limit_m'] == pytest.approx(limit)

@@ -37,7 +37,8 @@ from typing import Optional
 import numpy as np
 
 from zmp_lqr_ros import resources
-from zmp_lqr_ros import walk_analysis as wa
+from zmp_lqr_ros import walk_analysis as wa, walk_plots
+from zmp_lqr_ros.walk_recording import read_mcap, WalkRecording
 from zmp_lqr_ros.footstep_plans import plan_timing_parameters
 from zmp_lqr_ros.node_processes import NODE_CONFIGS, private_environment, ProcessSet, RunError
 from zmp_lqr_ros.robot.pybullet_check import pybullet_problem
@@ -428,15 +429,15 @@ def _catch_up(state, recorder, timeout: float = 30.0) -> None:
 
 
 def _finish_recording(recorder, wall: float, push_time: Optional[float],
-                      opts: WalkOptions) -> wa.WalkRecording:
+                      opts: WalkOptions) -> WalkRecording:
     """Close walk.mcap (with the run's metadata) and read the walk back from it."""
     start = recorder.plans[0][0] if recorder.plans else None
     recorder.close(wall, push_time=None if push_time is None or start is None
                    else start + push_time, push_duration=0.1 if opts.push else 0.0)
-    return wa.read_mcap(recorder.path)
+    return read_mcap(recorder.path)
 
 
-def _write_video(out: Path, rec: wa.WalkRecording, opts: WalkOptions) -> dict:
+def _write_video(out: Path, rec: WalkRecording, opts: WalkOptions) -> dict:
     """Render walk.mp4 from the recording (after the walk: the physics never sees it)."""
     from zmp_lqr_ros import video
     try:
@@ -449,7 +450,7 @@ def _write_video(out: Path, rec: wa.WalkRecording, opts: WalkOptions) -> dict:
     return stats
 
 
-def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions,
+def _write_outputs(out: Path, rec: WalkRecording, recorder, opts: WalkOptions,
                    plan, codes: dict, cpu: dict, error: Optional[str]) -> dict:
     summary = wa.summarize(rec, recorder.threshold)
     summary['plan'] = plan.name
@@ -476,8 +477,8 @@ def _write_outputs(out: Path, rec: wa.WalkRecording, recorder, opts: WalkOptions
     (out / 'steps.json').write_text(json.dumps(_jsonable(steps), indent=2) + '\n')
     summary['steps'] = steps
     if rec.plans:
-        wa.plot_walk(rec, summary, out / 'walk.png')
-        wa.plot_foot_tracking(rec, summary, out / 'foot_tracking.png')
+        walk_plots.plot_walk(rec, summary, out / 'walk.png')
+        walk_plots.plot_foot_tracking(rec, summary, out / 'foot_tracking.png')
     if opts.video:
         summary['video'] = _write_video(out, rec, opts)
     return summary
@@ -533,7 +534,7 @@ def run_experiment(base: WalkOptions) -> dict:
             summary = {'error': str(err)}
         results[name] = {k: v for k, v in summary.items() if k != 'steps'}
         if (sub / RECORDING_FILE).is_file() and 'steps_planned' in summary:
-            runs.append((name, wa.read_mcap(sub / RECORDING_FILE), summary))
+            runs.append((name, read_mcap(sub / RECORDING_FILE), summary))
         if not base.quiet and 'steps_planned' in summary:
             print_summary(summary)
     nominal = results.get('nominal', {})
@@ -550,7 +551,7 @@ def run_experiment(base: WalkOptions) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     (out / 'experiment.json').write_text(json.dumps(_jsonable(report), indent=2) + '\n')
     if runs:
-        wa.plot_experiment(runs, out / 'experiment.png')
+        walk_plots.plot_experiment(runs, out / 'experiment.png')
     return report
 
 

@@ -22,7 +22,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from zmp_lqr_ros.robot.model import SOLE_LENGTH, SOLE_WIDTH
-from zmp_lqr_ros.walk_analysis import read_mcap, WalkRecording
+from zmp_lqr_ros.walk_recording import read_mcap, WalkRecording
 
 FPS = 30                    # >= 25 frames per simulated second
 WIDTH, HEIGHT = 640, 360    # modest: TinyRenderer is CPU-only

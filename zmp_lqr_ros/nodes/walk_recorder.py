@@ -22,7 +22,8 @@ import time
 from typing import Dict, Optional
 
 from zmp_lqr_ros import rosbag_mcap
-from zmp_lqr_ros import walk_analysis as wa
+from zmp_lqr_ros.robot.model import SIDES
+from zmp_lqr_ros.walk_contacts import MIN_STANCE_DURATION_S
 
 # QoS per kind: depth, transient local. Deep sensing queues: the recorder must not drop.
 QOS_KINDS = {
@@ -98,9 +99,9 @@ class WalkRecorder:
         self.fallen = False
         self.bridge_diag = {}
         self.planner_diag = {}
-        self._contact = {s: True for s in wa.SIDES}
-        self._lifted = {s: None for s in wa.SIDES}
-        self._landed = {s: None for s in wa.SIDES}
+        self._contact = {s: True for s in SIDES}
+        self._lifted = {s: None for s in SIDES}
+        self._landed = {s: None for s in SIDES}
         self.touchdowns = 0
         self.write_error: Optional[str] = None
         self._deserialize = deserialize_message
@@ -173,7 +174,7 @@ class WalkRecorder:
             self._landed[side] = t
         landed = self._landed[side]
         if (self._contact[side] and landed is not None and self._lifted[side] is not None
-                and t - landed >= wa.MIN_STANCE_DURATION_S):
+                and t - landed >= MIN_STANCE_DURATION_S):
             self.touchdowns += 1
             self._landed[side] = None       # counted once
 
