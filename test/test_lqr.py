@@ -706,6 +706,42 @@ def test_scaled_expm_matches_scipy():
         assert np.all(np.isfinite(decay)) and np.max(np.abs(decay)) < 1e-300
 
 
+def test_unit_bidiagonal_solve_is_the_recurrence():
+    """The fast path's passes (eqs. F3, F4) against the recurrences written out in Python."""
+    from zmp_lqr_ros.lqr_fast import _unit_bidiagonal_solve
+    rng = np.random.default_rng(21)
+    m, k = 9, 2
+    e = np.exp((-1.4 + 1.0j) * rng.uniform(0.1, 1.0, m - 1))   # |e_j| < 1
+    band = np.zeros((m, 2), dtype=complex)
+    band[1:, 0] = -e                                            # U[j, j+1] = -e_j
+    rhs = rng.normal(size=(m, k)) + 1j * rng.normal(size=(m, k))
+    backward, forward = rhs.copy(), rhs.copy()
+    for j in range(m - 2, -1, -1):                               # x_j = rhs_j + e_j x_{j+1}
+        backward[j] += e[j] * backward[j + 1]
+    for j in range(1, m):                                        # x_j = rhs_j + e_{j-1} x_{j-1}
+        forward[j] += e[j - 1] * forward[j - 1]
+    for trans, want in (('N', backward), ('T', forward)):
+        for order in ('F', 'C'):                # in place, and copied back by the helper
+            x = np.array(rhs, order=order)
+            _unit_bidiagonal_solve(band.T, x, trans)
+            assert np.max(np.abs(x - want)) < 1e-13, (trans, order)
+
+
+def test_fast_path_shares_recurrences_of_equal_eigenvalues():
+    """Isotropic cost: x and y modes share e^{lam dt}, one solve per pass; same plan."""
+    lqr = ZmpLqr(HEIGHT, np.eye(2), 0.1 * np.eye(2))
+    assert lqr._mode_groups == [(0, 2)] and lqr._distinct_lam_col.shape == (1, 1)
+    rng = np.random.default_rng(22)
+    breaks, coefs = random_reference(rng, 30, 3)
+    x0 = rng.normal(size=4)
+    fast = lqr.solve(breaks, coefs, x0, method='fast')
+    ref = lqr.solve(breaks, coefs, x0, method='reference')
+    ts = np.r_[np.linspace(breaks[0], breaks[-1] + 3, 300), breaks]
+    for name in ('com_state', 's2', 'k2'):
+        a, b = getattr(fast, name)(ts), getattr(ref, name)(ts)
+        assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
+
+
 def test_constant_reference_at_rest_is_stationary(lqr):
     """A single k = 0 segment with the COM on it: nothing moves, s2 = k2 = 0."""
     plan = lqr.solve([0.0, 2.0], [[[0.3, -0.2]]], [0.3, -0.2, 0, 0])
