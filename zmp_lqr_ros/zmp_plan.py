@@ -70,7 +70,7 @@ class ZmpPlan:
     def __init__(self, lqr: 'ZmpLqr', breaks: np.ndarray, coefs: np.ndarray,
                  zmp_final: np.ndarray, method: str, data: tuple) -> None:
         for arr in (breaks, coefs, zmp_final):
-            arr.flags.writeable = False
+            arr.setflags(write=False)           # cheaper than arr.flags.writeable
         self.lqr = lqr
         self.breaks = breaks
         """Segment boundaries t_0 < ... < t_n."""
