@@ -168,6 +168,31 @@ def test_leg_odometry_rejects_a_biased_accelerometer_dead_reckoning_does_not():
     assert drift[False] > 0.05       # 1/2 0.05 t^2 = 0.1 m at 2 s
 
 
+def test_the_kalman_correction_is_the_textbook_one():
+    """The gain by Cholesky (LAPACK posv) against K = P H^T (H P H^T + R)^-1 by LU."""
+    rot = rot_z(0.2) @ rot_x(0.03)
+    q = nominal_joint_positions() + np.random.default_rng(3).normal(0.0, 0.05, 16)
+    feet = {side: (0.0, 0.13 if side == 'left' else -0.13, 0.0) for side in SIDES}
+    estimator = StateEstimator(dt=0.002)
+    estimator.reset(_readings(0.0, q, rot), feet)
+    for i in range(1, 20):                 # a covariance with off-diagonal terms
+        estimator.update(_readings(i * 0.002, q, rot, accel=(0.1, -0.05, 9.9)))
+    local = estimator.kinematics.evaluate(q, np.zeros(16))
+    key = (True, True)
+    H, R = estimator._H[key], estimator._R[key]
+    x, P = estimator.x.copy(), estimator.covariance.copy()
+    z = np.concatenate([rot @ local.sole_positions['left'], rot @ local.sole_positions['right'],
+                        np.zeros(H.shape[0] - 6)])
+    gain = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    identity = np.eye(len(x))
+    expected_x = x + gain @ (z - H @ x)
+    expected_P = ((identity - gain @ H) @ P @ (identity - gain @ H).T + gain @ R @ gain.T)
+    estimator._correct(rot, local)
+    np.testing.assert_allclose(estimator.x, expected_x, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(estimator.covariance, expected_P, rtol=0.0, atol=1e-15)
+    assert np.abs(expected_x - x).max() > 1e-6      # the correction did move the state
+
+
 def test_a_non_finite_sample_is_refused_and_the_last_estimate_kept():
     q = nominal_joint_positions()
     feet = {'left': (0.0, 0.13, 0.0), 'right': (0.0, -0.13, 0.0)}
