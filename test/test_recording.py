@@ -71,7 +71,9 @@ def _publications():
     footsteps.poses = [pose_msg(0.25, 0.13, frame='l_foot'), pose_msg(0.5, -0.13, frame='r_foot')]
     gains = JointTrajectory(joint_names=['k'], points=[JointTrajectoryPoint(positions=[1.0])])
     status = DiagnosticStatus(name='zmp_planner', message='ok',
-                              values=[KeyValue(key='total_ms_median', value='1.5')])
+                              values=[KeyValue(key='total_ms_median', value='1.5'),
+                                      KeyValue(key='total_ms_p90', value='2.25'),
+                                      KeyValue(key='cpu_ms_median', value='0.75')])
     return {
         '/clock': [Clock(clock=conv.ns_to_time(s)) for s in stamp],
         'joint_states': joints,
@@ -191,6 +193,7 @@ def test_read_mcap_rebuilds_the_walk(recorded):
     assert rec.walk_wall_elapsed > 0.0
     assert rec.push_time == 1.2 and rec.push_duration == 0.1
     assert rec.replan_times_ms == [1.5]
+    assert rec.replan_stats_ms == {'total_ms_p90': 2.25, 'cpu_ms_median': 0.75}
     assert rec.fall_time is None
 
 

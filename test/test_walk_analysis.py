@@ -80,6 +80,7 @@ def synthetic_walk(n_steps=4, offset=(0.0, 0.0), fall_after=None, length=0.25, w
     rec.sim_time_elapsed = t_end
     rec.wall_time_elapsed = t_end / 2.0
     rec.replan_times_ms = [1.0, 2.0, 3.0]
+    rec.replan_stats_ms = {'total_ms_p90': 2.5, 'cpu_ms_median': 0.5}
     return rec
 
 
@@ -104,6 +105,7 @@ def test_perfect_walk_summary():
     assert s['final_yaw_error_deg'] == pytest.approx(0.0, abs=1e-9)
     assert s['replans'] == 1
     assert s['replan_time_ms_median'] == pytest.approx(2.0)
+    assert s['replan_time_ms_p90'] == 2.5 and s['replan_cpu_ms_median'] == 0.5
     assert s['real_time_factor'] == pytest.approx(2.0)    # whole run, no clock timing
     rec.sim_wall_elapsed = rec.sim_time_elapsed / 4.0       # the sim clock ran this long
     s = wa.summarize(rec)
@@ -236,7 +238,9 @@ def write_walk_mcap(rec, path, wall_offset_s=1.7e9):
         fall = 'nan' if rec.fall_time is None else f'{rec.fall_time:.3f}'
         put('/diagnostics', {'header': _header(rec.com_t[-1]), 'status': [
             {'name': 'zmp_planner', 'message': 'ok',
-             'values': [{'key': 'total_ms_median', 'value': '2.0'}]},
+             'values': [{'key': 'total_ms_median', 'value': '2.0'},
+                        {'key': 'total_ms_p90', 'value': '2.5'},
+                        {'key': 'cpu_ms_median', 'value': '0.5'}]},
             {'name': 'atlas_bridge', 'message': 'fallen',
              'values': [{'key': 'fall_time_s', 'value': fall}]}]}, rec.com_t[-1])
         writer.add_metadata('zmp_lqr_demo', {'wall_time_elapsed': repr(rec.wall_time_elapsed),

@@ -55,6 +55,9 @@ POOR_TRACKING_SCALE = 0.1
 PLANNER_PRIORITY = 10
 RECORDING_FILE = 'walk.mcap'
 VIDEO_FILE = 'walk.mp4'
+#: Wall seconds the walk waits after a fall for the bridge to report it in its diagnostics
+#: (published at the fall and at diagnostics_rate: a missed one is followed by the next).
+FALL_REPORT_WAIT_S = 3.0
 
 
 @dataclass
@@ -397,8 +400,12 @@ class _Loop:
             now = rec.sim_time or 0.0
             if rec.fallen:
                 if fall_seen is None:
-                    fall_seen = now
-                if now >= fall_seen + 0.5:
+                    fall_seen, fall_wall = now, time.monotonic()
+                # and the bridge's diagnostics from after the fall (the summary's controller
+                # fields), which come at diagnostics_rate: wait for them a little
+                reported = rec.bridge_diag.get('fallen') == 'True'
+                if now >= fall_seen + 0.5 and (reported or
+                                               time.monotonic() > fall_wall + FALL_REPORT_WAIT_S):
                     break
             t_end = rec.plan_end() + self.opts.settle
             steps = len(rec.footsteps) if rec.footsteps else len(self.plan.steps)
@@ -523,7 +530,8 @@ def print_summary(summary: dict) -> None:
     keys = ('steps_planned', 'steps_completed', 'fell', 'final_position_error_m',
             'final_com_error_m', 'final_yaw_error_deg', 'foot_placement_error_mean_m',
             'foot_placement_error_max_m', 'foot_placement_within_limit',
-            'replans', 'replan_time_ms_median', 'replan_lag_sim_ms_median', 'real_time_factor',
+            'replans', 'replan_time_ms_median', 'replan_cpu_ms_median',
+            'replan_lag_sim_ms_median', 'real_time_factor',
             'sensing', 'sensor_seed', 'lockstep', 'replan_lag_ms_median', 'replan_lag_ms_max',
             'estimated_foot_error_mean_m', 'estimated_foot_error_max_m',
             'estimated_com_error_rms_m', 'estimator_drift_final_m',

@@ -131,6 +131,10 @@ def summarize(rec: WalkRecording, contact_threshold: float = 50.0) -> dict:
     summary['foot_yaw_error_mean_deg'] = _finite_stats(yaw_errors)[0]
     summary['replans'] = max(0, len(rec.plans) - 1)
     summary['replan_time_ms_median'] = _finite_stats(rec.replan_times_ms)[2]
+    # wall p90 and the CPU median of a replan: wall minus CPU is the wait for a core
+    for key, name in (('total_ms_p90', 'replan_time_ms_p90'),
+                      ('cpu_ms_median', 'replan_cpu_ms_median')):
+        summary[name] = _finite_stats([rec.replan_stats_ms.get(key, math.nan)])[2]
     lags = replan_lags(rec, tds)
     summary['replan_lag_sim_ms_median'] = _finite_stats(lags)[2]
     summary['replan_lag_sim_ms_max'] = _finite_stats(lags)[1]

@@ -67,6 +67,9 @@ class WalkRecording:
     walk_sim_elapsed: float = 0.0       # sim / wall time from the start to the walk's end,
     walk_wall_elapsed: float = 0.0      # before catch-up and shutdown (recorder metadata)
     replan_times_ms: list = field(default_factory=list)     # planner-reported, per replan
+    # the planner's diagnostics over its replans (ms): 'total_ms_p90' (wall) and
+    # 'cpu_ms_median' (its thread's CPU time over the same span)
+    replan_stats_ms: dict = field(default_factory=dict)
     push_time: Optional[float] = None
     push_duration: float = 0.0
     pelvis_orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # xyzw
@@ -199,6 +202,8 @@ def read_mcap(path) -> WalkRecording:
     rec.push_duration = float(meta.get('push_duration', 0.0))
     median = _float(planner_diag.get('total_ms_median'))
     rec.replan_times_ms = [median] if math.isfinite(median) else []
+    rec.replan_stats_ms = {key: _float(planner_diag.get(key))
+                           for key in ('total_ms_p90', 'cpu_ms_median')}
     return rec
 
 
