@@ -4,6 +4,7 @@ import ast
 import importlib
 import importlib.util
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -54,6 +55,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.node_processes',
     'zmp_lqr_ros.process_scheduling',
     'zmp_lqr_ros.robot.pybullet_check',
+    'zmp_lqr_ros.bridge_parameters',
+    'zmp_lqr_ros.bridge_statistics',
 ]
 
 ROS_MODULE_PREFIXES = ('rclpy', 'geometry_msgs', 'nav_msgs', 'trajectory_msgs',
@@ -99,15 +102,18 @@ def test_docs_document_every_node_parameter(node):
 
 def test_every_node_with_parameters_has_a_doc_page():
     nodes = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros' / 'nodes'
+    # a node declares its own table, or imports it from a pure module (bridge_parameters)
     with_parameters = sorted(p.stem for p in nodes.glob('*.py')
-                             if '\nPARAMETERS = ' in p.read_text())
+                             if re.search(r'\nPARAMETERS = |import \([^)]*\bPARAMETERS\b',
+                                          p.read_text()))
     assert [n for n in with_parameters if n not in PARAMETER_PAGES] == []
 
 
-#: The only modules that may name the simulator's truth: the bridge publishes it, the
-#: backend provides it, the recorder and the analysis read it back after the fact.
-GROUND_TRUTH_READERS = {'nodes/atlas_bridge.py', 'nodes/walk_recorder.py', 'walk_recording.py',
-                        'walk_analysis.py',
+#: The only modules that may name the simulator's truth: the bridge publishes it (at the rate
+#: its parameters declare), the backend provides it, the recorder and the analysis read it back
+#: after the fact.
+GROUND_TRUTH_READERS = {'nodes/bridge_sensing.py', 'bridge_parameters.py',
+                        'nodes/walk_recorder.py', 'walk_recording.py', 'walk_analysis.py',
                         'robot/sim_backend.py'}
 
 

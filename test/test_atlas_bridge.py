@@ -389,7 +389,7 @@ def test_invalid_parameter_is_rejected(harness_factory):
 
 def test_config_file_declares_every_parameter_with_its_type():
     import yaml
-    from zmp_lqr_ros.nodes.atlas_bridge import PARAMETERS
+    from zmp_lqr_ros.bridge_parameters import PARAMETERS
     from zmp_lqr_ros.resources import config_path
     params = yaml.safe_load(config_path('atlas_bridge.yaml').read_text())
     params = params['atlas_bridge']['ros__parameters']

@@ -102,10 +102,11 @@ def _run_launch_file(monkeypatch, tmp_path, launch_args=None):
 
 
 def test_launch_file_sets_only_declared_parameters_from_existing_files(monkeypatch, tmp_path):
-    from zmp_lqr_ros.nodes import atlas_bridge, footstep_publisher, zmp_planner
+    from zmp_lqr_ros import bridge_parameters
+    from zmp_lqr_ros.nodes import footstep_publisher, zmp_planner
 
     Recorded, share, declared_args, nodes = _run_launch_file(monkeypatch, tmp_path)
-    known = {'atlas_bridge': atlas_bridge.PARAMETERS, 'zmp_planner': zmp_planner.PARAMETERS,
+    known = {'atlas_bridge': bridge_parameters.PARAMETERS, 'zmp_planner': zmp_planner.PARAMETERS,
              'footstep_publisher': footstep_publisher.PARAMETERS}
     walk = {exe: kwargs for exe, kwargs in nodes.items() if 'condition' not in kwargs}
     assert set(walk) == set(known)

@@ -9,14 +9,15 @@ The node owns simulated time: a loop steps the physics at ``physics_rate``
 ``real_time_factor`` limits the speed (0 = as fast as possible).
 
 Sensing (``sensing``, default ``estimated``): joint_states, imu/data and the
-wrenches are the sensor models' noisy readings (robot.sensors, parameters
-below), and the foot poses, com_state and pelvis/pose are the state
-estimator's (estimation.state_estimator), which the walking controller uses
-too. ``sensing:=ideal`` gives exact readings and the simulator's state. The
-simulator's truth goes to ``ground_truth/pelvis`` (Odometry, twist in the
-pelvis frame), ``ground_truth/left_foot/pose``, ``ground_truth/right_foot/pose``
-and ``ground_truth/com`` (Odometry) at ``ground_truth_rate``, for analysis
-only: nothing that plans or controls subscribes to them.
+wrenches are the sensor models' noisy readings (robot.sensors, parameters in
+:mod:`zmp_lqr_ros.bridge_parameters`), and the foot poses, com_state and
+pelvis/pose are the state estimator's (estimation.state_estimator), which the
+walking controller uses too. ``sensing:=ideal`` gives exact readings and the
+simulator's state. The simulator's truth goes to ``ground_truth/pelvis``
+(Odometry, twist in the pelvis frame), ``ground_truth/left_foot/pose``,
+``ground_truth/right_foot/pose`` and ``ground_truth/com`` (Odometry) at
+``ground_truth_rate``, for analysis only: nothing that plans or controls
+subscribes to them.
 
 Odometry as ROS defines it: pose in header.frame_id (the world), twist in
 child_frame_id. ``com_state`` and ``ground_truth/com`` use the child frame
@@ -61,6 +62,11 @@ foot is (px - tau_y / fz, py + tau_x / fz)); header.frame_id = world frame.
 Bad messages (NaN, wrong names, frames or shapes, mismatched grids) are
 logged, reported as an ERROR diagnostic and ignored; the last valid plan and
 schedule stay in force.
+
+The parts: the parameter table and its checks in
+:mod:`zmp_lqr_ros.bridge_parameters`, the replan statistics of the
+diagnostics in :mod:`zmp_lqr_ros.bridge_statistics`, the sensing topics in
+:mod:`zmp_lqr_ros.nodes.bridge_sensing`; this module is the node and main().
 """
 
 import math
@@ -71,34 +77,31 @@ import time
 from typing import Dict, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, WrenchStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, String
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from zmp_lqr_ros import resources
+from zmp_lqr_ros.bridge_parameters import (CONTACT_PARAMETERS, is_integer, LOOP_PARAMETERS,
+                                           parameter_error, PARAMETERS, sensor_parameters,
+                                           step_timing)
+from zmp_lqr_ros.bridge_statistics import cpu_per_sim_second, ReplanStatistics
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
-from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,
-                                             POSE_FIELDS, WRENCH_FIELDS)
-from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
-                                    MIN_CONTACT_HYSTERESIS)
-from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
+from zmp_lqr_ros.nodes.bridge_sensing import SensingPublisher
+from zmp_lqr_ros.replanning import ContactDetector
+from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.pybullet_check import PyBulletMissing, require_pybullet
-from zmp_lqr_ros.robot.sensors import SensorParameters
-from zmp_lqr_ros.robot.sim_backend import CONTROLLERS, PyBulletBackend, SENSING_MODES
+from zmp_lqr_ros.robot.sim_backend import PyBulletBackend, SENSING_MODES
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
 NS = 1_000_000_000
@@ -107,6 +110,7 @@ NS = 1_000_000_000
 # ----------------------------------------------------------------------------- helpers
 
 def _descriptor(description: str, lo=None, hi=None, read_only=False, integer=False):
+    """Return the ROS descriptor of one row of :data:`PARAMETERS` (its range, if any)."""
     d = ParameterDescriptor(description=description, read_only=read_only)
     if lo is not None:
         if integer:
@@ -115,100 +119,6 @@ def _descriptor(description: str, lo=None, hi=None, read_only=False, integer=Fal
             d.floating_point_range = [FloatingPointRange(from_value=float(lo),
                                                          to_value=float(hi), step=0.0)]
     return d
-
-
-PARAMETERS = {
-    # name: (default, description, lo, hi, read_only)
-    'physics_rate': (1000, 'physics steps per simulated second (Hz)', 100, 5000, True),
-    'control_rate': (500, 'whole-body controller rate (Hz, torques held between ticks)', 50,
-                     5000, True),
-    'controller': ('qp', 'whole-body controller: ' + ' or '.join(CONTROLLERS)
-                   + ' (doc/qp_controller.md)', None, None, True),
-    'publish_rate': (250.0, '/clock and sensing publication rate in sim time (Hz)',
-                     10.0, 1000.0, False),
-    'joint_state_rate': (50.0, 'joint_states rate in sim time (Hz, at most publish_rate)',
-                         1.0, 1000.0, True),
-    'diagnostics_rate': (2.0, 'diagnostics rate in sim time (Hz)', 0.1, 100.0, False),
-    'real_time_factor': (1.0, 'speed limit as a multiple of real time (0 = as fast as '
-                              'possible)', 0.0, 100.0, False),
-    'gui': (False, 'open the PyBullet GUI window', None, None, True),
-    'foot_tracking_gain_scale': (1.0, 'scale of the swing-foot position tracking gains '
-                                      '(0.1 = the paper\'s poor tracking)', 0.0, 10.0, False),
-    'feedback_gain_scale': (1.0, 'scale of the LQR feedback K1 (x - x_nom); 0 = replay the '
-                                 'nominal COM acceleration open loop', 0.0, 10.0, False),
-    'push_force': (0.0, 'lateral push force along world +y (N, negative = -y)', -5000.0,
-                   5000.0, False),
-    'push_time': (-1.0, 'push start, s after the plan start (negative = no push)', -1.0,
-                  1e6, False),
-    'push_duration': (0.1, 'push duration (s)', 0.0, 10.0, False),
-    'wait_for_replan': (False, 'lockstep: hold sim time after a contact change until the '
-                               'replan arrives', None, None, False),
-    'wait_for_plan': (False, 'hold sim time at the start until the first plan arrives', None,
-                      None, False),
-    'wait_for_subscribers': (0, 'hold sim time at the start until this many com_state '
-                                'subscribers', 0, 100, False),
-    'replan_wait_timeout': (0.5, 'longest wall-clock wait for a replan in lockstep (s)', 0.0,
-                            10.0, False),
-    'contact_force_threshold': (50.0, 'contact when the normal force exceeds this (N)', 0.0,
-                                5000.0, False),
-    'contact_force_hysteresis': (20.0, 'contact ends below threshold - hysteresis (N)',
-                                 MIN_CONTACT_HYSTERESIS, 5000.0, False),
-    'contact_debounce': (0.01, 'a contact change counts once held this long (s)',
-                         MIN_CONTACT_DEBOUNCE, 1.0, False),
-    'fall_height': (0.55, 'fallen when the pelvis is below this height (m)', 0.0, 2.0, True),
-    'fall_tilt_deg': (40.0, 'fallen when the pelvis tilts more than this (deg)', 0.0, 180.0,
-                      True),
-    'stance_width': (0.26, 'distance between the sole centres when standing (m)', 0.1, 0.6,
-                     True),
-    'single_support_duration': (0.8, 'default single support (s), as the planner', 0.01,
-                                100.0, False),
-    'double_support_duration': (0.4, 'default double support (s), as the planner', 0.01,
-                                100.0, False),
-    'initial_shift_duration': (1.0, 'initial weight shift (s), as the planner', 0.01, 100.0,
-                               False),
-    'final_settle_duration': (1.0, 'final settle (s), as the planner', 0.01, 100.0, False),
-    'initial_pose': ([0.0, 0.0, 0.0], 'spawn pose of the stance midline [x, y, yaw]', None,
-                     None, True),
-    'world_frame': ('world', 'world frame id', None, None, False),
-    'left_foot_frame': ('l_foot', 'frame id naming the left foot in footsteps', None, None,
-                        False),
-    'right_foot_frame': ('r_foot', 'frame id naming the right foot in footsteps', None, None,
-                         False),
-    'max_steps': (1000, 'largest footstep plan accepted', 1, 100000, False),
-    'sensing': ('estimated', "'estimated': sensor models and the state estimator feed the "
-                             "controller and the published state; 'ideal': the simulator's "
-                             'exact state', None, None, True),
-    'ground_truth_rate': (50.0, 'ground_truth/* rate in sim time (Hz, at most publish_rate)',
-                          1.0, 1000.0, True),
-    'imu_frame': ('pelvis', 'frame id of imu/data (the IMU sits at the pelvis frame origin)',
-                  None, None, True),
-    'sensor_seed': (0, 'seed of the sensor noise and biases', 0, 2 ** 31 - 1, True),
-}
-#: Read by the simulation loop at every physics step (from a cache, see AtlasBridge.__init__).
-LOOP_PARAMETERS = ('real_time_factor', 'push_time', 'push_force', 'push_duration')
-#: Sensor model parameters (robot.sensors.SensorParameters): description, upper bound.
-SENSOR_PARAMETERS = {
-    'joint_position_resolution': ('encoder quantization step (rad)', 0.1),
-    'joint_position_noise': ('encoder white noise std (rad)', 0.1),
-    'joint_velocity_cutoff_hz': ('cut-off of the filter on the differentiated encoder '
-                                 'positions (Hz, 0 = unfiltered)', 1000.0),
-    'joint_effort_noise': ('joint torque white noise std (N m)', 100.0),
-    'imu_orientation_noise': ('roll/pitch noise std of the IMU attitude filter (rad)', 0.1),
-    'imu_yaw_drift_rate': ('yaw drift of the IMU attitude filter (rad/s)', 0.1),
-    'imu_yaw_random_walk': ('yaw random walk of the IMU attitude filter (rad/sqrt(s))', 0.1),
-    'gyro_noise': ('gyro white noise std (rad/s)', 1.0),
-    'gyro_bias': ('gyro bias std per axis, drawn once (rad/s)', 1.0),
-    'accelerometer_noise': ('accelerometer white noise std (m/s^2)', 10.0),
-    'accelerometer_bias': ('accelerometer bias std per axis, drawn once (m/s^2)', 10.0),
-    'force_noise': ('foot F/T force white noise std per axis (N)', 1000.0),
-    'torque_noise': ('foot F/T torque white noise std per axis (N m)', 100.0),
-    'joint_delay': ('encoder to controller delay (s, whole control periods)', 0.05),
-    'imu_delay': ('IMU to controller delay (s, whole control periods)', 0.05),
-    'force_torque_delay': ('foot F/T to controller delay (s, whole control periods)', 0.05),
-}
-_SENSOR_DEFAULTS = SensorParameters()
-for _name, (_text, _upper) in SENSOR_PARAMETERS.items():
-    PARAMETERS[_name] = (float(getattr(_SENSOR_DEFAULTS, _name)), _text, 0.0, _upper, True)
 
 
 # ----------------------------------------------------------------------------- node
@@ -230,9 +140,8 @@ class AtlasBridge(Node):
         """Declare parameters, create the simulation, publishers and subscriptions."""
         super().__init__('atlas_bridge', **node_kwargs)
         for name, (default, text, lo, hi, read_only) in PARAMETERS.items():
-            integer = isinstance(default, int) and not isinstance(default, bool)
             self.declare_parameter(name, default, _descriptor(text, lo, hi, read_only,
-                                                              integer))
+                                                              is_integer(default)))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # the parameters the loop reads every physics step, refreshed once set (get_parameter
         # costs more than the rest of the loop's step)
@@ -259,16 +168,11 @@ class AtlasBridge(Node):
         self._fall_reason = ''
         self._waiting_since = None      # wall time the lockstep wait began
         self._wait_contact_ns = 0
-        self._wait_timeouts = 0
-        self._wait_wall_ms = []
-        self._lag_pending_ns = None     # contact change not yet answered by a plan
-        self._lag_sim_ms = []
-        self._switch_du = []            # |change of u| at each plan switch (m/s^2)
+        self._replans = ReplanStatistics()
         self._rejected_reported = 0
         self._stale_plans = 0
         self._loop_start = None          # (thread CPU s, sim ns) when the clock starts
         self._loop_cpu_s = 0.0
-        self._contact_changes = 0
         self._push_done = False
         self._push_start = None
         self.backend = backend if backend is not None else self._make_backend()
@@ -282,19 +186,7 @@ class AtlasBridge(Node):
         sensing = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_clock = self.create_publisher(Clock, '/clock', sensing)
-        self.pub_joints = self.create_publisher(JointState, 'joint_states', sensing)
-        self.pub_pose = {s: self.create_publisher(PoseStamped, f'{s}_foot/pose', sensing)
-                         for s in SIDES}
-        self.pub_wrench = {s: self.create_publisher(WrenchStamped, f'{s}_foot/wrench', sensing)
-                           for s in SIDES}
-        self.pub_com = self.create_publisher(Odometry, 'com_state', sensing)
-        self.pub_pelvis = self.create_publisher(PoseStamped, 'pelvis/pose', sensing)
-        self.pub_imu = self.create_publisher(Imu, 'imu/data', sensing)
-        self.pub_truth_pelvis = self.create_publisher(Odometry, 'ground_truth/pelvis', sensing)
-        self.pub_truth_com = self.create_publisher(Odometry, 'ground_truth/com', sensing)
-        self.pub_truth_pose = {s: self.create_publisher(PoseStamped, f'ground_truth/{s}_foot/pose',
-                                                        sensing) for s in SIDES}
+        self._sensing = SensingPublisher(self, self.backend, self._p, sensing, self._contacts)
         self.pub_fallen = self.create_publisher(Bool, 'fallen', latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(MultiDOFJointTrajectory, 'com_reference',
@@ -305,13 +197,6 @@ class AtlasBridge(Node):
         # the URDF the simulator loads, latched, for RViz's RobotModel and robot_state_publisher
         self.pub_description = self.create_publisher(String, 'robot_description', latched)
         self.pub_description.publish(String(data=resources.urdf_path().read_text()))
-        self._joint_msg = JointState()
-        self._joint_msg.name = list(self.backend.joint_names)
-        self._make_messages()
-        self._joint_state_every = max(1, int(round(self._p('publish_rate')
-                                                   / self._p('joint_state_rate'))))
-        self._ground_truth_every = max(1, int(round(self._p('publish_rate')
-                                                    / self._p('ground_truth_rate'))))
         self.get_logger().info(
             f'atlas_bridge: controller {self._p("controller")} at '
             f'{self._p("control_rate")} Hz, physics {1.0 / self.dt:.0f} Hz, publish '
@@ -332,8 +217,7 @@ class AtlasBridge(Node):
         if self._p('sensing') not in SENSING_MODES:
             raise ValueError(f"sensing must be one of {SENSING_MODES}, got "
                              f"{self._p('sensing')!r}")
-        sensors = SensorParameters(seed=self._p('sensor_seed'),
-                                   **{name: self._p(name) for name in SENSOR_PARAMETERS})
+        sensors = sensor_parameters(self._p)
         return PyBulletBackend(gui=self._p('gui'), rate=self._p('physics_rate'),
                                sensing=self._p('sensing'), sensor_parameters=sensors,
                                initial_pose=list(self._p('initial_pose')),
@@ -347,10 +231,9 @@ class AtlasBridge(Node):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
-            if p.type_ == Parameter.Type.DOUBLE and not math.isfinite(p.value):
-                return SetParametersResult(successful=False, reason=f'{p.name} must be finite')
-            if p.name in ('publish_rate', 'diagnostics_rate') and p.value <= 0:
-                return SetParametersResult(successful=False, reason=f'{p.name} must be > 0')
+            error = parameter_error(p.name, p.value)
+            if error is not None:
+                return SetParametersResult(successful=False, reason=error)
         for p in params:
             if p.name == 'foot_tracking_gain_scale' and hasattr(self, 'backend'):
                 self.backend.set_gains(float(p.value))
@@ -358,9 +241,8 @@ class AtlasBridge(Node):
                 if hasattr(self.backend, 'set_feedback_gain_scale'):
                     self.backend.set_feedback_gain_scale(float(p.value))
         names = {p.name: p.value for p in params}
-        keys = ('contact_force_threshold', 'contact_force_hysteresis', 'contact_debounce')
-        if hasattr(self, '_contacts') and any(k in names for k in keys):
-            values = [names.get(k, self._p(k)) for k in keys]
+        if hasattr(self, '_contacts') and any(k in names for k in CONTACT_PARAMETERS):
+            values = [names.get(k, self._p(k)) for k in CONTACT_PARAMETERS]
             try:
                 for detector in self._contacts.values():
                     detector.configure(*values)
@@ -463,10 +345,7 @@ class AtlasBridge(Node):
 
     # -- schedule
     def _timing(self) -> StepTiming:
-        return StepTiming(single_support=self._p('single_support_duration'),
-                          double_support=self._p('double_support_duration'),
-                          initial_shift=self._p('initial_shift_duration'),
-                          final_settle=self._p('final_settle_duration'))
+        return step_timing(self._p)
 
     def _build_schedule(self, steps, t0_ns: int, sensing) -> None:
         feet = {s: Footstep(s, float(sensing.sole_positions[s][0]),
@@ -500,9 +379,7 @@ class AtlasBridge(Node):
             if previous is not None and sensing is not None:
                 self._record_switch(previous, plan, sensing)
             self._active_plan = plan
-            if self._lag_pending_ns is not None and plan.stamp_ns >= self._lag_pending_ns - 1:
-                self._lag_sim_ms.append((self.sim_ns - self._lag_pending_ns) * 1e-6)
-                self._lag_pending_ns = None
+            self._replans.plan_applied(plan.stamp_ns, self.sim_ns)
         active = self._active_plan
         if steps is not None and active is not None:
             # a new footstep list starts at its stamp, or else at its first plan's stamp
@@ -515,12 +392,8 @@ class AtlasBridge(Node):
 
     def _record_switch(self, previous, plan, sensing) -> None:
         """Record |u_new - u_old| (eq. 20 at the measured COM state) at a plan switch."""
-        t = self.sim_ns * 1e-9
-        if not (plan.t_start <= t <= min(plan.t_final, previous.t_final)):
-            return
         x = np.concatenate([sensing.com_position[:2], sensing.com_velocity[:2]])
-        self._switch_du.append(float(np.linalg.norm(plan.control(t, x)
-                                                    - previous.control(t, x))))
+        self._replans.plan_switched(previous, plan, self.sim_ns * 1e-9, x)
 
     # -- the loop (main thread)
     def run(self) -> None:
@@ -586,7 +459,7 @@ class AtlasBridge(Node):
         announced = False
         context = self.context      # context.ok() is rclpy.ok(context=...) less a call
         while context.ok() and not self._stop.is_set():
-            subscribers = self.count_subscribers(self.pub_com.topic_name)
+            subscribers = self.count_subscribers(self._sensing.pub_com.topic_name)
             ready = subscribers >= self._p('wait_for_subscribers')
             if ready and self._p('wait_for_plan'):
                 self._adopt_messages(sensing)
@@ -605,11 +478,11 @@ class AtlasBridge(Node):
         self._stop.set()
 
     def _on_contact_change(self) -> None:
-        self._contact_changes += 1
         plan = self._active_plan
-        if plan is None or self.sim_ns * 1e-9 > plan.t_final:
+        walking = plan is not None and self.sim_ns * 1e-9 <= plan.t_final
+        self._replans.contact_changed(self.sim_ns, walking)
+        if not walking:
             return
-        self._lag_pending_ns = self.sim_ns
         if self._p('wait_for_replan') and not self._fallen:
             self._waiting_since = time.monotonic()
             self._wait_contact_ns = self.sim_ns
@@ -619,11 +492,11 @@ class AtlasBridge(Node):
             plan = self._plan
             new = self._plans_applied != self._plans_received
         if new and plan is not None and plan.stamp_ns >= self._wait_contact_ns - 1:
-            self._wait_wall_ms.append((time.monotonic() - self._waiting_since) * 1e3)
+            self._replans.lockstep_waited((time.monotonic() - self._waiting_since) * 1e3)
             self._waiting_since = None
             return True
         if time.monotonic() - self._waiting_since > self._p('replan_wait_timeout'):
-            self._wait_timeouts += 1
+            self._replans.lockstep_timed_out()
             self._waiting_since = None
             return True
         return False
@@ -658,148 +531,19 @@ class AtlasBridge(Node):
             self._publish_diagnostics()
 
     # -- publishing
-    def _make_messages(self) -> None:
-        """Pre-build the sensing messages (fields are overwritten at every publication)."""
-        world = self._p('world_frame')
-        self._m_pelvis = PoseStamped()
-        self._m_pelvis.header.frame_id = world
-        self._m_com = Odometry()
-        self._m_com.header.frame_id = world
-        self._m_com.child_frame_id = conv.COM_FRAME
-        self._m_com.pose.pose.orientation.w = 1.0
-        self._m_truth_com = Odometry()
-        self._m_truth_com.header.frame_id = world
-        self._m_truth_com.child_frame_id = conv.COM_FRAME
-        self._m_truth_com.pose.pose.orientation.w = 1.0
-        self._m_truth_pelvis = Odometry()
-        self._m_truth_pelvis.header.frame_id = world
-        self._m_truth_pelvis.child_frame_id = self._p('imu_frame')
-        self._m_truth_pose = {s: PoseStamped() for s in SIDES}
-        self._m_imu = Imu()
-        self._m_imu.header.frame_id = self._p('imu_frame')
-        self._imu_covariances()
-        self._m_pose = {s: PoseStamped() for s in SIDES}
-        self._m_wrench = {s: WrenchStamped() for s in SIDES}
-        for side in SIDES:
-            self._m_pose[side].header.frame_id = world
-            self._m_wrench[side].header.frame_id = world
-            self._m_truth_pose[side].header.frame_id = world
-        self._publish_count = 0
-        # the 250 Hz messages go out as CDR bytes patched in place (cdr_templates)
-        self._cdr_clock = CdrTemplate(Clock(), (), stamp='clock')
-        self._cdr_pelvis = CdrTemplate(self._m_pelvis, POSE_FIELDS)
-        self._cdr_com = CdrTemplate(self._m_com, COM_STATE_FIELDS)
-        self._cdr_imu = CdrTemplate(self._m_imu, IMU_FIELDS)
-        self._cdr_pose = {s: CdrTemplate(self._m_pose[s], POSE_FIELDS) for s in SIDES}
-        self._cdr_wrench = {s: CdrTemplate(self._m_wrench[s], WRENCH_FIELDS) for s in SIDES}
-
-    def _imu_covariances(self) -> None:
-        """Fill the imu/data covariances (diagonal) from the sensor parameters."""
-        exact = self._p('sensing') == 'ideal'
-        tiny = 1e-12      # an all-zero covariance would mean "unknown" in sensor_msgs/Imu
-        tilt = self._p('imu_orientation_noise') ** 2
-        yaw = self._p('imu_yaw_random_walk') ** 2 + self._p('imu_yaw_drift_rate') ** 2
-        gyro = self._p('gyro_noise') ** 2 + self._p('gyro_bias') ** 2
-        accel = self._p('accelerometer_noise') ** 2 + self._p('accelerometer_bias') ** 2
-        m = self._m_imu
-        m.orientation_covariance = _diagonal(*([tiny] * 3 if exact else (tilt, tilt, yaw)))
-        m.angular_velocity_covariance = _diagonal(*([tiny if exact else gyro] * 3))
-        m.linear_acceleration_covariance = _diagonal(*([tiny if exact else accel] * 3))
-
     def _publish(self, s) -> bool:
-        """Publish clock and sensing; wrenches last, so a contact change sees fresh state."""
-        ns = self.sim_ns
-        self.pub_clock.publish(self._cdr_clock.serialize(ns, ()))
-        self._publish_count += 1
-        if self._publish_count % self._joint_state_every == 0:
-            js = self._joint_msg
-            js.header.stamp = conv.ns_to_time(ns)
-            js.position = s.q.tolist()
-            js.velocity = s.qd.tolist()
-            readings = getattr(self.backend, 'readings', None)
-            effort = readings.effort if readings is not None else self.backend.torques
-            js.effort = np.asarray(effort, float).tolist()
-            self.pub_joints.publish(js)
-        self._publish_imu(ns)
-        if self._publish_count % self._ground_truth_every == 0:
-            self._publish_ground_truth(conv.ns_to_time(ns))
-        self.pub_pelvis.publish(self._cdr_pelvis.serialize(
-            ns, _pose_values(s.pelvis_position, s.pelvis_rotation)))
-        self.pub_com.publish(self._cdr_com.serialize(
-            ns, s.com_position.tolist() + s.com_velocity.tolist()))
-        for side in SIDES:
-            self.pub_pose[side].publish(self._cdr_pose[side].serialize(
-                ns, _pose_values(s.sole_positions[side], s.sole_rotations[side])))
-        changed = False
-        t = ns * 1e-9
-        for side in SIDES:
-            contact = s.contacts[side]
-            wrench = contact.force.tolist() + contact.torque.tolist()
-            self.pub_wrench[side].publish(self._cdr_wrench[side].serialize(ns, wrench))
-            if self._contacts[side].update(wrench[2], t) is not None:
-                changed = True
-        return changed
-
-    def _publish_imu(self, ns: int) -> None:
-        readings = getattr(self.backend, 'readings', None)
-        if readings is None:
-            return
-        values = (list(matrix_to_quat(readings.imu_orientation))
-                  + readings.imu_angular_velocity.tolist()
-                  + readings.imu_linear_acceleration.tolist())
-        self.pub_imu.publish(self._cdr_imu.serialize(ns, values))
-
-    def _publish_ground_truth(self, stamp) -> None:
-        """Publish the simulator's truth (analysis only; nothing that controls reads it)."""
-        ground_truth = getattr(self.backend, 'ground_truth', None)
-        if ground_truth is None:
-            return
-        truth = ground_truth()
-        rot = truth.pelvis_rotation
-        pelvis = self._m_truth_pelvis
-        pelvis.header.stamp = stamp
-        _fill_pose(pelvis.pose.pose, truth.pelvis_position, rot)
-        # twist in the child (pelvis) frame, of the pelvis frame origin
-        velocity = self.backend.sensors.imu_velocity(truth)
-        linear, angular = pelvis.twist.twist.linear, pelvis.twist.twist.angular
-        linear.x, linear.y, linear.z = (rot.T @ velocity).tolist()
-        angular.x, angular.y, angular.z = (rot.T @ truth.pelvis_angular_velocity).tolist()
-        self.pub_truth_pelvis.publish(pelvis)
-        com = self._m_truth_com
-        com.header.stamp = stamp
-        position, linear = com.pose.pose.position, com.twist.twist.linear
-        position.x, position.y, position.z = truth.com_position.tolist()
-        linear.x, linear.y, linear.z = truth.com_velocity.tolist()
-        self.pub_truth_com.publish(com)
-        for side in SIDES:
-            pose = self._m_truth_pose[side]
-            pose.header.stamp = stamp
-            _fill_pose(pose.pose, truth.sole_positions[side], truth.sole_rotations[side])
-            self.pub_truth_pose[side].publish(pose)
+        """Publish clock and sensing (bridge_sensing); return True on a contact change."""
+        return self._sensing.publish(self.sim_ns, s)
 
     def diagnostic_values(self) -> Dict[str, str]:
         """Return the diagnostic key/values (also for tests)."""
-        lag = np.asarray(self._lag_sim_ms, float)
-        du = np.asarray(self._switch_du, float)
-        wait = np.asarray(self._wait_wall_ms, float)
-
-        def stat(a, f):
-            return f'{f(a):.3f}' if len(a) else 'nan'
         return {
             'sim_time_s': f'{self.sim_ns * 1e-9:.3f}',
             'fallen': str(self._fallen),
             'fall_time_s': 'nan' if self._fall_time is None else f'{self._fall_time:.3f}',
             'fall_reason': self._fall_reason,
             'plans_received': str(self._plans_received),
-            'contact_changes': str(self._contact_changes),
-            'replan_lag_sim_ms_median': stat(lag, np.median),
-            'replan_lag_sim_ms_max': stat(lag, np.max),
-            'lockstep_wait_wall_ms_median': stat(wait, np.median),
-            'lockstep_wait_wall_ms_max': stat(wait, np.max),
-            'lockstep_waits': str(len(wait)),
-            'plan_switch_du_median': stat(du, np.median),
-            'plan_switch_du_max': stat(du, np.max),
-            'lockstep_timeouts': str(self._wait_timeouts),
+            **self._replans.values(),
             'push_start_s': 'nan' if self._push_start is None else f'{self._push_start:.3f}',
             'schedule_t0_s': 'nan' if self._schedule_t0 is None else f'{self._schedule_t0:.3f}',
             'errors': str(self._errors),
@@ -813,7 +557,7 @@ class AtlasBridge(Node):
     def _loop_cpu_per_sim_second(self) -> str:
         """CPU seconds of the simulation loop's thread per simulated second (< 1 for real time)."""
         sim_s = (self.sim_ns - self._loop_start[1]) * 1e-9 if self._loop_start else 0.0
-        return f'{self._loop_cpu_s / sim_s:.3f}' if sim_s > 0 else 'nan'
+        return cpu_per_sim_second(self._loop_cpu_s, sim_s)
 
     def _estimator_rejected(self) -> int:
         estimator = getattr(self.backend, 'estimator', None)
@@ -847,22 +591,6 @@ class AtlasBridge(Node):
         status.values = [KeyValue(key=k, value=v) for k, v in self.diagnostic_values().items()]
         msg.status = [status]
         self.pub_diag.publish(msg)
-
-
-def _diagonal(a: float, b: float, c: float) -> list:
-    """Return a row-major 3x3 diagonal covariance as the 9 floats of a ROS message."""
-    return [float(a), 0.0, 0.0, 0.0, float(b), 0.0, 0.0, 0.0, float(c)]
-
-
-def _pose_values(position, rotation) -> list:
-    """Return the 7 values of a geometry_msgs/Pose: position, then quaternion x y z w."""
-    return position.tolist() + [float(v) for v in matrix_to_quat(rotation)]
-
-
-def _fill_pose(pose, position, rotation) -> None:
-    p, q = pose.position, pose.orientation
-    p.x, p.y, p.z = position.tolist()
-    q.x, q.y, q.z, q.w = (float(v) for v in matrix_to_quat(rotation))
 
 
 # ----------------------------------------------------------------------------- main
