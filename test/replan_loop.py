@@ -12,7 +12,8 @@ injected contact events.
 import numpy as np
 
 from sim_plans import SampledPlan
-from zmp_lqr_ros.replanning import ContactDetector, WalkingSession
+from zmp_lqr_ros.contact_detection import ContactDetector
+from zmp_lqr_ros.replanning import WalkingSession
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import SIDES, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.sensors import SensorParameters

@@ -21,6 +21,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.footstep_plans',
     'zmp_lqr_ros.sole_geometry',
     'zmp_lqr_ros.contact_schedule',
+    'zmp_lqr_ros.contact_detection',
+    'zmp_lqr_ros.trajectory_samples',
     'zmp_lqr_ros.replanning',
     'zmp_lqr_ros.trajectory_interpolation',
     'zmp_lqr_ros.angles',

@@ -26,7 +26,7 @@ from zmp_lqr_ros.nodes import latency_bench
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
 from zmp_lqr_ros.nodes.zmp_planner import PARAMETERS, ZmpPlannerNode
-from zmp_lqr_ros.replanning import MIN_CONTACT_DEBOUNCE
+from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
 from zmp_lqr_ros.trajectory_interpolation import QuinticHermite
 

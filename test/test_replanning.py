@@ -3,14 +3,15 @@
 import numpy as np
 import pytest
 
+from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE,
+                                           MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.polynomials import segment_derivatives
-from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
-                                    MIN_CONTACT_HYSTERESIS, PlanLimits, sample_grid,
-                                    WalkingSession)
+from zmp_lqr_ros.replanning import PlanLimits, WalkingSession
 from zmp_lqr_ros.resources import config_path
+from zmp_lqr_ros.trajectory_samples import sample_grid
 
 Q = np.array([[1.0, 0.1], [0.1, 1.5]])
 R = np.array([[0.1, 0.0], [0.0, 0.2]])

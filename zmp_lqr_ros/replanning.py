@@ -1,9 +1,5 @@
 """
-The planner's walking session and contact detection (pure Python, no ROS).
-
-:class:`ContactDetector` turns a stream of normal forces into debounced
-touchdown / lift-off events (threshold with hysteresis, plus a minimum hold
-time so that force chatter cannot cause a replan storm).
+The planner's walking session: replans from the sensed feet (pure Python, no ROS).
 
 :class:`WalkingSession` holds one walk: the footstep plan with absolute times
 (plan start t0, touchdown times), the sensed feet, the COM state and one
@@ -22,7 +18,8 @@ On a new plan or a contact change it
    state at ``now``, else the midpoint of the current feet at rest;
 4. samples the result on a time grid with a point at every ZMP break and at
    most ``sample_period`` apart (integer nanosecond offsets from the start, so
-   that message stamps reproduce the sample times exactly).
+   that message stamps reproduce the sample times exactly; see
+   :mod:`zmp_lqr_ros.trajectory_samples`).
 
 Timing is the plan's: contact events change where the feet are, not when the
 steps happen (the bridge follows the same touchdown stamps).  A touchdown of
@@ -37,7 +34,7 @@ seconds since the plan's t0, so that they stay exact to the nanosecond).
 Every validation error is a ValueError with a message naming the problem.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import functools
 import math
 import time
@@ -51,236 +48,15 @@ from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Foo
                                    StepTiming, ZmpReference)
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.plan_responses import PlacementResponses
-from zmp_lqr_ros.polynomials import segment_derivatives
+from zmp_lqr_ros.trajectory_samples import Replan, sample_grid, TrajectorySamples
 from zmp_lqr_ros.validation import finite_float
 from zmp_lqr_ros.zmp_plan import points_from_block
-
-NS_PER_S = 1_000_000_000
-LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
-# Smallest contact debounce (s) and hysteresis (N): with 0 a force chattering across the
-# threshold commits a contact change on every message (issue 10.6); with 0.5 ms a change
-# needs a second sample in the new state even from a 1 kHz sensor, and 1 N is far below
-# any force sensor's noise on a 1.5 kN robot.
-MIN_CONTACT_DEBOUNCE = 0.0005
-MIN_CONTACT_HYSTERESIS = 1.0
 
 
 def _side(side: str) -> str:
     if side not in SIDES:
         raise ValueError("foot side must be 'left' or 'right', got %r" % (side,))
     return side
-
-
-# ------------------------------------------------------------ contact detection
-
-class ContactDetector:
-    """
-    Debounced contact state of one foot from its normal force.
-
-    Contact begins when the force exceeds ``threshold`` and ends when it falls
-    below ``threshold - hysteresis``; a change is committed only after the new
-    state has held for ``debounce`` seconds (on the times passed in), and its
-    event time is when the force first crossed.  The first sample sets the
-    state without an event.  So a force flickering within the hysteresis band
-    never changes the state, and one flickering across it faster than
-    ``debounce`` never either: at most one change per ``debounce`` seconds.
-    """
-
-    def __init__(self, threshold: float = 50.0, hysteresis: float = 20.0,
-                 debounce: float = 0.01):
-        """Configure; ValueError on non-finite values or values below the minimums."""
-        self.configure(threshold, hysteresis, debounce)
-        self.in_contact: Optional[bool] = None
-        self._candidate_since: Optional[float] = None
-        self.last_force = float('nan')
-
-    def configure(self, threshold: float, hysteresis: float, debounce: float) -> None:
-        """Change the thresholds (state kept)."""
-        threshold = finite_float(threshold, 'contact force threshold')
-        hysteresis = finite_float(hysteresis, 'contact force hysteresis')
-        debounce = finite_float(debounce, 'contact debounce')
-        if threshold <= 0.0:
-            raise ValueError('contact force threshold must be positive, got %g' % threshold)
-        if not MIN_CONTACT_HYSTERESIS <= hysteresis < threshold:
-            raise ValueError('contact force hysteresis must be in [%g N, threshold), got %g'
-                             % (MIN_CONTACT_HYSTERESIS, hysteresis))
-        if debounce < MIN_CONTACT_DEBOUNCE:
-            raise ValueError('contact debounce must be >= %g s, got %g'
-                             % (MIN_CONTACT_DEBOUNCE, debounce))
-        self.threshold, self.hysteresis, self.debounce = threshold, hysteresis, debounce
-
-    def reset(self) -> None:
-        """Forget the state (the next sample initializes it)."""
-        self.in_contact = None
-        self._candidate_since = None
-
-    def update(self, force: float, t: float) -> Optional[Tuple[bool, float]]:
-        """
-        Feed one force sample at time t.
-
-        Returns (in_contact, event_time) when the state changes, else None.
-        """
-        force = finite_float(force, 'normal force')
-        t = finite_float(t, 'sample time')
-        self.last_force = force
-        if self.in_contact is None:
-            self.in_contact = force > self.threshold
-            return None
-        if self.in_contact:
-            raw = force > self.threshold - self.hysteresis
-        else:
-            raw = force > self.threshold
-        if raw == self.in_contact:
-            self._candidate_since = None
-            return None
-        if self._candidate_since is None or t < self._candidate_since:
-            self._candidate_since = t
-        if t - self._candidate_since >= self.debounce:
-            since = self._candidate_since
-            self.in_contact = raw
-            self._candidate_since = None
-            return raw, since
-        return None
-
-
-# --------------------------------------------------------------- the session
-
-@dataclass
-class TrajectorySamples:
-    """
-    A solved (re)plan sampled on its time grid.
-
-    Times t = (start_ns + offsets_ns) * 1e-9 on the session's time axis;
-    arrays (m, 2) unless noted; gains (m, 32): k2 (2), s2 (4), K1 (8, row
-    major), S1 (16, row major), zmp_final (2).
-    """
-
-    start_ns: int
-    offsets_ns: np.ndarray
-    times: np.ndarray
-    com: np.ndarray
-    com_velocity: np.ndarray
-    com_acceleration: np.ndarray
-    zmp: np.ndarray
-    zmp_velocity: np.ndarray
-    zmp_acceleration: np.ndarray
-    s2: np.ndarray
-    k2: np.ndarray
-    gains: np.ndarray
-    com_z: float
-    ground_z: float
-
-
-@dataclass
-class Replan:
-    """
-    Result of one (re)plan: the exact plan, its reference, samples, and costs.
-
-    ``reference`` is built on first use, and so is ``plan`` when the replan
-    was sampled from an earlier plan of the same reference or from the
-    placement responses (a restart, see WalkingSession.replan): the same
-    truncation and solve, on the same inputs; after a restart from the
-    responses ``full_reference`` is built on first use too.
-    """
-
-    cause: str
-    start: float
-    samples: TrajectorySamples
-    steps_taken: int
-    steps_remaining: int
-    x0: np.ndarray
-    x0_source: str
-    _full: object   # the uncut reference from the plan start t0, or a function building it
-    lqr: ZmpLqr
-    durations: Dict[str, float] = field(default_factory=dict)
-    stale: Dict[str, float] = field(default_factory=dict)  # measurement -> age (s), not used
-    _reference: Optional[ZmpReference] = None
-    _plan: Optional[object] = None
-    _block: Optional[np.ndarray] = None   # the samples' ZmpPlan.sample_block (restarts)
-
-    @property
-    def full_reference(self) -> ZmpReference:
-        """Return the uncut reference, from the plan start t0 (built on first use)."""
-        if not isinstance(self._full, ZmpReference):
-            self._full = self._full()
-        return self._full
-
-    @property
-    def reference(self) -> ZmpReference:
-        """Return the ZMP reference from ``start`` on (the full one cut at start)."""
-        if self._reference is None:
-            full = self.full_reference
-            self._reference = full.truncated(self.start) if self.start > full.t_start else full
-        return self._reference
-
-    @property
-    def plan(self):
-        """Return the exact ZmpPlan of the reference from x0 (solved on first use)."""
-        if self._plan is None:
-            reference = self.reference
-            self._plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, self.x0)
-        return self._plan
-
-
-def sample_grid(breaks: np.ndarray, sample_period: float,
-                coefs: Optional[np.ndarray] = None,
-                left_limits: bool = False) -> Tuple[np.ndarray, np.ndarray]:
-    """
-    Sample times of a piecewise polynomial: every break, at most sample_period apart.
-
-    Returns (offsets_ns, segment): integer nanosecond offsets from breaks[0]
-    (strictly increasing) and the polynomial segment each point belongs to
-    (the last point, at the final break, belongs to the last segment).  Each
-    segment is split into ceil(dt / sample_period) equal parts.  With coefs
-    (n, k+1, d), where the polynomial's first or second derivative jumps at
-    an interior break a second point is put 1 us before that break, carrying
-    the left-sided limits (segment j - 1): so interpolating from each point's
-    position, velocity and acceleration never mixes two segments.  With
-    left_limits=True that point is put before every interior break (the grid
-    then depends on the breaks only).
-    """
-    sample_period = finite_float(sample_period, 'sample_period')
-    if sample_period <= 0.0:
-        raise ValueError('sample_period must be positive, got %g' % sample_period)
-    breaks = np.asarray(breaks, dtype=float)
-    rel = breaks - breaks[0]
-    dt = np.diff(rel)
-    n = dt.size
-    parts = np.ceil(dt / sample_period - 1e-9).astype(np.int64)
-    parts[parts < 1] = 1
-    starts = np.cumsum(parts) - parts
-    total = int(starts[-1] + parts[-1])
-    seg = np.empty(total + 1, dtype=np.int64)
-    seg[:total] = np.repeat(np.arange(n), parts)
-    seg[total] = n - 1
-    sub = seg[:total]
-    t = np.empty(total + 1)
-    t[:total] = rel[sub] + dt[sub] * ((np.arange(total) - starts[sub]) / parts[sub])
-    t[total] = rel[-1]
-    ns = np.rint(t * 1e9).astype(np.int64)
-    if left_limits and n > 1:
-        at = starts[1:]
-        ns = np.insert(ns, at, ns[at] - LEFT_LIMIT_NS)
-        seg = np.insert(seg, at, np.arange(n - 1))
-    elif coefs is not None and n > 1:
-        coefs = np.asarray(coefs, dtype=float)
-        _, left_v, left_a = segment_derivatives(coefs, np.arange(n - 1), dt[:-1], 2)
-        order = coefs.shape[1]
-        right_v = coefs[1:, 1] if order > 1 else np.zeros_like(left_v)
-        right_a = 2.0 * coefs[1:, 2] if order > 2 else np.zeros_like(left_v)
-        scale = 1e-12 * (1.0 + np.abs(right_v).max() + np.abs(right_a).max())
-        jump = (np.abs(left_v - right_v) + np.abs(left_a - right_a)).max(axis=1) > scale
-        j = np.flatnonzero(jump) + 1  # interior breaks where a derivative jumps
-        if j.size:
-            at = starts[j]
-            ns = np.insert(ns, at, ns[at] - LEFT_LIMIT_NS)
-            seg = np.insert(seg, at, j - 1)
-    keep = np.empty(ns.size, dtype=bool)
-    keep[0] = True
-    np.greater(ns[1:], ns[:-1], out=keep[1:])
-    if not keep.all():
-        ns, seg = ns[keep], seg[keep]
-    return ns, seg
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from zmp_lqr_ros.angles import wrap_angle
-from zmp_lqr_ros.replanning import ContactDetector
+from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.robot.model import SIDES, SOLE_WIDTH
 from zmp_lqr_ros.walk_contacts import (
     MIN_STANCE_DURATION_S, Touchdown, active_reference, desired_zmp_outside_support,
@@ -256,7 +256,7 @@ def contact_change_lag_metrics(rec: WalkRecording, t0: float,
 
     Contact changes (lift-offs and touchdowns) after the plan start and before
     a fall, found in the recorded wrenches by the planner's own detector
-    (:class:`~zmp_lqr_ros.replanning.ContactDetector`, its default hysteresis
+    (:class:`~zmp_lqr_ros.contact_detection.ContactDetector`, its default hysteresis
     and debounce), so that a tap the planner rightly ignores is not counted as
     a change waiting for its replan; each is matched by :func:`lags_to_plans`.
     The lag ends when the plan was received (the bridge takes a plan over at

@@ -85,7 +85,8 @@ class _Meter:
 def profile_walk(plan_name: str, controller: str = 'qp', t0: float = 1.0) -> Dict:
     """Walk one benchmark plan in-process; return the CPU per part and the walk's outcome."""
     from zmp_lqr_ros import walk_bench_plans as bp
-    from zmp_lqr_ros.replanning import ContactDetector, WalkingSession
+    from zmp_lqr_ros.contact_detection import ContactDetector
+    from zmp_lqr_ros.replanning import WalkingSession
     from zmp_lqr_ros.robot.leg_ik import yaw_of
     from zmp_lqr_ros.robot.model import SIDES, WALK_COM_HEIGHT
     from zmp_lqr_ros.robot.sim_backend import PyBulletBackend

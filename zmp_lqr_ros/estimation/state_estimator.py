@@ -41,8 +41,8 @@ from typing import Dict, Optional
 import numpy as np
 from scipy.linalg.lapack import dposv
 
+from zmp_lqr_ros.contact_detection import ContactDetector, MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.estimation.kinematics import PinocchioKinematics
-from zmp_lqr_ros.replanning import ContactDetector, MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.robot.robot_state import cop_from_wrench, FootContact, RobotState
 from zmp_lqr_ros.robot.model import load_model, SIDES
 from zmp_lqr_ros.robot.sensors import cross, GRAVITY_VECTOR, SensorReadings

@@ -93,8 +93,8 @@ from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTimi
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,
                                              POSE_FIELDS, WRENCH_FIELDS)
-from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
-                                    MIN_CONTACT_HYSTERESIS)
+from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE,
+                                           MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
 from zmp_lqr_ros.robot.pybullet_check import PyBulletMissing, require_pybullet
 from zmp_lqr_ros.robot.sensors import SensorParameters

@@ -50,7 +50,7 @@ from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
 from zmp_lqr_ros.nodes.zmp_planner import LATCHED_QOS, PARAMETERS, ZmpPlannerNode
-from zmp_lqr_ros.replanning import MIN_CONTACT_DEBOUNCE
+from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
 
 SIM_START_NS = 1000 * conv.NS_PER_S

@@ -60,13 +60,15 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE,
+                                           MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.footstep_plans import MAX_STEPS
 from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP, SIDES,
                                    StepTiming, support_polygon_violations)
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
-from zmp_lqr_ros.replanning import (ContactDetector, LEFT_LIMIT_NS, MIN_CONTACT_DEBOUNCE,
-                                    MIN_CONTACT_HYSTERESIS, PlanLimits, Replan, WalkingSession)
+from zmp_lqr_ros.replanning import PlanLimits, WalkingSession
+from zmp_lqr_ros.trajectory_samples import LEFT_LIMIT_NS, Replan
 from zmp_lqr_ros.validation import finite_array, spd_matrix
 
 NODE_NAME = 'zmp_planner'
