@@ -23,6 +23,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.contact_schedule',
     'zmp_lqr_ros.contact_detection',
     'zmp_lqr_ros.trajectory_samples',
+    'zmp_lqr_ros.replan_restarts',
     'zmp_lqr_ros.replanning',
     'zmp_lqr_ros.trajectory_interpolation',
     'zmp_lqr_ros.angles',

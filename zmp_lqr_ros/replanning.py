@@ -21,6 +21,10 @@ On a new plan or a contact change it
    that message stamps reproduce the sample times exactly; see
    :mod:`zmp_lqr_ros.trajectory_samples`).
 
+Step 3 is skipped when the replan can restart the last solve of the same
+reference or use the placement responses of the plan's timing
+(:mod:`zmp_lqr_ros.replan_restarts`).
+
 Timing is the plan's: contact events change where the feet are, not when the
 steps happen (the bridge follows the same touchdown stamps).  A touchdown of
 the foot of the next step, after that foot was seen lifting off, completes
@@ -35,7 +39,6 @@ Every validation error is a ValueError with a message naming the problem.
 """
 
 from dataclasses import dataclass
-import functools
 import math
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -45,12 +48,12 @@ import numpy as np
 from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
 from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_steps
 from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep, SIDES,
-                                   StepTiming, ZmpReference)
+                                   StepTiming)
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.plan_responses import PlacementResponses
-from zmp_lqr_ros.trajectory_samples import Replan, sample_grid, TrajectorySamples
+from zmp_lqr_ros.replan_restarts import ReplanRestarts
+from zmp_lqr_ros.trajectory_samples import PlanSampling, Replan
 from zmp_lqr_ros.validation import finite_float
-from zmp_lqr_ros.zmp_plan import points_from_block
 
 
 def _side(side: str) -> str:
@@ -81,9 +84,12 @@ class PlanLimits:
                        self.max_steps)
 
 
-class WalkingSession:
+class WalkingSession(ReplanRestarts, PlanSampling):
     """
     One walk: plan, sensed feet and COM, and the held ZmpLqr (see module doc).
+
+    Replans that need no solve are :class:`ReplanRestarts`'s, the sampling of a
+    plan on its grid :class:`PlanSampling`'s.
 
     Configuration setters validate everything first and change nothing on a
     ValueError; so do set_plan and replan (the last valid plan stays).
@@ -503,131 +509,6 @@ class WalkingSession:
                            stale, None, plan, block)
         return self.last
 
-    def _responses_key(self, steps) -> tuple:
-        """Return what the placement responses depend on: all but the placements."""
-        return (self.lqr, self.sample_period, self.interpolation, self.timing, self._t0,
-                tuple(self._touchdown_times), tuple(step.side for step in steps))
-
-    def prepare_responses(self) -> bool:
-        """
-        Solve the placement responses of the current plan's timing, unless done (idle time).
-
-        Call it after publishing a replan (it takes one solve and one sampling per
-        foot and axis: about 5-10 ms for the paper plan); until then, and without
-        the LQR's fast path, replans solve.  Returns True when they are ready;
-        False with ``responses_error`` set when a response could not be solved.
-        """
-        if self.last is None or not self.lqr.fast_path_available or self._full_cache is None:
-            return False
-        key = self._responses_key(self._steps)
-        try:
-            if self._responses is None or self._responses[0] != key:
-                full = self._full_cache[1]
-                self._responses = None
-                self._responses = (key, PlacementResponses(self.lqr, full, *self._grid(full)))
-            self._responses[1].prepare(self._movable_feet())
-        except ValueError as e:   # a response overflowed: replans keep solving
-            self._responses = None
-            self.responses_error = str(e)
-            return False
-        self.responses_error = ''
-        return True
-
-    def _movable_feet(self) -> List[int]:
-        """
-        Return the feet whose sensed pose a next replan may use, by schedule index.
-
-        Each side's current placement (its last step taken, else its initial
-        foot) and the feet of the next two steps (rows: 0, 1 the initial
-        feet, 2 + i step i).
-        """
-        taken = self.last.steps_taken
-        feet = []
-        for side, initial in zip(SIDES, (0, 1)):
-            j = next((i for i in range(taken - 1, -1, -1) if self._steps[i].side == side), None)
-            feet.append(initial if j is None else j + 2)
-        return feet + [i + 2 for i in range(taken, min(taken + 2, len(self._steps)))]
-
-    def _replan_from_responses(self, responses: PlacementResponses, now: float, cause: str,
-                               c0: float, taken: int, steps, initial, landed, stale
-                               ) -> Optional[Replan]:
-        """
-        Replan from the placement responses: the plan of these placements from x0 at now.
-
-        No reference is built (``Replan.full_reference`` is, on first use) and
-        nothing is solved (``Replan.plan`` is, on first use).  None (nothing
-        changed) when a moved foot has no response.
-        """
-        full = functools.partial(build_zmp_reference, initial['left'], initial['right'], steps,
-                                 self.timing, t0=self._t0, interpolation=self.interpolation,
-                                 touchdown_times=self._touchdown_times)
-        start_ns = int(round(max(now, self._t0) * 1e9))
-        start = start_ns * 1e-9
-        c1 = time.perf_counter()
-        x0, source = self._initial_state(start, initial, steps, taken, stale)
-        feet = [initial['left'], initial['right']] + steps
-        grid_ns, grid_t = responses.grid_ns, responses.grid_t
-        i = int(np.searchsorted(grid_ns, start_ns, side='right'))
-        restarted = responses.restart([(foot.x, foot.y) for foot in feet], start, i, x0)
-        if restarted is None:
-            return None
-        block, zmp_final = restarted
-        c2 = time.perf_counter()
-        offsets = grid_ns[i - 1:] - start_ns       # i >= 1: start is at or after t0
-        offsets[0] = 0
-        t = grid_t[i - 1:].copy()
-        t[0] = start
-        gains = np.empty((block.shape[0], 32))
-        gains[:, 0:6] = block[:, 6:12]              # k2, s2
-        gains[:, 6:30] = self._constant_gains()
-        gains[:, 30:32] = zmp_final
-        samples = self._samples(start_ns, offsets, t, block, gains)
-        return self._commit(cause, start, samples, taken, steps, initial, landed, x0, source,
-                            full, (c0, c1, c2), stale, None, block)
-
-    def _restart_base(self, full: ZmpReference, start_ns: int) -> Optional[Replan]:
-        """
-        Return the solved replan of this same reference to restart from, if any.
-
-        The same full reference (the cached object: no placement moved, e.g. a
-        lift-off), LQR and sample period, and a start at or after its start.
-        """
-        if self._base is None:
-            return None
-        base, period = self._base
-        if (base.full_reference is not full or base.lqr is not self.lqr
-                or period != self.sample_period or start_ns < base.samples.start_ns):
-            return None
-        return base
-
-    def _restart(self, base: Replan, start_ns: int, x0: np.ndarray
-                 ) -> Tuple[TrajectorySamples, np.ndarray, float]:
-        """
-        Sample the plan from x0 at start_ns from the samples of a plan of the same reference.
-
-        s2, k2 and the reference at the grid's points are the base's; the COM,
-        its velocity and u differ by the closed loop's free response from the
-        new state (ZmpPlan.free_response).  Returns the samples, their block and
-        the time when the free response was known (the end of the "solve").
-        """
-        old = base.samples
-        i = 1 + int(np.searchsorted(old.offsets_ns[1:], start_ns - old.start_ns, side='right'))
-        m = old.offsets_ns.size - i + 1
-        offsets = np.concatenate(([0], old.offsets_ns[i:] + (old.start_ns - start_ns)))
-        start = start_ns * 1e-9
-        t = np.concatenate(([start], old.times[i:]))    # = (start_ns + offsets) * 1e-9
-        row, change = base.plan.free_response(start, x0, t - start)
-        solved = time.perf_counter()
-        block = np.empty((m, base._block.shape[1]))
-        block[0] = row
-        block[1:] = base._block[i:]
-        block[:, :6] += change
-        gains = np.empty((m, old.gains.shape[1]))
-        gains[0, :6] = row[6:12]            # k2, s2
-        gains[0, 6:] = old.gains[0, 6:]     # K1, S1, zmp_final: the same plan's
-        gains[1:] = old.gains[i:]
-        return self._samples(start_ns, offsets, t, block, gains), block, solved
-
     def _initial_state(self, start: float, initial, steps, taken,
                        stale: Dict[str, float]) -> Tuple[np.ndarray, str]:
         com = self._com_record
@@ -646,64 +527,3 @@ class WalkingSession:
         """Mean sensed sole height (0 when no foot was sensed)."""
         zs = [s[2] for s in self.sensed.values() if s is not None]
         return math.fsum(zs) / len(zs) if zs else 0.0
-
-    def _sample(self, plan, full: ZmpReference, start_ns: int
-                ) -> Tuple[TrajectorySamples, np.ndarray]:
-        """
-        Sample a plan from start_ns on, in one pass over the points.
-
-        The grid of the full reference (from t0, a left-limit point before
-        every interior break) depends on the timing only and is cached; a
-        replan takes the points after now and puts one at now.  The ZMP and
-        its derivatives, the COM, u, s2 and k2 come from one pass
-        (ZmpPlan.sample_block, on the grid's segments: no search).  Returns
-        the samples and their block.
-        """
-        grid_ns, grid_seg, grid_t = self._grid(full)
-        i = int(np.searchsorted(grid_ns, start_ns, side='right'))
-        m = grid_ns.size - i + 1
-        offsets = np.concatenate(([0], grid_ns[i:] - start_ns))
-        t = np.concatenate(([start_ns * 1e-9], grid_t[i:]))   # = (start_ns + offsets) * 1e-9
-        # the plan's segments are the full reference's from the one containing start on
-        # (truncated re-expands it about start): shift the grid's segment indices
-        seg = np.concatenate(([0], grid_seg[i:] - (full.coefs.shape[0] - plan.coefs.shape[0])))
-        np.maximum(seg, 0, out=seg)
-        block = plan.sample_block(t, seg)          # one pass: reference, COM, u, s2, k2
-        gains = np.empty((m, 32))
-        gains[:, 0:6] = block[:, 6:12]              # k2, s2
-        gains[:, 6:30] = self._constant_gains()
-        gains[:, 30:32] = plan.zmp_final
-        return self._samples(start_ns, offsets, t, block, gains), block
-
-    def _grid(self, full: ZmpReference) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """
-        Return the full reference's sample grid: stamps (ns), segments, times (s).
-
-        From t0, a left-limit point before every interior break; it depends on
-        the timing only and is cached.
-        """
-        cache = self._grid_cache
-        # a rebuild after a touchdown keeps the layout's breaks (the same array object)
-        if cache is None or cache[1] != self.sample_period or not (
-                cache[0] is full.breaks or np.array_equal(cache[0], full.breaks)):
-            off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
-            grid_ns = int(round(full.breaks[0] * 1e9)) + off
-            cache = self._grid_cache = (full.breaks, self.sample_period, grid_ns, seg,
-                                        grid_ns * 1e-9)
-        return cache[2], cache[3], cache[4]
-
-    def _samples(self, start_ns: int, offsets: np.ndarray, t: np.ndarray, block: np.ndarray,
-                 gains: np.ndarray) -> TrajectorySamples:
-        """Return the samples whose arrays are views of a ZmpPlan.sample_block and gains."""
-        p = points_from_block(block)
-        ground = self.ground_z()
-        return TrajectorySamples(start_ns, offsets, t, p.com, p.com_velocity,
-                                 p.com_acceleration, p.zmp, p.zmp_velocity, p.zmp_acceleration,
-                                 p.s2, p.k2, gains, ground + self.lqr.com_height, ground)
-
-    def _constant_gains(self) -> np.ndarray:
-        """Return K1 and S1 row-major (24,), the gain columns that only an LQR build changes."""
-        if self._gains_cache is None or self._gains_cache[0] is not self.lqr:
-            self._gains_cache = (self.lqr, np.concatenate([self.lqr.K1.reshape(-1),
-                                                           self.lqr.S1.reshape(-1)]))
-        return self._gains_cache[1]

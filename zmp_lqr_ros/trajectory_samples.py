@@ -17,6 +17,7 @@ from zmp_lqr_ros.footsteps import ZmpReference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.validation import finite_float
+from zmp_lqr_ros.zmp_plan import points_from_block
 
 NS_PER_S = 1_000_000_000
 LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
@@ -158,3 +159,73 @@ def sample_grid(breaks: np.ndarray, sample_period: float,
     if not keep.all():
         ns, seg = ns[keep], seg[keep]
     return ns, seg
+
+
+class PlanSampling:
+    """
+    Sampling a solved plan on the full reference's grid, for a WalkingSession.
+
+    A mixin: it uses the session's ``sample_period``, ``lqr``,
+    ``ground_z()`` and its caches ``_grid_cache`` and ``_gains_cache``.
+    """
+
+    def _sample(self, plan, full: ZmpReference, start_ns: int
+                ) -> Tuple[TrajectorySamples, np.ndarray]:
+        """
+        Sample a plan from start_ns on, in one pass over the points.
+
+        The grid of the full reference (from t0, a left-limit point before
+        every interior break) depends on the timing only and is cached; a
+        replan takes the points after now and puts one at now.  The ZMP and
+        its derivatives, the COM, u, s2 and k2 come from one pass
+        (ZmpPlan.sample_block, on the grid's segments: no search).  Returns
+        the samples and their block.
+        """
+        grid_ns, grid_seg, grid_t = self._grid(full)
+        i = int(np.searchsorted(grid_ns, start_ns, side='right'))
+        m = grid_ns.size - i + 1
+        offsets = np.concatenate(([0], grid_ns[i:] - start_ns))
+        t = np.concatenate(([start_ns * 1e-9], grid_t[i:]))   # = (start_ns + offsets) * 1e-9
+        # the plan's segments are the full reference's from the one containing start on
+        # (truncated re-expands it about start): shift the grid's segment indices
+        seg = np.concatenate(([0], grid_seg[i:] - (full.coefs.shape[0] - plan.coefs.shape[0])))
+        np.maximum(seg, 0, out=seg)
+        block = plan.sample_block(t, seg)          # one pass: reference, COM, u, s2, k2
+        gains = np.empty((m, 32))
+        gains[:, 0:6] = block[:, 6:12]              # k2, s2
+        gains[:, 6:30] = self._constant_gains()
+        gains[:, 30:32] = plan.zmp_final
+        return self._samples(start_ns, offsets, t, block, gains), block
+
+    def _grid(self, full: ZmpReference) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return the full reference's sample grid: stamps (ns), segments, times (s).
+
+        From t0, a left-limit point before every interior break; it depends on
+        the timing only and is cached.
+        """
+        cache = self._grid_cache
+        # a rebuild after a touchdown keeps the layout's breaks (the same array object)
+        if cache is None or cache[1] != self.sample_period or not (
+                cache[0] is full.breaks or np.array_equal(cache[0], full.breaks)):
+            off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
+            grid_ns = int(round(full.breaks[0] * 1e9)) + off
+            cache = self._grid_cache = (full.breaks, self.sample_period, grid_ns, seg,
+                                        grid_ns * 1e-9)
+        return cache[2], cache[3], cache[4]
+
+    def _samples(self, start_ns: int, offsets: np.ndarray, t: np.ndarray, block: np.ndarray,
+                 gains: np.ndarray) -> TrajectorySamples:
+        """Return the samples whose arrays are views of a ZmpPlan.sample_block and gains."""
+        p = points_from_block(block)
+        ground = self.ground_z()
+        return TrajectorySamples(start_ns, offsets, t, p.com, p.com_velocity,
+                                 p.com_acceleration, p.zmp, p.zmp_velocity, p.zmp_acceleration,
+                                 p.s2, p.k2, gains, ground + self.lqr.com_height, ground)
+
+    def _constant_gains(self) -> np.ndarray:
+        """Return K1 and S1 row-major (24,), the gain columns that only an LQR build changes."""
+        if self._gains_cache is None or self._gains_cache[0] is not self.lqr:
+            self._gains_cache = (self.lqr, np.concatenate([self.lqr.K1.reshape(-1),
+                                                           self.lqr.S1.reshape(-1)]))
+        return self._gains_cache[1]
