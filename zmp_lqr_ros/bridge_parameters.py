@@ -10,8 +10,8 @@ descriptors; the checks here are the ones a range cannot express.
 import math
 from typing import Callable, Optional
 
+from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE, MIN_CONTACT_HYSTERESIS
 from zmp_lqr_ros.contact_schedule import StepTiming
-from zmp_lqr_ros.replanning import MIN_CONTACT_DEBOUNCE, MIN_CONTACT_HYSTERESIS
 from zmp_lqr_ros.robot.sensors import SensorParameters
 from zmp_lqr_ros.robot.sim_backend import CONTROLLERS
 

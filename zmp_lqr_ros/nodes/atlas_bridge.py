@@ -95,10 +95,10 @@ from zmp_lqr_ros.bridge_parameters import (CONTACT_PARAMETERS, is_integer, LOOP_
                                            parameter_error, PARAMETERS, sensor_parameters,
                                            step_timing)
 from zmp_lqr_ros.bridge_statistics import cpu_per_sim_second, ReplanStatistics
+from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.bridge_sensing import SensingPublisher
-from zmp_lqr_ros.replanning import ContactDetector
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.pybullet_check import PyBulletMissing, require_pybullet
 from zmp_lqr_ros.robot.sim_backend import PyBulletBackend, SENSING_MODES

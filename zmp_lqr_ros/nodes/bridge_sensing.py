@@ -15,11 +15,11 @@ import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
+from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.footsteps import SIDES
 from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,
                                              POSE_FIELDS, WRENCH_FIELDS)
-from zmp_lqr_ros.replanning import ContactDetector
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
 
 
