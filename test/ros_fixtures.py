@@ -23,10 +23,12 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.monitoring_messages import diagnostic_level_name
+from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME
+from zmp_lqr_ros.nodes.stamps_and_quaternions import NS_PER_S, ns_to_time, quaternion_from_yaw
 from zmp_lqr_ros.nodes.zmp_planner import LATCHED_QOS
 
-NS = conv.NS_PER_S
+NS = NS_PER_S
 
 
 @pytest.fixture(scope='module')
@@ -43,9 +45,9 @@ def pose_msg(x: float, y: float, yaw: float = 0.0, z: float = 0.0, stamp_ns: int
     """Return a PoseStamped of a sole centre."""
     ps = PoseStamped()
     ps.header.frame_id = frame
-    ps.header.stamp = conv.ns_to_time(stamp_ns)
+    ps.header.stamp = ns_to_time(stamp_ns)
     ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = float(x), float(y), float(z)
-    ps.pose.orientation = conv.quaternion_from_yaw(float(yaw))
+    ps.pose.orientation = quaternion_from_yaw(float(yaw))
     return ps
 
 
@@ -53,7 +55,7 @@ def wrench_msg(force_z: float, stamp_ns: int = 0) -> WrenchStamped:
     """Return a WrenchStamped with a normal force."""
     w = WrenchStamped()
     w.header.frame_id = 'world'
-    w.header.stamp = conv.ns_to_time(stamp_ns)
+    w.header.stamp = ns_to_time(stamp_ns)
     w.wrench.force.z = float(force_z)
     return w
 
@@ -62,8 +64,8 @@ def odom_msg(x0, z: float = 1.0, stamp_ns: int = 0, frame: str = 'world') -> Odo
     """Return an Odometry COM state from [x, y, xd, yd]."""
     o = Odometry()
     o.header.frame_id = frame
-    o.child_frame_id = conv.COM_FRAME
-    o.header.stamp = conv.ns_to_time(stamp_ns)
+    o.child_frame_id = COM_FRAME
+    o.header.stamp = ns_to_time(stamp_ns)
     o.pose.pose.position.x, o.pose.pose.position.y = float(x0[0]), float(x0[1])
     o.pose.pose.position.z = float(z)
     o.twist.twist.linear.x, o.twist.twist.linear.y = float(x0[2]), float(x0[3])
@@ -105,12 +107,12 @@ class FakeRobot(Node):
     def warnings(self) -> List[str]:
         """Return the messages of all WARN statuses received so far."""
         return [st.message for d in self.diagnostics for st in d.status
-                if conv.diagnostic_level_name(st.level) == 'WARN']
+                if diagnostic_level_name(st.level) == 'WARN']
 
     def errors(self) -> List[str]:
         """Return the messages of all ERROR statuses received so far."""
         return [st.message for d in self.diagnostics for st in d.status
-                if conv.diagnostic_level_name(st.level) == 'ERROR']
+                if diagnostic_level_name(st.level) == 'ERROR']
 
 
 class Harness:

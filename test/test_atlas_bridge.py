@@ -29,8 +29,11 @@ from std_msgs.msg import Bool
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory,
                                  MultiDOFJointTrajectoryPoint)
 
-from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.atlas_bridge import AtlasBridge
+from zmp_lqr_ros.nodes.plan_messages import (com_reference_from_msg, GAIN_JOINT_NAMES,
+                                             lqr_gains_from_msg)
+from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME
+from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time, time_to_ns
 from zmp_lqr_ros.robot.simulator import FootContact, RobotState
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
@@ -93,11 +96,11 @@ def reference_msgs(stamp_ns, n=11, horizon=2.0, bad=None):
     """Return a consistent (com_reference, lqr_gains) pair: COM x = 0.1 t^2, ZMP fixed."""
     ref = MultiDOFJointTrajectory()
     ref.header.frame_id = 'world'
-    ref.header.stamp = conv.ns_to_time(stamp_ns)
+    ref.header.stamp = ns_to_time(stamp_ns)
     ref.joint_names = ['com', 'zmp']
     gains = JointTrajectory()
     gains.header = ref.header
-    gains.joint_names = list(conv.GAIN_JOINT_NAMES)
+    gains.joint_names = list(GAIN_JOINT_NAMES)
     for i, tau in enumerate(np.linspace(0.0, horizon, n)):
         offset = Duration(sec=int(tau), nanosec=int(round((tau % 1.0) * 1e9)))
         p = MultiDOFJointTrajectoryPoint()
@@ -111,7 +114,7 @@ def reference_msgs(stamp_ns, n=11, horizon=2.0, bad=None):
         p.time_from_start = offset
         ref.points.append(p)
         g = JointTrajectoryPoint()
-        values = np.zeros(len(conv.GAIN_JOINT_NAMES))
+        values = np.zeros(len(GAIN_JOINT_NAMES))
         # k2_x = u - K1 xbar (eq. 20) for this COM and zmp_final (0.05, 0)
         values[0] = 0.05 + 0.3 * tau + 0.3 * tau * tau
         values[6:14] = K1.ravel()
@@ -132,7 +135,7 @@ def reference_msgs(stamp_ns, n=11, horizon=2.0, bad=None):
 
 def test_message_plan_control_is_eq20():
     ref, gains = reference_msgs(2_000_000_000)
-    plan = MessagePlan(conv.com_reference_from_msg(ref), conv.lqr_gains_from_msg(gains))
+    plan = MessagePlan(com_reference_from_msg(ref), lqr_gains_from_msg(gains))
     t = 2.7
     x = np.array([0.3, -0.02, 0.1, 0.05])
     k2 = np.array([0.05 + 0.3 * 0.7 + 0.3 * 0.49, 0.0])
@@ -152,7 +155,7 @@ def test_message_plan_rejects_mismatched_stamps():
     ref, _ = reference_msgs(1_000_000_000)
     _, gains = reference_msgs(2_000_000_000)
     with pytest.raises(ValueError, match='stamps'):
-        MessagePlan(conv.com_reference_from_msg(ref), conv.lqr_gains_from_msg(gains))
+        MessagePlan(com_reference_from_msg(ref), lqr_gains_from_msg(gains))
 
 
 class Harness:
@@ -168,7 +171,7 @@ class Harness:
         self.clock, self.wrench, self.com, self.fallen, self.diag = [], [], [], [], []
         p = self.probe
         p.create_subscription(Clock, '/clock', lambda m: self.clock.append(
-            conv.time_to_ns(m.clock)), 100)
+            time_to_ns(m.clock)), 100)
         p.create_subscription(WrenchStamped, 'left_foot/wrench', self.wrench.append, 100)
         p.create_subscription(Odometry, 'com_state', self.com.append, 100)
         p.create_subscription(Bool, 'fallen', lambda m: self.fallen.append(m.data), LATCHED)
@@ -232,13 +235,13 @@ def test_publishes_clock_and_sensing_on_sim_time(harness_factory):
     clock = np.array(h.clock)
     assert np.all(np.diff(clock) > 0)
     assert set(np.diff(clock)) == {4_000_000}        # 250 Hz in sim time, 1 kHz physics
-    stamps = [conv.time_to_ns(m.header.stamp) for m in h.wrench]
+    stamps = [time_to_ns(m.header.stamp) for m in h.wrench]
     assert set(stamps) <= set(h.clock)              # sensing stamped with the sim time
     w = h.wrench[0]
     assert w.header.frame_id == 'world'
     assert (w.wrench.force.z, w.wrench.torque.x, w.wrench.torque.y) == (850.0, 1.0, 2.0)
     odom = h.com[-1]
-    t = conv.time_to_ns(odom.header.stamp) * 1e-9
+    t = time_to_ns(odom.header.stamp) * 1e-9
     assert odom.pose.pose.position.x == pytest.approx(0.01 * t, abs=1e-9)
     # real-time factor 1: sim time advances, but not faster than the wall clock (a loaded
     # machine may make it slower: no lower bound)
@@ -403,7 +406,7 @@ def test_config_file_declares_every_parameter_with_its_type():
 def test_pybullet_backend_stands_until_a_future_stamped_plan_starts():
     from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
     ref, gains = reference_msgs(1_000_000_000)      # starts at 1 s; k2_x = 0.05 at its start
-    plan = MessagePlan(conv.com_reference_from_msg(ref), conv.lqr_gains_from_msg(gains))
+    plan = MessagePlan(com_reference_from_msg(ref), lqr_gains_from_msg(gains))
     # the robot stands over the plan's first ZMP (0.05, 0)
     backend = PyBulletBackend(initial_pose=(0.05, 0.0, 0.0))
     try:
@@ -489,11 +492,11 @@ def test_real_backend_publishes_noisy_sensing_the_estimate_and_the_ground_truth(
     truth = got['truth_pelvis'][-1]
     assert truth.header.frame_id == 'world' and truth.child_frame_id == 'pelvis'
     assert truth.pose.pose.position.z == pytest.approx(0.84, abs=0.02)
-    assert h.com[-1].child_frame_id == conv.COM_FRAME == got['truth_com'][-1].child_frame_id
+    assert h.com[-1].child_frame_id == COM_FRAME == got['truth_com'][-1].child_frame_id
     # the estimate is close to the truth but not equal (noisy sensors)
-    stamps = {conv.time_to_ns(m.header.stamp): m for m in got['left']}
-    pairs = [(stamps[conv.time_to_ns(m.header.stamp)], m) for m in got['truth_left']
-             if conv.time_to_ns(m.header.stamp) in stamps]
+    stamps = {time_to_ns(m.header.stamp): m for m in got['left']}
+    pairs = [(stamps[time_to_ns(m.header.stamp)], m) for m in got['truth_left']
+             if time_to_ns(m.header.stamp) in stamps]
     assert pairs
     errors = [math.hypot(e.pose.position.x - t.pose.position.x,
                          e.pose.position.y - t.pose.position.y) for e, t in pairs]

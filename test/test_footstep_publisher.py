@@ -4,8 +4,8 @@ from rclpy.parameter import Parameter
 
 import ros_fixtures as rf
 from zmp_lqr_ros.footstep_plans import load_plan
-from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
+from zmp_lqr_ros.nodes.stamps_and_quaternions import time_to_ns
 from zmp_lqr_ros.resources import config_path
 
 ros_context = rf.ros_context
@@ -33,7 +33,7 @@ def test_the_publisher_drops_its_clock_subscription_once_the_plan_is_stamped(ros
     try:
         assert pub.published is None and _clock_subscriptions(pub) == 1
         h.spin_until(lambda: got, repeat=lambda: h.robot.publish_clock(5 * rf.NS))
-        assert conv.time_to_ns(got[-1].header.stamp) == 6 * rf.NS
+        assert time_to_ns(got[-1].header.stamp) == 6 * rf.NS
         assert _clock_subscriptions(pub) == 0
         assert pub.get_parameter('use_sim_time').value is False
         # the plan stays latched for a late subscriber

@@ -16,8 +16,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from ros_fixtures import pose_msg
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.angles import yaw_from_quaternion
 from zmp_lqr_ros.nodes.pelvis_tf_broadcaster import PelvisTfBroadcaster, transform_from_pose
+from zmp_lqr_ros.nodes.stamps_and_quaternions import time_to_ns
 
 
 class RecordingBroadcaster:
@@ -36,11 +37,11 @@ def test_transform_is_the_pose_with_a_unit_quaternion():
     q.x, q.y, q.z, q.w = 2 * q.x, 2 * q.y, 2 * q.z, 2 * q.w       # not normalized
     t = transform_from_pose(msg, 'world', 'pelvis')
     assert (t.header.frame_id, t.child_frame_id) == ('world', 'pelvis')
-    assert conv.time_to_ns(t.header.stamp) == 12_345_000_000
+    assert time_to_ns(t.header.stamp) == 12_345_000_000
     tr, r = t.transform.translation, t.transform.rotation
     assert (tr.x, tr.y, tr.z) == (1.5, -0.25, 0.84)
     assert math.isclose(r.x ** 2 + r.y ** 2 + r.z ** 2 + r.w ** 2, 1.0)
-    assert math.isclose(conv.yaw_from_quaternion(r.x, r.y, r.z, r.w), 0.7)
+    assert math.isclose(yaw_from_quaternion(r.x, r.y, r.z, r.w), 0.7)
 
 
 @pytest.mark.parametrize('bad, reason', [('nan', 'NaN or inf'), ('frame', "frame 'odom'"),
@@ -78,7 +79,7 @@ def test_broadcasts_received_poses_and_skips_bad_ones_over_dds():
         assert spin_until(lambda: len(node.broadcaster.sent) == 1)
         t = node.broadcaster.sent[0]
         assert (t.header.frame_id, t.child_frame_id) == ('world', 'pelvis')
-        assert conv.time_to_ns(t.header.stamp) == 7_000_000_000
+        assert time_to_ns(t.header.stamp) == 7_000_000_000
         assert (t.transform.translation.x, t.transform.translation.z) == (0.3, 0.84)
         # an empty frame id is rejected at run time; the node keeps the old one
         result = node.set_parameters([Parameter('pelvis_frame', value='')])[0]

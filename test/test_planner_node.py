@@ -23,8 +23,10 @@ from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference, StepTiming
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.nodes import latency_bench
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
+from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
+from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time, time_to_ns
 from zmp_lqr_ros.nodes.zmp_planner import PARAMETERS, ZmpPlannerNode
 from zmp_lqr_ros.replanning import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
@@ -91,7 +93,7 @@ def _send_plan(h, path, expect_replan=True):
 
 def _core_plan(paper, t0_ns, stamp_ns, path, x0, com_height=0.9, feet=None):
     """Compute the exact plan with the core alone (times relative to t0_ns)."""
-    steps = conv.path_to_steps(path, 'world', 'l_foot', 'r_foot', 1000)
+    steps = path_to_steps(path, 'world', 'l_foot', 'r_foot', 1000)
     touchdown = [(ns - t0_ns) * 1e-9 if ns else None for ns in steps.touchdown_ns]
     left, right = feet or (paper.initial_left, paper.initial_right)
     ref = build_zmp_reference(left, right, paper.steps, StepTiming(), t0=0.0,
@@ -103,8 +105,8 @@ def _core_plan(paper, t0_ns, stamp_ns, path, x0, com_height=0.9, feet=None):
 
 
 def _check_against_core(msg_com, msg_gains, plan, t0_ns, com_z):
-    com = conv.com_reference_from_msg(msg_com)
-    gains = conv.lqr_gains_from_msg(msg_gains)
+    com = com_reference_from_msg(msg_com)
+    gains = lqr_gains_from_msg(msg_gains)
     assert com['stamp_ns'] == gains['stamp_ns']
     np.testing.assert_array_equal(com['offsets_ns'], gains['offsets_ns'])
     t = (com['stamp_ns'] - t0_ns + com['offsets_ns']) * 1e-9
@@ -144,7 +146,7 @@ def test_new_plan_matches_the_core_and_drake(harness, paper):
     _send_plan(harness, path)
     com_msg, gains_msg = harness.robot.com_refs[-1], harness.robot.gains[-1]
     assert com_msg.header.frame_id == 'world'
-    assert conv.time_to_ns(com_msg.header.stamp) == t0  # t0 after now: starts at t0
+    assert time_to_ns(com_msg.header.stamp) == t0  # t0 after now: starts at t0
     plan = _core_plan(paper, t0, t0, path, X0)
     com, gains, t = _check_against_core(com_msg, gains_msg, plan, t0, 0.9)
     assert np.all(np.diff(t) <= SAMPLE_PERIOD + 1e-9) and t[-1] == pytest.approx(plan.t_final)
@@ -170,7 +172,7 @@ def test_published_points_reconstruct_the_exact_plan_at_1khz(harness, paper):
     t0 = T_START - 2_345_000_000  # started 2.345 s ago: the plan is cut at now, mid-walk
     path = plan_to_path(paper, t0)
     _send_plan(harness, path)
-    com = conv.com_reference_from_msg(harness.robot.com_refs[-1])
+    com = com_reference_from_msg(harness.robot.com_refs[-1])
     assert com['stamp_ns'] == T_START
     plan = harness.planner.session.last.plan  # exact (step 0, taken, is at its sensed foot)
     times = com['offsets_ns'] * 1e-9
@@ -185,14 +187,14 @@ def test_published_points_reconstruct_the_exact_plan_at_1khz(harness, paper):
 def test_zero_stamp_means_now_and_steps_taken_drop_out(harness, paper):
     path = plan_to_path(paper, 0, stamp_touchdowns=False)
     _send_plan(harness, path)
-    com = conv.com_reference_from_msg(harness.robot.com_refs[-1])
+    com = com_reference_from_msg(harness.robot.com_refs[-1])
     assert com['stamp_ns'] == T_START
     segments = harness.planner.session.last.reference.segment_count
     harness.set_time(T_START + 7 * NS)
     harness.planner.session.update_com_state(X0)
     harness.planner.set_parameters([Parameter('sample_period', value=0.04)])  # forces a replan
     harness.spin_until(lambda: len(harness.robot.com_refs) >= 2)
-    later = conv.com_reference_from_msg(harness.robot.com_refs[-1])
+    later = com_reference_from_msg(harness.robot.com_refs[-1])
     assert later['stamp_ns'] == T_START + 7 * NS
     assert np.diff(later['offsets_ns']).max() <= 40_000_000
     assert harness.planner.session.last.steps_taken == 5  # touchdowns 1.8, 3.0, ..., 6.6 s
@@ -234,7 +236,7 @@ def test_touchdown_away_from_the_plan_moves_the_zmp_onto_the_sensed_foot(harness
                            rf.pose_msg(*sensed, stamp_ns=land_ns)))
     _force_change(harness, step.side, 800.0, land_ns)
     assert harness.planner.last_cause == '%s touchdown' % step.side
-    com = conv.com_reference_from_msg(harness.robot.com_refs[-1])
+    com = com_reference_from_msg(harness.robot.com_refs[-1])
     t = (com['stamp_ns'] - t0 + com['offsets_ns']) * 1e-9
     l1, t1 = ref.schedule.liftoff_times[1], ref.schedule.touchdown_times[1]
     # step 1's single support, on step 0's foot, rebuilt from the points as the bridge does
@@ -311,7 +313,7 @@ def test_contact_storm_is_rate_limited_and_ends_in_the_final_state(harness, pape
     assert p.last_cause.startswith('left lift-off')
     last_change = base + (n - 1) * 1_000_000
     assert p._ns(p.session.last.start) >= last_change   # replanned after the last change
-    h.spin_until(lambda: conv.time_to_ns(h.robot.com_refs[-1].header.stamp) >= last_change)
+    h.spin_until(lambda: time_to_ns(h.robot.com_refs[-1].header.stamp) >= last_change)
 
 
 def test_stale_com_state_and_feet_replan_from_the_plan_and_warn(harness, paper):
@@ -368,17 +370,17 @@ def test_reference_paths_are_the_plan(harness, paper):
     """com_reference_path and zmp_reference_path: the plan's points, latched, in world."""
     h, p = harness, harness.planner
     _send_plan(h, plan_to_path(paper, T_START + NS // 2))
-    stamp = conv.time_to_ns(h.robot.com_refs[-1].header.stamp)
+    stamp = time_to_ns(h.robot.com_refs[-1].header.stamp)
     h.spin_until(lambda: h.robot.com_paths and h.robot.zmp_paths
-                 and conv.time_to_ns(h.robot.zmp_paths[-1].header.stamp) == stamp)
+                 and time_to_ns(h.robot.zmp_paths[-1].header.stamp) == stamp)
     last = p.session.last
     breaks = last.reference.breaks
     for path, name, z in ((h.robot.com_paths[-1], 'com', last.samples.com_z),
                           (h.robot.zmp_paths[-1], 'zmp', last.samples.ground_z)):
         assert path.header.frame_id == 'world'
-        assert conv.time_to_ns(path.header.stamp) == stamp
+        assert time_to_ns(path.header.stamp) == stamp
         assert {ps.header.frame_id for ps in path.poses} == {'world'}
-        t = np.array([(conv.time_to_ns(ps.header.stamp) - p._epoch_ns) * 1e-9
+        t = np.array([(time_to_ns(ps.header.stamp) - p._epoch_ns) * 1e-9
                       for ps in path.poses])
         xyz = np.array([[ps.pose.position.x, ps.pose.position.y, ps.pose.position.z]
                         for ps in path.poses])
@@ -393,7 +395,7 @@ def test_reference_paths_are_the_plan(harness, paper):
     # the ZMP path between its vertices is the linear reference
     zmp = np.array([[ps.pose.position.x, ps.pose.position.y]
                     for ps in h.robot.zmp_paths[-1].poses])
-    tz = np.array([(conv.time_to_ns(ps.header.stamp) - p._epoch_ns) * 1e-9
+    tz = np.array([(time_to_ns(ps.header.stamp) - p._epoch_ns) * 1e-9
                    for ps in h.robot.zmp_paths[-1].poses])
     tq = np.linspace(tz[0], tz[-1], 3000)
     polyline = np.column_stack([np.interp(tq, tz, zmp[:, j]) for j in range(2)])
@@ -440,7 +442,7 @@ def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper,
     h, p, r = harness, harness.planner, harness.robot
     good = plan_to_path(paper, T_START + NS)
     _send_plan(h, good)
-    good_stamp = conv.time_to_ns(r.com_refs[-1].header.stamp)
+    good_stamp = time_to_ns(r.com_refs[-1].header.stamp)
     last = p.session.last
 
     def bad_plan(mutate):
@@ -449,7 +451,7 @@ def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper,
         return msg
 
     def set_stamp(msg, i, ns):
-        msg.poses[i].header.stamp = conv.ns_to_time(ns)
+        msg.poses[i].header.stamp = ns_to_time(ns)
 
     far = plan_to_path(paper, T_START + NS)
     far.poses[3].pose.position.x = 9.0
@@ -504,12 +506,12 @@ def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper,
     late = rf.FakeRobot(ros_context, 'late_joiner')
     h.executor.add_node(late)
     h.spin_until(lambda: late.com_refs and late.gains)
-    assert conv.time_to_ns(late.com_refs[-1].header.stamp) == good_stamp
+    assert time_to_ns(late.com_refs[-1].header.stamp) == good_stamp
     h.executor.remove_node(late)
     late.destroy_node()
     # and the next valid input is accepted
     _send_plan(h, plan_to_path(paper, T_START + 2 * NS))
-    assert conv.time_to_ns(r.com_refs[-1].header.stamp) == T_START + 2 * NS
+    assert time_to_ns(r.com_refs[-1].header.stamp) == T_START + 2 * NS
 
 
 def test_parameter_updates(harness, paper):
@@ -522,11 +524,11 @@ def test_parameter_updates(harness, paper):
     assert result.successful
     assert p.session.lqr_builds == builds + 1 and p.replans == replans + 1  # S1 once, replan
     h.spin_until(lambda: len(h.robot.gains) > n)
-    gains = conv.lqr_gains_from_msg(h.robot.gains[-1])
+    gains = lqr_gains_from_msg(h.robot.gains[-1])
     expected = ZmpLqr(0.85, [[2.0, 0.1], [0.1, 1.0]], R)
     np.testing.assert_allclose(gains['S1'], expected.S1, atol=1e-12)
     np.testing.assert_allclose(gains['K1'], expected.K1, atol=1e-12)
-    com = conv.com_reference_from_msg(h.robot.com_refs[-1])
+    com = com_reference_from_msg(h.robot.com_refs[-1])
     np.testing.assert_allclose(com['com'][:, 2], 0.85)
     bad = [
         (Parameter('zmp_weight', value=[1.0, 2.0, 2.0, 1.0]), 'positive definite'),
@@ -567,7 +569,7 @@ def test_parameter_updates(harness, paper):
     assert p.session.lqr_builds == builds + 2 and p.replans == replans + 4
     h.spin_until(lambda: len(h.robot.gains) > n)
     expected = ZmpLqr(0.85, [[2.0, 0.1], [0.1, 1.0]], np.diag([2e-3, 1e-3]))
-    np.testing.assert_allclose(conv.lqr_gains_from_msg(h.robot.gains[-1])['S1'], expected.S1,
+    np.testing.assert_allclose(lqr_gains_from_msg(h.robot.gains[-1])['S1'], expected.S1,
                                atol=1e-12)
     assert p.set_parameters([Parameter('com_height', value=0.85)])[0].successful
     assert p.session.lqr_builds == builds + 2 and p.replans == replans + 4
@@ -613,8 +615,8 @@ def test_footstep_publisher_node_stamps_the_plan(ros_context, paper):
     try:
         h.spin_until(lambda: got, repeat=lambda: h.robot.publish_clock(T_START))
         msg = got[-1]
-        assert conv.time_to_ns(msg.header.stamp) == T_START + 2 * NS
-        steps = conv.path_to_steps(msg, 'world', 'l_foot', 'r_foot', 100)
+        assert time_to_ns(msg.header.stamp) == T_START + 2 * NS
+        steps = path_to_steps(msg, 'world', 'l_foot', 'r_foot', 100)
         assert steps.touchdown_ns[0] == T_START + 2 * NS + int(1.8e9)
         assert len(steps.sides) == 16
     finally:
@@ -647,7 +649,7 @@ def test_footstep_publisher_publishes_while_the_sim_clock_is_held(ros_context, p
                      repeat=lambda: h.robot.publish_clock(held))
         h.spin_until(lambda: got, repeat=lambda: h.robot.publish_clock(held))
         # stamped on the held clock (the node then drops /clock: test_footstep_publisher)
-        assert conv.time_to_ns(got[-1].header.stamp) == held + NS // 2
+        assert time_to_ns(got[-1].header.stamp) == held + NS // 2
     finally:
         h.executor.remove_node(pub)
         pub.destroy_node()
@@ -684,7 +686,7 @@ def test_console_script_subprocess_and_echo(ros_context, paper):
         def planned_from_x0():
             if not r.com_refs:
                 return False
-            first = conv.com_reference_from_msg(r.com_refs[-1])
+            first = com_reference_from_msg(r.com_refs[-1])
             return bool(np.allclose(first['com'][0, :2], x0[:2], atol=1e-12))
 
         def publish_all():
@@ -698,7 +700,7 @@ def test_console_script_subprocess_and_echo(ros_context, paper):
             h.spin_for(0.02)
         r.footsteps.publish(path)
         h.spin_until(planned_from_x0, repeat=publish_all, every=0.3, timeout=30.0)
-        h.spin_until(lambda: r.gains and conv.time_to_ns(r.gains[-1].header.stamp) == t0)
+        h.spin_until(lambda: r.gains and time_to_ns(r.gains[-1].header.stamp) == t0)
         plan = _core_plan(paper, t0, t0, path, x0)
         com, _, _ = _check_against_core(r.com_refs[-1], r.gains[-1], plan, t0, 0.9)
         drake, right = _drake_com(com, 0.9)

@@ -27,11 +27,11 @@ from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
 
 from ros_fixtures import odom_msg, pose_msg, ros_context, wrench_msg  # noqa: F401
 from zmp_lqr_ros import rosbag_mcap
-from zmp_lqr_ros.nodes import ros_conversions as conv
-from zmp_lqr_ros.walk_recording import read_mcap
+from zmp_lqr_ros.nodes.stamps_and_quaternions import NS_PER_S, ns_to_time
 from zmp_lqr_ros.nodes.walk_recorder import message_class, TOPICS, WalkRecorder
+from zmp_lqr_ros.walk_recording import read_mcap
 
-NS = conv.NS_PER_S
+NS = NS_PER_S
 SENSING = 40          # messages per sensing topic
 PLANS = 3
 
@@ -45,7 +45,7 @@ def _qos(kind):
 
 def _plan(stamp_ns, offset):
     msg = MultiDOFJointTrajectory()
-    msg.header.stamp = conv.ns_to_time(stamp_ns)
+    msg.header.stamp = ns_to_time(stamp_ns)
     msg.joint_names = ['com', 'zmp']
     for i in range(5):
         point = MultiDOFJointTrajectoryPoint()
@@ -65,7 +65,7 @@ def _publications():
     joints = []
     for i in range(SENSING):
         js = JointState(name=['a', 'b'], position=[0.1 * i, -0.1 * i])
-        js.header.stamp = conv.ns_to_time(stamp[i])
+        js.header.stamp = ns_to_time(stamp[i])
         joints.append(js)
     footsteps = Path()
     footsteps.poses = [pose_msg(0.25, 0.13, frame='l_foot'), pose_msg(0.5, -0.13, frame='r_foot')]
@@ -75,7 +75,7 @@ def _publications():
                                       KeyValue(key='total_ms_p90', value='2.25'),
                                       KeyValue(key='cpu_ms_median', value='0.75')])
     return {
-        '/clock': [Clock(clock=conv.ns_to_time(s)) for s in stamp],
+        '/clock': [Clock(clock=ns_to_time(s)) for s in stamp],
         'joint_states': joints,
         'left_foot/pose': [pose_msg(0.0, 0.13, stamp_ns=s) for s in stamp],
         'right_foot/pose': [pose_msg(0.0, -0.13, stamp_ns=s) for s in stamp],

@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from zmp_lqr_ros.footstep_plans import load_plan
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.plan_messages import (com_reference_from_msg, com_reference_to_msg,
+                                             lqr_gains_from_msg, lqr_gains_to_msg,
+                                             TrajectoryArrays)
 from zmp_lqr_ros.nodes.zmp_planner import PARAMETERS
 from zmp_lqr_ros.replanning import WalkingSession
 from zmp_lqr_ros.resources import config_path
@@ -93,11 +95,11 @@ ACCURACY = {'com': 2e-6, 'com_velocity': 5e-5, 'u': 1e-3, 'k2': 1e-3, 'zmp': 1e-
 def _messages(replan, epoch_ns=0):
     """Return the com_reference and lqr_gains of a replan, through real messages and back."""
     s = replan.samples
-    arrays = conv.TrajectoryArrays(epoch_ns + s.start_ns, s.offsets_ns, s.com, s.com_velocity,
-                                   s.com_acceleration, s.zmp, s.zmp_velocity,
-                                   s.zmp_acceleration, s.com_z, s.gains, zmp_z=s.ground_z)
-    return (conv.com_reference_from_msg(conv.com_reference_to_msg(arrays, 'world')),
-            conv.lqr_gains_from_msg(conv.lqr_gains_to_msg(arrays, 'world')))
+    arrays = TrajectoryArrays(epoch_ns + s.start_ns, s.offsets_ns, s.com, s.com_velocity,
+                              s.com_acceleration, s.zmp, s.zmp_velocity,
+                              s.zmp_acceleration, s.com_z, s.gains, zmp_z=s.ground_z)
+    return (com_reference_from_msg(com_reference_to_msg(arrays, 'world')),
+            lqr_gains_from_msg(lqr_gains_to_msg(arrays, 'world')))
 
 
 @pytest.mark.parametrize('interpolation', ['linear', 'cubic'])

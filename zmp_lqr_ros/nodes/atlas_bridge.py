@@ -20,7 +20,7 @@ only: nothing that plans or controls subscribes to them.
 
 Odometry as ROS defines it: pose in header.frame_id (the world), twist in
 child_frame_id. ``com_state`` and ``ground_truth/com`` use the child frame
-``com`` (conv.COM_FRAME): at the COM, axes parallel to the world's, so their
+``com`` (COM_FRAME): at the COM, axes parallel to the world's, so their
 twist is the COM velocity in world axes.
 
 It subscribes to ``com_reference``, ``lqr_gains`` and ``footsteps`` and uses
@@ -90,9 +90,12 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from zmp_lqr_ros import resources
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
-from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,
                                              POSE_FIELDS, WRENCH_FIELDS)
+from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps
+from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
+from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME
+from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time
 from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
                                     MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
@@ -246,7 +249,7 @@ class AtlasBridge(Node):
         self._plan: Optional[MessagePlan] = None
         self._pending_ref = None
         self._pending_gains = None
-        self._steps = None              # conv.PathSteps waiting for its plan start
+        self._steps = None              # PathSteps waiting for its plan start
         self._steps_received_ns = 0
         self._active_plan = None
         self._stop = threading.Event()
@@ -394,7 +397,7 @@ class AtlasBridge(Node):
             if msg.header.frame_id != self._p('world_frame'):
                 raise ValueError(f'frame_id {msg.header.frame_id!r} is not the world frame '
                                  f'{self._p("world_frame")!r}')
-            ref = conv.com_reference_from_msg(msg)
+            ref = com_reference_from_msg(msg)
             if len(ref['offsets_ns']) < 2:
                 raise ValueError('needs at least 2 points')
         except (ValueError, IndexError, AttributeError) as err:
@@ -406,7 +409,7 @@ class AtlasBridge(Node):
 
     def _on_gains(self, msg) -> None:
         try:
-            gains = conv.lqr_gains_from_msg(msg)
+            gains = lqr_gains_from_msg(msg)
         except (ValueError, IndexError, AttributeError) as err:
             self._reject('lqr_gains', err)
             return
@@ -443,8 +446,8 @@ class AtlasBridge(Node):
 
     def _on_footsteps(self, msg) -> None:
         try:
-            steps = conv.path_to_steps(msg, self._p('world_frame'), self._p('left_foot_frame'),
-                                       self._p('right_foot_frame'), self._p('max_steps'))
+            steps = path_to_steps(msg, self._p('world_frame'), self._p('left_foot_frame'),
+                                  self._p('right_foot_frame'), self._p('max_steps'))
             [Footstep(s, float(p[0]), float(p[1]), float(p[3]))
              for s, p in zip(steps.sides, steps.poses)]
         except (ValueError, IndexError, AttributeError) as err:
@@ -665,11 +668,11 @@ class AtlasBridge(Node):
         self._m_pelvis.header.frame_id = world
         self._m_com = Odometry()
         self._m_com.header.frame_id = world
-        self._m_com.child_frame_id = conv.COM_FRAME
+        self._m_com.child_frame_id = COM_FRAME
         self._m_com.pose.pose.orientation.w = 1.0
         self._m_truth_com = Odometry()
         self._m_truth_com.header.frame_id = world
-        self._m_truth_com.child_frame_id = conv.COM_FRAME
+        self._m_truth_com.child_frame_id = COM_FRAME
         self._m_truth_com.pose.pose.orientation.w = 1.0
         self._m_truth_pelvis = Odometry()
         self._m_truth_pelvis.header.frame_id = world
@@ -713,7 +716,7 @@ class AtlasBridge(Node):
         self._publish_count += 1
         if self._publish_count % self._joint_state_every == 0:
             js = self._joint_msg
-            js.header.stamp = conv.ns_to_time(ns)
+            js.header.stamp = ns_to_time(ns)
             js.position = s.q.tolist()
             js.velocity = s.qd.tolist()
             readings = getattr(self.backend, 'readings', None)
@@ -722,7 +725,7 @@ class AtlasBridge(Node):
             self.pub_joints.publish(js)
         self._publish_imu(ns)
         if self._publish_count % self._ground_truth_every == 0:
-            self._publish_ground_truth(conv.ns_to_time(ns))
+            self._publish_ground_truth(ns_to_time(ns))
         self.pub_pelvis.publish(self._cdr_pelvis.serialize(
             ns, _pose_values(s.pelvis_position, s.pelvis_rotation)))
         self.pub_com.publish(self._cdr_com.serialize(
@@ -833,7 +836,7 @@ class AtlasBridge(Node):
                          ValueError(self.backend.estimator.last_error))
             return
         msg = DiagnosticArray()
-        msg.header.stamp = conv.ns_to_time(self.sim_ns)
+        msg.header.stamp = ns_to_time(self.sim_ns)
         status = DiagnosticStatus()
         status.name = 'atlas_bridge: simulation'
         status.hardware_id = 'pybullet_atlas'

@@ -26,8 +26,11 @@ from rclpy.executors import ExternalShutdownException
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.angles import yaw_from_quaternion
 from zmp_lqr_ros.nodes.footstep_publisher import LATCHED_QOS
+from zmp_lqr_ros.nodes.monitoring_messages import diagnostic_level_name
+from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
+from zmp_lqr_ros.nodes.stamps_and_quaternions import time_to_ns
 
 TOPICS = {
     'com_reference': (MultiDOFJointTrajectory, True),
@@ -47,7 +50,7 @@ def _rows(n: int, count: int) -> List[int]:
 
 def summarize_com_reference(msg: MultiDOFJointTrajectory, points: int = 5) -> str:
     """Summarize a com_reference message."""
-    d = conv.com_reference_from_msg(msg)
+    d = com_reference_from_msg(msg)
     off = d['offsets_ns'] * 1e-9
     n = off.size
     lines = ['com_reference: frame %r, stamp %.9f s, %d points, time_from_start %.3f .. '
@@ -65,7 +68,7 @@ def summarize_com_reference(msg: MultiDOFJointTrajectory, points: int = 5) -> st
 
 def summarize_lqr_gains(msg: JointTrajectory, points: int = 5) -> str:
     """Summarize an lqr_gains message."""
-    d = conv.lqr_gains_from_msg(msg)
+    d = lqr_gains_from_msg(msg)
     off = d['offsets_ns'] * 1e-9
     lines = ['lqr_gains: stamp %.9f s, %d points, zmp_final (%.4f, %.4f)'
              % (d['stamp_ns'] * 1e-9, off.size, d['zmp_final'][0], d['zmp_final'][1])]
@@ -83,7 +86,7 @@ def summarize_diagnostics(msg: DiagnosticArray) -> str:
     """Summarize a DiagnosticArray."""
     lines = []
     for st in msg.status:
-        lines.append('diagnostics: [%s] %s: %s' % (conv.diagnostic_level_name(st.level),
+        lines.append('diagnostics: [%s] %s: %s' % (diagnostic_level_name(st.level),
                                                    st.name, st.message))
         for kv in st.values:
             lines.append('  %s: %s' % (kv.key, kv.value))
@@ -92,17 +95,17 @@ def summarize_diagnostics(msg: DiagnosticArray) -> str:
 
 def summarize_footsteps(msg: Path, points: int = 100) -> str:
     """Summarize a footstep Path (touchdown times relative to the plan start)."""
-    t0 = conv.time_to_ns(msg.header.stamp)
+    t0 = time_to_ns(msg.header.stamp)
     lines = ['footsteps: frame %r, t0 %.9f s, %d poses'
              % (msg.header.frame_id, t0 * 1e-9, len(msg.poses))]
     for i in _rows(len(msg.poses), points):
         ps = msg.poses[i]
         p, q = ps.pose.position, ps.pose.orientation
-        stamp = conv.time_to_ns(ps.header.stamp)
+        stamp = time_to_ns(ps.header.stamp)
         when = ('touchdown t0 + %.3f s' % ((stamp - t0) * 1e-9)) if stamp else 'default timing'
         lines.append('  %3d %-8s x %7.3f  y %7.3f  yaw %7.2f deg  %s'
                      % (i, ps.header.frame_id, p.x, p.y,
-                        np.degrees(conv.yaw_from_quaternion(q.x, q.y, q.z, q.w)), when))
+                        np.degrees(yaw_from_quaternion(q.x, q.y, q.z, q.w)), when))
     return '\n'.join(lines)
 
 

@@ -30,7 +30,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, load_plan
 from zmp_lqr_ros.footsteps import StepTiming
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.footstep_path_messages import steps_to_path
 from zmp_lqr_ros.resources import config_path
 
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -92,8 +92,8 @@ def plan_to_path(plan: FootstepPlan, t0_ns: int, world_frame: str = 'world',
         touchdown_ns = [t0_ns + int(round(t * 1e9))
                         for t in reference.schedule.touchdown_times]
     poses = np.array([[f.x, f.y, f.yaw] for f in plan.steps])
-    return conv.steps_to_path([f.side for f in plan.steps], poses, world_frame, left_frame,
-                              right_frame, t0_ns, touchdown_ns)
+    return steps_to_path([f.side for f in plan.steps], poses, world_frame, left_frame,
+                         right_frame, t0_ns, touchdown_ns)
 
 
 class FootstepPublisherNode(Node):

@@ -47,13 +47,14 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from zmp_lqr_ros.footstep_plans import load_plan
-from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
+from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME, normal_force_from_cdr
+from zmp_lqr_ros.nodes.stamps_and_quaternions import NS_PER_S, ns_to_time, quaternion_from_yaw
 from zmp_lqr_ros.nodes.zmp_planner import LATCHED_QOS, PARAMETERS, ZmpPlannerNode
 from zmp_lqr_ros.replanning import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
 
-SIM_START_NS = 1000 * conv.NS_PER_S
+SIM_START_NS = 1000 * NS_PER_S
 # a change is held this long (stamps) so that it commits with the smallest debounce
 HOLD_NS = int(round(1.6 * MIN_CONTACT_DEBOUNCE * 1e9))
 PARTS = ('spline', 'solve', 'sample', 'message', 'publish')
@@ -111,7 +112,7 @@ class _BenchPlanner(ZmpPlannerNode):
         self.wrench_lags: List[tuple] = []
 
     def _on_wrench(self, side, data):
-        sent = conv.normal_force_from_cdr(data)[2]   # the flood's send time
+        sent = normal_force_from_cdr(data)[2]   # the flood's send time
         if sent > 0.0:
             now = time.monotonic()
             if len(self.wrench_lags) < 1_000_000:
@@ -122,16 +123,16 @@ class _BenchPlanner(ZmpPlannerNode):
 def _pose(x: float, y: float, yaw: float, stamp_ns: int) -> PoseStamped:
     ps = PoseStamped()
     ps.header.frame_id = 'world'
-    ps.header.stamp = conv.ns_to_time(stamp_ns)
+    ps.header.stamp = ns_to_time(stamp_ns)
     ps.pose.position.x, ps.pose.position.y = float(x), float(y)
-    ps.pose.orientation = conv.quaternion_from_yaw(float(yaw))
+    ps.pose.orientation = quaternion_from_yaw(float(yaw))
     return ps
 
 
 def _wrench(force: float, stamp_ns: int, sent: float = 0.0) -> WrenchStamped:
     w = WrenchStamped()
     w.header.frame_id = 'world'
-    w.header.stamp = conv.ns_to_time(stamp_ns)
+    w.header.stamp = ns_to_time(stamp_ns)
     w.wrench.force.z = float(force)
     w.wrench.torque.x = float(sent)
     return w
@@ -154,8 +155,8 @@ class Driver:
         """Publish a COM state [x, y, xd, yd] and wait until the planner has it."""
         odom = Odometry()
         odom.header.frame_id = 'world'
-        odom.child_frame_id = conv.COM_FRAME
-        odom.header.stamp = conv.ns_to_time(stamp_ns)
+        odom.child_frame_id = COM_FRAME
+        odom.header.stamp = ns_to_time(stamp_ns)
         odom.pose.pose.position.x, odom.pose.pose.position.y = float(x0[0]), float(x0[1])
         odom.pose.pose.position.z = 1.0
         odom.twist.twist.linear.x, odom.twist.twist.linear.y = float(x0[2]), float(x0[3])
@@ -172,8 +173,8 @@ class Driver:
             self.executor.spin_once(timeout_sec=0.01)
 
     def set_time(self, ns: int) -> None:
-        self.clock.publish(Clock(clock=Time(sec=ns // conv.NS_PER_S,
-                                            nanosec=ns % conv.NS_PER_S)))
+        self.clock.publish(Clock(clock=Time(sec=ns // NS_PER_S,
+                                            nanosec=ns % NS_PER_S)))
         self.spin_until(lambda: self.planner.now_ns() == ns)
 
 
@@ -204,7 +205,7 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
     solved = 0      # the replans among the measured ones that solved their reference
     try:
         for r in range(repeats):
-            t_ns = SIM_START_NS + r * 100 * conv.NS_PER_S
+            t_ns = SIM_START_NS + r * 100 * NS_PER_S
             d.set_time(t_ns)
             feet = {'left': plan.initial_left, 'right': plan.initial_right}
             for side, f in feet.items():
@@ -214,7 +215,7 @@ def latency_benchmark(repeats: int = 3, sample_period: Optional[float] = None
                                      and planner.session.sensed[s][:2] == (f.x, f.y)
                                      and planner.detectors[s].in_contact
                                      for s, f in feet.items()))
-            t0 = t_ns + conv.NS_PER_S // 2
+            t0 = t_ns + NS_PER_S // 2
             before = planner.replans
             d.path.publish(plan_to_path(plan, t0))
             d.spin_until(lambda: planner.replans > before)
@@ -298,7 +299,7 @@ def _flood(rate: float, seconds: float, start_ns: int) -> None:
 
     def change(i: int, force: float, hold_ns: int) -> None:
         ns = start_ns + i * step_ns
-        clock.publish(Clock(clock=Time(sec=ns // conv.NS_PER_S, nanosec=ns % conv.NS_PER_S)))
+        clock.publish(Clock(clock=Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)))
         pub.publish(_wrench(force, ns, time.monotonic()))
         pub.publish(_wrench(force, ns + hold_ns, time.monotonic()))
 
@@ -315,7 +316,7 @@ def _flood(rate: float, seconds: float, start_ns: int) -> None:
     for k in range(1, 11):  # hold the lift-off for 0.1 s of clock (the deferred replan)
         time.sleep(0.01)
         ns = start_ns + n * step_ns + k * 10_000_000
-        clock.publish(Clock(clock=Time(sec=ns // conv.NS_PER_S, nanosec=ns % conv.NS_PER_S)))
+        clock.publish(Clock(clock=Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)))
         pub.publish(_wrench(0.0, ns, time.monotonic()))
     print(json.dumps({'sent': sent, 'seconds': time.monotonic() - start,
                       'sim_seconds': (n * step_ns + 100_000_000) * 1e-9}), flush=True)
@@ -346,7 +347,7 @@ def sustain_benchmark(rate: float = 1000.0, seconds: float = 3.0) -> Dict[str, o
         before = planner.replans
         d.path.publish(plan_to_path(plan, t_ns))
         d.spin_until(lambda: planner.replans > before)
-        start_ns = t_ns + 5 * conv.NS_PER_S  # mid-walk: every change asks for a replan
+        start_ns = t_ns + 5 * NS_PER_S  # mid-walk: every change asks for a replan
         d.set_time(start_ns)
         replans0, changes0 = planner.replans, planner.contact_changes
         coalesced0, deferred0 = planner.coalesced_replans, planner.deferred_replans

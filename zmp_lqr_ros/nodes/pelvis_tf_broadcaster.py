@@ -25,7 +25,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.sensing_messages import pose_from_msg
 
 PARAMETERS = {
     'world_frame': ('world', 'frame of the pelvis pose, parent of the broadcast transform'),
@@ -41,7 +41,7 @@ TF2_MISSING = ('tf2_ros cannot be imported ({reason}): the world -> pelvis trans
 def transform_from_pose(msg: PoseStamped, world_frame: str, pelvis_frame: str
                         ) -> TransformStamped:
     """Return the transform world_frame -> pelvis_frame of a pose; ValueError if it is bad."""
-    conv.pose_from_msg(msg, world_frame, 'pelvis/pose')     # NaN, zero quaternion, frame
+    pose_from_msg(msg, world_frame, 'pelvis/pose')     # NaN, zero quaternion, frame
     t = TransformStamped()
     t.header.stamp = msg.header.stamp
     t.header.frame_id = world_frame

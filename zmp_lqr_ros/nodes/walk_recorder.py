@@ -23,7 +23,7 @@ import time
 from typing import Dict, Optional
 
 from zmp_lqr_ros import rosbag_mcap
-from zmp_lqr_ros.nodes.ros_conversions import normal_force_from_cdr
+from zmp_lqr_ros.nodes.sensing_messages import normal_force_from_cdr
 from zmp_lqr_ros.robot.model import SIDES
 from zmp_lqr_ros.walk_contacts import MIN_STANCE_DURATION_S
 

@@ -63,8 +63,15 @@ from visualization_msgs.msg import MarkerArray
 from zmp_lqr_ros.footstep_plans import MAX_STEPS
 from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP, SIDES,
                                    StepTiming, support_polygon_violations)
-from zmp_lqr_ros.nodes import ros_conversions as conv
 from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
+from zmp_lqr_ros.nodes.footstep_path_messages import path_pose_count, path_to_steps
+from zmp_lqr_ros.nodes.monitoring_messages import diagnostic_array, footstep_markers
+from zmp_lqr_ros.nodes.plan_cdr_writers import (cdr_self_test, com_reference_to_cdr,
+                                                lqr_gains_to_cdr, path_to_cdr)
+from zmp_lqr_ros.nodes.plan_messages import (com_reference_to_msg, lqr_gains_to_msg, path_to_msg,
+                                             TrajectoryArrays)
+from zmp_lqr_ros.nodes.sensing_messages import (com_state_from_cdr, normal_force_from_cdr,
+                                                pose_from_cdr)
 from zmp_lqr_ros.replanning import (ContactDetector, LEFT_LIMIT_NS, MIN_CONTACT_DEBOUNCE,
                                     MIN_CONTACT_HYSTERESIS, PlanLimits, Replan, WalkingSession)
 from zmp_lqr_ros.validation import finite_array, spd_matrix
@@ -226,7 +233,7 @@ class ZmpPlannerNode(Node):
                                                 self.cfg['contact_force_hysteresis'],
                                                 self.cfg['contact_debounce'])
                           for side in SIDES}
-        mismatch = conv.cdr_self_test()
+        mismatch = cdr_self_test()
         self.fast_serialization = mismatch is None
         if mismatch:
             self.get_logger().warn('CDR fast path disabled (%s): publishing message objects'
@@ -353,7 +360,7 @@ class ZmpPlannerNode(Node):
         received = self._start_clock()
         try:
             # the peek only understands little-endian CDR; anything else is decoded fully
-            count = conv.path_pose_count(data) if data[:2] == b'\x00\x01' else 0
+            count = path_pose_count(data) if data[:2] == b'\x00\x01' else 0
             if count > int(self.cfg['max_steps']):
                 raise ValueError('footstep plan has %d poses, more than max_steps = %d'
                                  % (count, int(self.cfg['max_steps'])))
@@ -375,10 +382,10 @@ class ZmpPlannerNode(Node):
         now_ns = self.now_ns()
         self._apply_contact_events(self._t(now_ns))  # contact states current for the plan
         try:
-            decoded = conv.path_to_steps(msg, self.cfg['world_frame'],
-                                         self.cfg['left_foot_frame'],
-                                         self.cfg['right_foot_frame'],
-                                         int(self.cfg['max_steps']))
+            decoded = path_to_steps(msg, self.cfg['world_frame'],
+                                    self.cfg['left_foot_frame'],
+                                    self.cfg['right_foot_frame'],
+                                    int(self.cfg['max_steps']))
             steps = [Footstep(side, p[0], p[1], p[3])
                      for side, p in zip(decoded.sides, decoded.poses)]
             t0_ns = decoded.t0_ns or now_ns
@@ -414,15 +421,15 @@ class ZmpPlannerNode(Node):
 
     def _on_pose(self, side: str, data: bytes) -> None:
         try:
-            stamp_ns, (x, y, z, yaw) = conv.pose_from_cdr(data, self.cfg['world_frame'],
-                                                          '%s_foot/pose' % side)
+            stamp_ns, (x, y, z, yaw) = pose_from_cdr(data, self.cfg['world_frame'],
+                                                     '%s_foot/pose' % side)
             self.session.update_foot_pose(side, x, y, z, yaw, self._stamp_ns(stamp_ns))
         except ValueError as e:
             self._error('ignored %s foot pose' % side, e)
 
     def _on_com_state(self, data: bytes) -> None:
         try:
-            stamp_ns, x0, z = conv.com_state_from_cdr(data, self.cfg['world_frame'])
+            stamp_ns, x0, z = com_state_from_cdr(data, self.cfg['world_frame'])
             self.session.update_com_state(x0, z, self._stamp_ns(stamp_ns))
         except ValueError as e:
             self._error('ignored com_state', e)
@@ -431,7 +438,7 @@ class ZmpPlannerNode(Node):
         received = self._start_clock()
         self.wrench_count += 1
         try:
-            stamp_ns, force, _ = conv.normal_force_from_cdr(data, '%s_foot/wrench' % side)
+            stamp_ns, force, _ = normal_force_from_cdr(data, '%s_foot/wrench' % side)
         except ValueError as e:
             self._error('ignored %s foot wrench' % side, e)
             return
@@ -580,9 +587,9 @@ class ZmpPlannerNode(Node):
         self._replan_clock.cpu = time.thread_time()   # read inside the wall interval
         return wall
 
-    def _arrays(self, replan: Replan) -> conv.TrajectoryArrays:
+    def _arrays(self, replan: Replan) -> TrajectoryArrays:
         s = replan.samples
-        return conv.TrajectoryArrays(
+        return TrajectoryArrays(
             self._epoch_ns + s.start_ns, s.offsets_ns, s.com, s.com_velocity,
             s.com_acceleration, s.zmp, s.zmp_velocity, s.zmp_acceleration, s.com_z, s.gains,
             zmp_z=s.ground_z)
@@ -593,11 +600,11 @@ class ZmpPlannerNode(Node):
         arrays = self._arrays(replan)
         frame = self.cfg['world_frame']
         if self.fast_serialization:
-            com = conv.com_reference_to_cdr(arrays, frame)
-            gains = conv.lqr_gains_to_cdr(arrays, frame)
+            com = com_reference_to_cdr(arrays, frame)
+            gains = lqr_gains_to_cdr(arrays, frame)
         else:
-            com = conv.com_reference_to_msg(arrays, frame)
-            gains = conv.lqr_gains_to_msg(arrays, frame)
+            com = com_reference_to_msg(arrays, frame)
+            gains = lqr_gains_to_msg(arrays, frame)
         c1 = time.perf_counter()
         self.pub_com.publish(com)
         self.pub_gains.publish(gains)
@@ -624,12 +631,12 @@ class ZmpPlannerNode(Node):
             self._error('placement responses (replans keep solving)',
                         ValueError(self.session.responses_error))
 
-    def _publish_paths(self, arrays: conv.TrajectoryArrays, replan: Replan) -> None:
+    def _publish_paths(self, arrays: TrajectoryArrays, replan: Replan) -> None:
         """Publish com_reference_path and zmp_reference_path (RViz) at the plan's points."""
         frame = self.cfg['world_frame']
         keep = self._path_points(arrays.offsets_ns)
         offsets = arrays.offsets_ns[keep]
-        build = conv.path_to_cdr if self.fast_serialization else conv.path_to_msg
+        build = path_to_cdr if self.fast_serialization else path_to_msg
         self.pub_com_path.publish(build(arrays.stamp_ns, frame, offsets, arrays.com[keep],
                                         arrays.com_z))
         self.pub_zmp_path.publish(build(arrays.stamp_ns, frame, offsets, arrays.zmp[keep],
@@ -677,7 +684,7 @@ class ZmpPlannerNode(Node):
         planned = np.array([[f.x, f.y, f.yaw] for f in steps]).reshape(-1, 3)
         sensed = np.array([[x, y, yaw] for _, _, x, y, yaw in s.sensed_touchdowns])
         stride = max(1, last.samples.times.size // 200)
-        msg = conv.footstep_markers(
+        msg = footstep_markers(
             self.cfg['world_frame'], self._epoch_ns + last.samples.start_ns, planned,
             [f.side for f in steps], sensed.reshape(-1, 3), last.samples.zmp[::stride],
             last.samples.com[::stride], ground_z=last.samples.ground_z,
@@ -748,7 +755,7 @@ class ZmpPlannerNode(Node):
     def _publish_diagnostics(self, level: Optional[str] = None,
                              message: Optional[str] = None) -> None:
         lvl, msg, values = self.status()
-        self.pub_diag.publish(conv.diagnostic_array(
+        self.pub_diag.publish(diagnostic_array(
             self.now_ns(), '%s: replanning' % self.get_name(), level or lvl, message or msg,
             values, hardware_id=self.get_fully_qualified_name()))
 
