@@ -45,7 +45,7 @@ Outside the published time span every function evaluates at the nearest end
 point (no extrapolation).
 
 :class:`MessagePlan` puts both together: the plan of one ``com_reference`` +
-``lqr_gains`` pair (as decoded by ``nodes.ros_conversions``) with the query
+``lqr_gains`` pair (as decoded by ``nodes.plan_messages``) with the query
 methods of the core's plan, which is all a whole-body controller needs.
 """
 
