@@ -1,9 +1,5 @@
 """
-The planner's walking session and contact detection (pure Python, no ROS).
-
-:class:`ContactDetector` turns a stream of normal forces into debounced
-touchdown / lift-off events (threshold with hysteresis, plus a minimum hold
-time so that force chatter cannot cause a replan storm).
+The planner's walking session: replans from the sensed feet (pure Python, no ROS).
 
 :class:`WalkingSession` holds one walk: the footstep plan with absolute times
 (plan start t0, touchdown times), the sensed feet, the COM state and one
@@ -22,7 +18,12 @@ On a new plan or a contact change it
    state at ``now``, else the midpoint of the current feet at rest;
 4. samples the result on a time grid with a point at every ZMP break and at
    most ``sample_period`` apart (integer nanosecond offsets from the start, so
-   that message stamps reproduce the sample times exactly).
+   that message stamps reproduce the sample times exactly; see
+   :mod:`zmp_lqr_ros.trajectory_samples`).
+
+Step 3 is skipped when the replan can restart the last solve of the same
+reference or use the placement responses of the plan's timing
+(:mod:`zmp_lqr_ros.replan_restarts`).
 
 Timing is the plan's: contact events change where the feet are, not when the
 steps happen (the bridge follows the same touchdown stamps).  A touchdown of
@@ -37,8 +38,7 @@ seconds since the plan's t0, so that they stay exact to the nanosecond).
 Every validation error is a ValueError with a message naming the problem.
 """
 
-from dataclasses import dataclass, field
-import functools
+from dataclasses import dataclass
 import math
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -48,239 +48,18 @@ import numpy as np
 from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
 from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_steps
 from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep, SIDES,
-                                   StepTiming, ZmpReference)
+                                   StepTiming)
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.plan_responses import PlacementResponses
-from zmp_lqr_ros.polynomials import segment_derivatives
+from zmp_lqr_ros.replan_restarts import ReplanRestarts
+from zmp_lqr_ros.trajectory_samples import PlanSampling, Replan
 from zmp_lqr_ros.validation import finite_float
-from zmp_lqr_ros.zmp_plan import points_from_block
-
-NS_PER_S = 1_000_000_000
-LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break
-# Smallest contact debounce (s) and hysteresis (N): with 0 a force chattering across the
-# threshold commits a contact change on every message (issue 10.6); with 0.5 ms a change
-# needs a second sample in the new state even from a 1 kHz sensor, and 1 N is far below
-# any force sensor's noise on a 1.5 kN robot.
-MIN_CONTACT_DEBOUNCE = 0.0005
-MIN_CONTACT_HYSTERESIS = 1.0
 
 
 def _side(side: str) -> str:
     if side not in SIDES:
         raise ValueError("foot side must be 'left' or 'right', got %r" % (side,))
     return side
-
-
-# ------------------------------------------------------------ contact detection
-
-class ContactDetector:
-    """
-    Debounced contact state of one foot from its normal force.
-
-    Contact begins when the force exceeds ``threshold`` and ends when it falls
-    below ``threshold - hysteresis``; a change is committed only after the new
-    state has held for ``debounce`` seconds (on the times passed in), and its
-    event time is when the force first crossed.  The first sample sets the
-    state without an event.  So a force flickering within the hysteresis band
-    never changes the state, and one flickering across it faster than
-    ``debounce`` never either: at most one change per ``debounce`` seconds.
-    """
-
-    def __init__(self, threshold: float = 50.0, hysteresis: float = 20.0,
-                 debounce: float = 0.01):
-        """Configure; ValueError on non-finite values or values below the minimums."""
-        self.configure(threshold, hysteresis, debounce)
-        self.in_contact: Optional[bool] = None
-        self._candidate_since: Optional[float] = None
-        self.last_force = float('nan')
-
-    def configure(self, threshold: float, hysteresis: float, debounce: float) -> None:
-        """Change the thresholds (state kept)."""
-        threshold = finite_float(threshold, 'contact force threshold')
-        hysteresis = finite_float(hysteresis, 'contact force hysteresis')
-        debounce = finite_float(debounce, 'contact debounce')
-        if threshold <= 0.0:
-            raise ValueError('contact force threshold must be positive, got %g' % threshold)
-        if not MIN_CONTACT_HYSTERESIS <= hysteresis < threshold:
-            raise ValueError('contact force hysteresis must be in [%g N, threshold), got %g'
-                             % (MIN_CONTACT_HYSTERESIS, hysteresis))
-        if debounce < MIN_CONTACT_DEBOUNCE:
-            raise ValueError('contact debounce must be >= %g s, got %g'
-                             % (MIN_CONTACT_DEBOUNCE, debounce))
-        self.threshold, self.hysteresis, self.debounce = threshold, hysteresis, debounce
-
-    def reset(self) -> None:
-        """Forget the state (the next sample initializes it)."""
-        self.in_contact = None
-        self._candidate_since = None
-
-    def update(self, force: float, t: float) -> Optional[Tuple[bool, float]]:
-        """
-        Feed one force sample at time t.
-
-        Returns (in_contact, event_time) when the state changes, else None.
-        """
-        force = finite_float(force, 'normal force')
-        t = finite_float(t, 'sample time')
-        self.last_force = force
-        if self.in_contact is None:
-            self.in_contact = force > self.threshold
-            return None
-        if self.in_contact:
-            raw = force > self.threshold - self.hysteresis
-        else:
-            raw = force > self.threshold
-        if raw == self.in_contact:
-            self._candidate_since = None
-            return None
-        if self._candidate_since is None or t < self._candidate_since:
-            self._candidate_since = t
-        if t - self._candidate_since >= self.debounce:
-            since = self._candidate_since
-            self.in_contact = raw
-            self._candidate_since = None
-            return raw, since
-        return None
-
-
-# --------------------------------------------------------------- the session
-
-@dataclass
-class TrajectorySamples:
-    """
-    A solved (re)plan sampled on its time grid.
-
-    Times t = (start_ns + offsets_ns) * 1e-9 on the session's time axis;
-    arrays (m, 2) unless noted; gains (m, 32): k2 (2), s2 (4), K1 (8, row
-    major), S1 (16, row major), zmp_final (2).
-    """
-
-    start_ns: int
-    offsets_ns: np.ndarray
-    times: np.ndarray
-    com: np.ndarray
-    com_velocity: np.ndarray
-    com_acceleration: np.ndarray
-    zmp: np.ndarray
-    zmp_velocity: np.ndarray
-    zmp_acceleration: np.ndarray
-    s2: np.ndarray
-    k2: np.ndarray
-    gains: np.ndarray
-    com_z: float
-    ground_z: float
-
-
-@dataclass
-class Replan:
-    """
-    Result of one (re)plan: the exact plan, its reference, samples, and costs.
-
-    ``reference`` is built on first use, and so is ``plan`` when the replan
-    was sampled from an earlier plan of the same reference or from the
-    placement responses (a restart, see WalkingSession.replan): the same
-    truncation and solve, on the same inputs; after a restart from the
-    responses ``full_reference`` is built on first use too.
-    """
-
-    cause: str
-    start: float
-    samples: TrajectorySamples
-    steps_taken: int
-    steps_remaining: int
-    x0: np.ndarray
-    x0_source: str
-    _full: object   # the uncut reference from the plan start t0, or a function building it
-    lqr: ZmpLqr
-    durations: Dict[str, float] = field(default_factory=dict)
-    stale: Dict[str, float] = field(default_factory=dict)  # measurement -> age (s), not used
-    _reference: Optional[ZmpReference] = None
-    _plan: Optional[object] = None
-    _block: Optional[np.ndarray] = None   # the samples' ZmpPlan.sample_block (restarts)
-
-    @property
-    def full_reference(self) -> ZmpReference:
-        """Return the uncut reference, from the plan start t0 (built on first use)."""
-        if not isinstance(self._full, ZmpReference):
-            self._full = self._full()
-        return self._full
-
-    @property
-    def reference(self) -> ZmpReference:
-        """Return the ZMP reference from ``start`` on (the full one cut at start)."""
-        if self._reference is None:
-            full = self.full_reference
-            self._reference = full.truncated(self.start) if self.start > full.t_start else full
-        return self._reference
-
-    @property
-    def plan(self):
-        """Return the exact ZmpPlan of the reference from x0 (solved on first use)."""
-        if self._plan is None:
-            reference = self.reference
-            self._plan = self.lqr.solve_trusted(reference.breaks, reference.coefs, self.x0)
-        return self._plan
-
-
-def sample_grid(breaks: np.ndarray, sample_period: float,
-                coefs: Optional[np.ndarray] = None,
-                left_limits: bool = False) -> Tuple[np.ndarray, np.ndarray]:
-    """
-    Sample times of a piecewise polynomial: every break, at most sample_period apart.
-
-    Returns (offsets_ns, segment): integer nanosecond offsets from breaks[0]
-    (strictly increasing) and the polynomial segment each point belongs to
-    (the last point, at the final break, belongs to the last segment).  Each
-    segment is split into ceil(dt / sample_period) equal parts.  With coefs
-    (n, k+1, d), where the polynomial's first or second derivative jumps at
-    an interior break a second point is put 1 us before that break, carrying
-    the left-sided limits (segment j - 1): so interpolating from each point's
-    position, velocity and acceleration never mixes two segments.  With
-    left_limits=True that point is put before every interior break (the grid
-    then depends on the breaks only).
-    """
-    sample_period = finite_float(sample_period, 'sample_period')
-    if sample_period <= 0.0:
-        raise ValueError('sample_period must be positive, got %g' % sample_period)
-    breaks = np.asarray(breaks, dtype=float)
-    rel = breaks - breaks[0]
-    dt = np.diff(rel)
-    n = dt.size
-    parts = np.ceil(dt / sample_period - 1e-9).astype(np.int64)
-    parts[parts < 1] = 1
-    starts = np.cumsum(parts) - parts
-    total = int(starts[-1] + parts[-1])
-    seg = np.empty(total + 1, dtype=np.int64)
-    seg[:total] = np.repeat(np.arange(n), parts)
-    seg[total] = n - 1
-    sub = seg[:total]
-    t = np.empty(total + 1)
-    t[:total] = rel[sub] + dt[sub] * ((np.arange(total) - starts[sub]) / parts[sub])
-    t[total] = rel[-1]
-    ns = np.rint(t * 1e9).astype(np.int64)
-    if left_limits and n > 1:
-        at = starts[1:]
-        ns = np.insert(ns, at, ns[at] - LEFT_LIMIT_NS)
-        seg = np.insert(seg, at, np.arange(n - 1))
-    elif coefs is not None and n > 1:
-        coefs = np.asarray(coefs, dtype=float)
-        _, left_v, left_a = segment_derivatives(coefs, np.arange(n - 1), dt[:-1], 2)
-        order = coefs.shape[1]
-        right_v = coefs[1:, 1] if order > 1 else np.zeros_like(left_v)
-        right_a = 2.0 * coefs[1:, 2] if order > 2 else np.zeros_like(left_v)
-        scale = 1e-12 * (1.0 + np.abs(right_v).max() + np.abs(right_a).max())
-        jump = (np.abs(left_v - right_v) + np.abs(left_a - right_a)).max(axis=1) > scale
-        j = np.flatnonzero(jump) + 1  # interior breaks where a derivative jumps
-        if j.size:
-            at = starts[j]
-            ns = np.insert(ns, at, ns[at] - LEFT_LIMIT_NS)
-            seg = np.insert(seg, at, j - 1)
-    keep = np.empty(ns.size, dtype=bool)
-    keep[0] = True
-    np.greater(ns[1:], ns[:-1], out=keep[1:])
-    if not keep.all():
-        ns, seg = ns[keep], seg[keep]
-    return ns, seg
 
 
 @dataclass(frozen=True)
@@ -305,9 +84,12 @@ class PlanLimits:
                        self.max_steps)
 
 
-class WalkingSession:
+class WalkingSession(ReplanRestarts, PlanSampling):
     """
     One walk: plan, sensed feet and COM, and the held ZmpLqr (see module doc).
+
+    Replans that need no solve are :class:`ReplanRestarts`'s, the sampling of a
+    plan on its grid :class:`PlanSampling`'s.
 
     Configuration setters validate everything first and change nothing on a
     ValueError; so do set_plan and replan (the last valid plan stays).
@@ -727,131 +509,6 @@ class WalkingSession:
                            stale, None, plan, block)
         return self.last
 
-    def _responses_key(self, steps) -> tuple:
-        """Return what the placement responses depend on: all but the placements."""
-        return (self.lqr, self.sample_period, self.interpolation, self.timing, self._t0,
-                tuple(self._touchdown_times), tuple(step.side for step in steps))
-
-    def prepare_responses(self) -> bool:
-        """
-        Solve the placement responses of the current plan's timing, unless done (idle time).
-
-        Call it after publishing a replan (it takes one solve and one sampling per
-        foot and axis: about 5-10 ms for the paper plan); until then, and without
-        the LQR's fast path, replans solve.  Returns True when they are ready;
-        False with ``responses_error`` set when a response could not be solved.
-        """
-        if self.last is None or not self.lqr.fast_path_available or self._full_cache is None:
-            return False
-        key = self._responses_key(self._steps)
-        try:
-            if self._responses is None or self._responses[0] != key:
-                full = self._full_cache[1]
-                self._responses = None
-                self._responses = (key, PlacementResponses(self.lqr, full, *self._grid(full)))
-            self._responses[1].prepare(self._movable_feet())
-        except ValueError as e:   # a response overflowed: replans keep solving
-            self._responses = None
-            self.responses_error = str(e)
-            return False
-        self.responses_error = ''
-        return True
-
-    def _movable_feet(self) -> List[int]:
-        """
-        Return the feet whose sensed pose a next replan may use, by schedule index.
-
-        Each side's current placement (its last step taken, else its initial
-        foot) and the feet of the next two steps (rows: 0, 1 the initial
-        feet, 2 + i step i).
-        """
-        taken = self.last.steps_taken
-        feet = []
-        for side, initial in zip(SIDES, (0, 1)):
-            j = next((i for i in range(taken - 1, -1, -1) if self._steps[i].side == side), None)
-            feet.append(initial if j is None else j + 2)
-        return feet + [i + 2 for i in range(taken, min(taken + 2, len(self._steps)))]
-
-    def _replan_from_responses(self, responses: PlacementResponses, now: float, cause: str,
-                               c0: float, taken: int, steps, initial, landed, stale
-                               ) -> Optional[Replan]:
-        """
-        Replan from the placement responses: the plan of these placements from x0 at now.
-
-        No reference is built (``Replan.full_reference`` is, on first use) and
-        nothing is solved (``Replan.plan`` is, on first use).  None (nothing
-        changed) when a moved foot has no response.
-        """
-        full = functools.partial(build_zmp_reference, initial['left'], initial['right'], steps,
-                                 self.timing, t0=self._t0, interpolation=self.interpolation,
-                                 touchdown_times=self._touchdown_times)
-        start_ns = int(round(max(now, self._t0) * 1e9))
-        start = start_ns * 1e-9
-        c1 = time.perf_counter()
-        x0, source = self._initial_state(start, initial, steps, taken, stale)
-        feet = [initial['left'], initial['right']] + steps
-        grid_ns, grid_t = responses.grid_ns, responses.grid_t
-        i = int(np.searchsorted(grid_ns, start_ns, side='right'))
-        restarted = responses.restart([(foot.x, foot.y) for foot in feet], start, i, x0)
-        if restarted is None:
-            return None
-        block, zmp_final = restarted
-        c2 = time.perf_counter()
-        offsets = grid_ns[i - 1:] - start_ns       # i >= 1: start is at or after t0
-        offsets[0] = 0
-        t = grid_t[i - 1:].copy()
-        t[0] = start
-        gains = np.empty((block.shape[0], 32))
-        gains[:, 0:6] = block[:, 6:12]              # k2, s2
-        gains[:, 6:30] = self._constant_gains()
-        gains[:, 30:32] = zmp_final
-        samples = self._samples(start_ns, offsets, t, block, gains)
-        return self._commit(cause, start, samples, taken, steps, initial, landed, x0, source,
-                            full, (c0, c1, c2), stale, None, block)
-
-    def _restart_base(self, full: ZmpReference, start_ns: int) -> Optional[Replan]:
-        """
-        Return the solved replan of this same reference to restart from, if any.
-
-        The same full reference (the cached object: no placement moved, e.g. a
-        lift-off), LQR and sample period, and a start at or after its start.
-        """
-        if self._base is None:
-            return None
-        base, period = self._base
-        if (base.full_reference is not full or base.lqr is not self.lqr
-                or period != self.sample_period or start_ns < base.samples.start_ns):
-            return None
-        return base
-
-    def _restart(self, base: Replan, start_ns: int, x0: np.ndarray
-                 ) -> Tuple[TrajectorySamples, np.ndarray, float]:
-        """
-        Sample the plan from x0 at start_ns from the samples of a plan of the same reference.
-
-        s2, k2 and the reference at the grid's points are the base's; the COM,
-        its velocity and u differ by the closed loop's free response from the
-        new state (ZmpPlan.free_response).  Returns the samples, their block and
-        the time when the free response was known (the end of the "solve").
-        """
-        old = base.samples
-        i = 1 + int(np.searchsorted(old.offsets_ns[1:], start_ns - old.start_ns, side='right'))
-        m = old.offsets_ns.size - i + 1
-        offsets = np.concatenate(([0], old.offsets_ns[i:] + (old.start_ns - start_ns)))
-        start = start_ns * 1e-9
-        t = np.concatenate(([start], old.times[i:]))    # = (start_ns + offsets) * 1e-9
-        row, change = base.plan.free_response(start, x0, t - start)
-        solved = time.perf_counter()
-        block = np.empty((m, base._block.shape[1]))
-        block[0] = row
-        block[1:] = base._block[i:]
-        block[:, :6] += change
-        gains = np.empty((m, old.gains.shape[1]))
-        gains[0, :6] = row[6:12]            # k2, s2
-        gains[0, 6:] = old.gains[0, 6:]     # K1, S1, zmp_final: the same plan's
-        gains[1:] = old.gains[i:]
-        return self._samples(start_ns, offsets, t, block, gains), block, solved
-
     def _initial_state(self, start: float, initial, steps, taken,
                        stale: Dict[str, float]) -> Tuple[np.ndarray, str]:
         com = self._com_record
@@ -870,64 +527,3 @@ class WalkingSession:
         """Mean sensed sole height (0 when no foot was sensed)."""
         zs = [s[2] for s in self.sensed.values() if s is not None]
         return math.fsum(zs) / len(zs) if zs else 0.0
-
-    def _sample(self, plan, full: ZmpReference, start_ns: int
-                ) -> Tuple[TrajectorySamples, np.ndarray]:
-        """
-        Sample a plan from start_ns on, in one pass over the points.
-
-        The grid of the full reference (from t0, a left-limit point before
-        every interior break) depends on the timing only and is cached; a
-        replan takes the points after now and puts one at now.  The ZMP and
-        its derivatives, the COM, u, s2 and k2 come from one pass
-        (ZmpPlan.sample_block, on the grid's segments: no search).  Returns
-        the samples and their block.
-        """
-        grid_ns, grid_seg, grid_t = self._grid(full)
-        i = int(np.searchsorted(grid_ns, start_ns, side='right'))
-        m = grid_ns.size - i + 1
-        offsets = np.concatenate(([0], grid_ns[i:] - start_ns))
-        t = np.concatenate(([start_ns * 1e-9], grid_t[i:]))   # = (start_ns + offsets) * 1e-9
-        # the plan's segments are the full reference's from the one containing start on
-        # (truncated re-expands it about start): shift the grid's segment indices
-        seg = np.concatenate(([0], grid_seg[i:] - (full.coefs.shape[0] - plan.coefs.shape[0])))
-        np.maximum(seg, 0, out=seg)
-        block = plan.sample_block(t, seg)          # one pass: reference, COM, u, s2, k2
-        gains = np.empty((m, 32))
-        gains[:, 0:6] = block[:, 6:12]              # k2, s2
-        gains[:, 6:30] = self._constant_gains()
-        gains[:, 30:32] = plan.zmp_final
-        return self._samples(start_ns, offsets, t, block, gains), block
-
-    def _grid(self, full: ZmpReference) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """
-        Return the full reference's sample grid: stamps (ns), segments, times (s).
-
-        From t0, a left-limit point before every interior break; it depends on
-        the timing only and is cached.
-        """
-        cache = self._grid_cache
-        # a rebuild after a touchdown keeps the layout's breaks (the same array object)
-        if cache is None or cache[1] != self.sample_period or not (
-                cache[0] is full.breaks or np.array_equal(cache[0], full.breaks)):
-            off, seg = sample_grid(full.breaks, self.sample_period, left_limits=True)
-            grid_ns = int(round(full.breaks[0] * 1e9)) + off
-            cache = self._grid_cache = (full.breaks, self.sample_period, grid_ns, seg,
-                                        grid_ns * 1e-9)
-        return cache[2], cache[3], cache[4]
-
-    def _samples(self, start_ns: int, offsets: np.ndarray, t: np.ndarray, block: np.ndarray,
-                 gains: np.ndarray) -> TrajectorySamples:
-        """Return the samples whose arrays are views of a ZmpPlan.sample_block and gains."""
-        p = points_from_block(block)
-        ground = self.ground_z()
-        return TrajectorySamples(start_ns, offsets, t, p.com, p.com_velocity,
-                                 p.com_acceleration, p.zmp, p.zmp_velocity, p.zmp_acceleration,
-                                 p.s2, p.k2, gains, ground + self.lqr.com_height, ground)
-
-    def _constant_gains(self) -> np.ndarray:
-        """Return K1 and S1 row-major (24,), the gain columns that only an LQR build changes."""
-        if self._gains_cache is None or self._gains_cache[0] is not self.lqr:
-            self._gains_cache = (self.lqr, np.concatenate([self.lqr.K1.reshape(-1),
-                                                           self.lqr.S1.reshape(-1)]))
-        return self._gains_cache[1]

@@ -96,8 +96,8 @@ from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps
 from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
 from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME
 from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time
-from zmp_lqr_ros.replanning import (ContactDetector, MIN_CONTACT_DEBOUNCE,
-                                    MIN_CONTACT_HYSTERESIS)
+from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE,
+                                           MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat, yaw_of
 from zmp_lqr_ros.robot.pybullet_check import PyBulletMissing, require_pybullet
 from zmp_lqr_ros.robot.sensors import SensorParameters

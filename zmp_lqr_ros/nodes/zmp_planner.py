@@ -60,6 +60,8 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE,
+                                           MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.footstep_plans import MAX_STEPS
 from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP, SIDES,
                                    StepTiming, support_polygon_violations)
@@ -72,8 +74,8 @@ from zmp_lqr_ros.nodes.plan_messages import (com_reference_to_msg, lqr_gains_to_
                                              TrajectoryArrays)
 from zmp_lqr_ros.nodes.sensing_messages import (com_state_from_cdr, normal_force_from_cdr,
                                                 pose_from_cdr)
-from zmp_lqr_ros.replanning import (ContactDetector, LEFT_LIMIT_NS, MIN_CONTACT_DEBOUNCE,
-                                    MIN_CONTACT_HYSTERESIS, PlanLimits, Replan, WalkingSession)
+from zmp_lqr_ros.replanning import PlanLimits, WalkingSession
+from zmp_lqr_ros.trajectory_samples import LEFT_LIMIT_NS, Replan
 from zmp_lqr_ros.validation import finite_array, spd_matrix
 
 NODE_NAME = 'zmp_planner'
