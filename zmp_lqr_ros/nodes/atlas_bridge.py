@@ -21,7 +21,7 @@ subscribes to them.
 
 Odometry as ROS defines it: pose in header.frame_id (the world), twist in
 child_frame_id. ``com_state`` and ``ground_truth/com`` use the child frame
-``com`` (conv.COM_FRAME): at the COM, axes parallel to the world's, so their
+``com`` (COM_FRAME): at the COM, axes parallel to the world's, so their
 twist is the COM velocity in world axes.
 
 It subscribes to ``com_reference``, ``lqr_gains`` and ``footsteps`` and uses
@@ -97,7 +97,9 @@ from zmp_lqr_ros.bridge_parameters import (CONTACT_PARAMETERS, is_integer, LOOP_
 from zmp_lqr_ros.bridge_statistics import cpu_per_sim_second, ReplanStatistics
 from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps
+from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
+from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time
 from zmp_lqr_ros.nodes.bridge_sensing import SensingPublisher
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.pybullet_check import PyBulletMissing, require_pybullet
@@ -155,7 +157,7 @@ class AtlasBridge(Node):
         self._plan: Optional[MessagePlan] = None
         self._pending_ref = None
         self._pending_gains = None
-        self._steps = None              # conv.PathSteps waiting for its plan start
+        self._steps = None              # PathSteps waiting for its plan start
         self._steps_received_ns = 0
         self._active_plan = None
         self._stop = threading.Event()
@@ -276,7 +278,7 @@ class AtlasBridge(Node):
             if msg.header.frame_id != self._p('world_frame'):
                 raise ValueError(f'frame_id {msg.header.frame_id!r} is not the world frame '
                                  f'{self._p("world_frame")!r}')
-            ref = conv.com_reference_from_msg(msg)
+            ref = com_reference_from_msg(msg)
             if len(ref['offsets_ns']) < 2:
                 raise ValueError('needs at least 2 points')
         except (ValueError, IndexError, AttributeError) as err:
@@ -288,7 +290,7 @@ class AtlasBridge(Node):
 
     def _on_gains(self, msg) -> None:
         try:
-            gains = conv.lqr_gains_from_msg(msg)
+            gains = lqr_gains_from_msg(msg)
         except (ValueError, IndexError, AttributeError) as err:
             self._reject('lqr_gains', err)
             return
@@ -325,8 +327,8 @@ class AtlasBridge(Node):
 
     def _on_footsteps(self, msg) -> None:
         try:
-            steps = conv.path_to_steps(msg, self._p('world_frame'), self._p('left_foot_frame'),
-                                       self._p('right_foot_frame'), self._p('max_steps'))
+            steps = path_to_steps(msg, self._p('world_frame'), self._p('left_foot_frame'),
+                                  self._p('right_foot_frame'), self._p('max_steps'))
             [Footstep(s, float(p[0]), float(p[1]), float(p[3]))
              for s, p in zip(steps.sides, steps.poses)]
         except (ValueError, IndexError, AttributeError) as err:
@@ -577,7 +579,7 @@ class AtlasBridge(Node):
                          ValueError(self.backend.estimator.last_error))
             return
         msg = DiagnosticArray()
-        msg.header.stamp = conv.ns_to_time(self.sim_ns)
+        msg.header.stamp = ns_to_time(self.sim_ns)
         status = DiagnosticStatus()
         status.name = 'atlas_bridge: simulation'
         status.hardware_id = 'pybullet_atlas'

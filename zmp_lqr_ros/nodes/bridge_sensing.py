@@ -17,7 +17,8 @@ from sensor_msgs.msg import Imu, JointState
 
 from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.footsteps import SIDES
-from zmp_lqr_ros.nodes import ros_conversions as conv
+from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME
+from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time
 from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,
                                              POSE_FIELDS, WRENCH_FIELDS)
 from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
@@ -68,11 +69,11 @@ class SensingPublisher:
         self._m_pelvis.header.frame_id = world
         self._m_com = Odometry()
         self._m_com.header.frame_id = world
-        self._m_com.child_frame_id = conv.COM_FRAME
+        self._m_com.child_frame_id = COM_FRAME
         self._m_com.pose.pose.orientation.w = 1.0
         self._m_truth_com = Odometry()
         self._m_truth_com.header.frame_id = world
-        self._m_truth_com.child_frame_id = conv.COM_FRAME
+        self._m_truth_com.child_frame_id = COM_FRAME
         self._m_truth_com.pose.pose.orientation.w = 1.0
         self._m_truth_pelvis = Odometry()
         self._m_truth_pelvis.header.frame_id = world
@@ -120,7 +121,7 @@ class SensingPublisher:
         self._publish_count += 1
         if self._publish_count % self._joint_state_every == 0:
             js = self._joint_msg
-            js.header.stamp = conv.ns_to_time(ns)
+            js.header.stamp = ns_to_time(ns)
             js.position = s.q.tolist()
             js.velocity = s.qd.tolist()
             readings = getattr(self.backend, 'readings', None)
@@ -129,7 +130,7 @@ class SensingPublisher:
             self.pub_joints.publish(js)
         self._publish_imu(ns)
         if self._publish_count % self._ground_truth_every == 0:
-            self._publish_ground_truth(conv.ns_to_time(ns))
+            self._publish_ground_truth(ns_to_time(ns))
         self.pub_pelvis.publish(self._cdr_pelvis.serialize(
             ns, _pose_values(s.pelvis_position, s.pelvis_rotation)))
         self.pub_com.publish(self._cdr_com.serialize(
