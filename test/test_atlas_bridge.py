@@ -54,6 +54,7 @@ class FakeBackend:
         self.plans_seen = []
         self.pushes = []
         self.gain_scale = None
+        self.control_stopped_at = None
 
     def sense(self):
         lifted = self.lift_at is not None and self.t >= self.lift_at
@@ -87,6 +88,9 @@ class FakeBackend:
         if self.fall_at is not None and self.t >= self.fall_at:
             return 'scripted fall'
         return None
+
+    def stop_control(self):
+        self.control_stopped_at = self.t
 
     def close(self):
         pass
@@ -369,13 +373,16 @@ def test_without_lockstep_the_lag_is_measured(harness_factory):
 
 
 def test_fall_is_reported(harness_factory):
-    h = harness_factory(FakeBackend(fall_at=0.3), real_time_factor=2.0)
+    backend = FakeBackend(fall_at=0.3)
+    h = harness_factory(backend, real_time_factor=2.0)
     h.start()
     h.wait(lambda: True in h.fallen)
     h.wait(lambda: any(s.level == DiagnosticStatus.ERROR and 'fell' in s.message
                        for m in h.diag for s in m.status))
     assert h.bridge.diagnostic_values()['fall_reason'] == 'scripted fall'
     assert float(h.bridge.diagnostic_values()['fall_time_s']) == pytest.approx(0.3, abs=0.01)
+    # the controller stops at the fall (the backend then only damps the joints)
+    assert backend.control_stopped_at == pytest.approx(0.3, abs=0.01)
 
 
 def test_invalid_parameter_is_rejected(harness_factory):
@@ -457,6 +464,32 @@ def test_a_controller_that_raises_gets_joint_damping_and_is_counted():
         assert backend.controller_stats()['controller_errors'] == 2
         expected = backend.sim.set_torques(-sim_backend.FALLBACK_JOINT_DAMPING * qd)
         assert np.allclose(backend.torques, expected)
+    finally:
+        backend.close()
+
+
+@pytest.mark.sim
+def test_after_stop_control_the_controller_never_runs_and_the_joints_are_damped():
+    """A fallen robot: no more controller calls, -FALLBACK_JOINT_DAMPING * qd every tick."""
+    from zmp_lqr_ros.robot import sim_backend
+    backend = sim_backend.PyBulletBackend()
+    try:
+        calls = []
+        update = backend.controller.update
+        backend.controller.update = lambda *args: calls.append(1) or update(*args)
+        t = 0.0
+        backend.step(t, None, None)                 # a control tick: the controller runs
+        assert calls == [1]
+        backend.stop_control()
+        for _ in range(3 * backend.control_every):
+            t += backend.dt
+            backend.step(t, None, None)
+        assert calls == [1]
+        assert backend.controller_errors == 0
+        qd = np.asarray(backend.sense().qd, float)      # the state of the last control tick
+        expected = backend.sim.set_torques(-sim_backend.FALLBACK_JOINT_DAMPING * qd)
+        assert np.allclose(backend.torques, expected)
+        assert np.any(expected != 0.0)
     finally:
         backend.close()
 

@@ -526,6 +526,7 @@ class AtlasBridge(Node):
         if reason:
             self._fallen = True
             self._fall_time = self.sim_ns * 1e-9
+            self.backend.stop_control()
             self._fall_reason = reason
             self._waiting_since = None
             self.pub_fallen.publish(Bool(data=True))

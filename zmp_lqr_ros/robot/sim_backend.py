@@ -120,6 +120,7 @@ class PyBulletBackend:
         self._tick_count = 0
         self.controller_errors = 0
         self.last_controller_error = ''
+        self.control_stopped = False
         self.controller.reset(state)
         feet = {s: Footstep(s, float(state.sole_positions[s][0]),
                             float(state.sole_positions[s][1]), yaw_of(state.sole_rotations[s]))
@@ -187,14 +188,17 @@ class PyBulletBackend:
             sample = self._sample(t, plan)
             start = time.perf_counter()
             state = self._estimate()
-            try:
-                tau = self.controller.update(state, sample,
-                                             schedule if schedule is not None
-                                             else self._stand_schedule)
-            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
-                self.controller_errors += 1
-                self.last_controller_error = f'{type(err).__name__}: {err}'
+            if self.control_stopped:
                 tau = -FALLBACK_JOINT_DAMPING * np.asarray(state.qd, float)
+            else:
+                try:
+                    tau = self.controller.update(state, sample,
+                                                 schedule if schedule is not None
+                                                 else self._stand_schedule)
+                except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+                    self.controller_errors += 1
+                    self.last_controller_error = f'{type(err).__name__}: {err}'
+                    tau = -FALLBACK_JOINT_DAMPING * np.asarray(state.qd, float)
             self._tick_ms[self._tick_count % TICK_HISTORY] = 1e3 * (time.perf_counter() - start)
             self._tick_count += 1
             self.torques = self.sim.set_torques(tau)
@@ -220,6 +224,17 @@ class PyBulletBackend:
     def fall_reason(self):
         """Return why the robot fell, or None."""
         return self.sim.fall_reason()
+
+    def stop_control(self) -> None:
+        """
+        Stop the whole-body controller for good (the robot fell): damped joints only.
+
+        Every later control tick applies -FALLBACK_JOINT_DAMPING * qd. The QP on a
+        robot lying on the ground fails tick after tick, each failure re-initializing
+        the solver: in 3 of 5 fallen QP runs that had slowed the simulation to about
+        0.05x real time (doc/demo.md#measured).
+        """
+        self.control_stopped = True
 
     def close(self) -> None:
         """Disconnect PyBullet."""
