@@ -32,6 +32,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.walk_contacts',
     'zmp_lqr_ros.walk_analysis',
     'zmp_lqr_ros.walk_plots',
+    'zmp_lqr_ros.walk_setup',
+    'zmp_lqr_ros.walk_outputs',
     'zmp_lqr_ros.rosbag_mcap',
     'zmp_lqr_ros.video',
     'zmp_lqr_ros.plotting',

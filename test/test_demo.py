@@ -18,6 +18,7 @@ import time
 import pytest
 
 from zmp_lqr_ros import demo, node_processes, process_scheduling, resources
+from zmp_lqr_ros import walk_run, walk_setup
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH = ROOT / 'launch' / 'walk.launch.py'
@@ -294,12 +295,12 @@ def test_without_permission_the_planner_keeps_the_default_scheduler(monkeypatch,
     monkeypatch.setattr(os, 'sched_setscheduler', refuse)
     child = subprocess.Popen(['sleep', '30'])
     try:
-        opts = demo.WalkOptions(output=tmp_path, quiet=True)
-        assert opts.planner_priority == demo.PLANNER_PRIORITY > 0
-        text = demo._schedule_planner(child.pid, opts)
+        opts = walk_setup.WalkOptions(output=tmp_path, quiet=True)
+        assert opts.planner_priority == walk_setup.PLANNER_PRIORITY > 0
+        text = walk_run._schedule_planner(child.pid, opts)
         assert text.startswith('SCHED_OTHER (1 threads); SCHED_FIFO 10 asked: SCHED_FIFO not '
                                'permitted (Operation not permitted)')
-        assert demo._schedule_planner(child.pid, demo.WalkOptions(
+        assert walk_run._schedule_planner(child.pid, walk_setup.WalkOptions(
             output=tmp_path, planner_priority=0)) == 'SCHED_OTHER (1 threads)'
     finally:
         child.kill()
@@ -334,9 +335,9 @@ def test_plan_only_prints_solve_time_and_writes_the_figure(tmp_path, capsys):
     assert '16 footsteps' in out and 'solve median' in out
     result = json.loads((tmp_path / 'plan.json').read_text())
     assert result['steps'] == 16
-    plan = demo.load_plan_file(None)
+    plan = walk_setup.load_plan_file(None)
     ref = plan.zmp_reference('linear')
-    params = demo._yaml_params('zmp_planner')
+    params = walk_setup.configured_params('zmp_planner')
     lqr = ZmpLqr(com_height=float(params.get('com_height', 1.0)),
                  Q=np.reshape(params.get('zmp_weight', [1.0, 0.0, 0.0, 1.0]), (2, 2)),
                  R=np.reshape(params.get('input_weight', [0.1, 0.0, 0.0, 0.1]), (2, 2)))
@@ -368,8 +369,8 @@ def test_a_bad_plan_stops_the_demo_with_the_reason(tmp_path, capsys, text, reaso
 
 
 def test_push_time_is_mid_single_support():
-    plan = demo.load_plan_file(None)
-    t = demo.push_time_for(plan)
+    plan = walk_setup.load_plan_file(None)
+    t = walk_setup.push_time_for(plan)
     timing = plan.timing
     phase = (t - timing.initial_shift) % (timing.single_support + timing.double_support)
     assert phase == pytest.approx(0.5 * timing.single_support)
@@ -443,7 +444,7 @@ def test_four_step_walk_with_a_push_completes(walks):
     # the planner on SCHED_FIFO where allowed, else the reason (doc/demo.md)
     planner = s['scheduling']['zmp_planner']
     if _fifo_permitted():
-        assert planner.startswith('SCHED_FIFO %d (' % demo.PLANNER_PRIORITY), planner
+        assert planner.startswith('SCHED_FIFO %d (' % walk_setup.PLANNER_PRIORITY), planner
     else:
         assert 'SCHED_FIFO not permitted' in planner, planner
     diag = s['planner_diagnostics']
@@ -481,7 +482,7 @@ def _assert_recording_complete(path: Path, summary: dict):
                 None if stamp is None else stamp.sec * 10**9 + stamp.nanosec)
     expected = {('/' + t).replace('//', '/'): name for t, name, _ in TOPICS}
     assert types == expected
-    bridge = demo._yaml_params('atlas_bridge')
+    bridge = walk_setup.configured_params('atlas_bridge')
     period_ns = round(1e9 / float(bridge.get('publish_rate', 250.0)))
     joint_period_ns = round(1e9 / float(bridge.get('joint_state_rate', 50.0)))
     for topic in ('/clock', '/left_foot/pose', '/right_foot/pose', '/left_foot/wrench',
@@ -543,7 +544,7 @@ def _assert_fall_in_recording(out: Path, fall_time: float, bridge: dict):
     rows = np.array(rows)
     assert len(rows) > 10
     pelvis_t, z = rows[:, 0], rows[:, 1]
-    params = demo._yaml_params('atlas_bridge')
+    params = walk_setup.configured_params('atlas_bridge')
     height_limit = float(params.get('fall_height', 0.55))
     tilt_limit = float(params.get('fall_tilt_deg', 40.0))
     tilt = np.degrees(np.arccos(np.clip(

@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from zmp_lqr_ros import demo
+from zmp_lqr_ros import walk_run, walk_setup
 from zmp_lqr_ros.node_processes import ManagedProcess, ProcessSet, reason_in_log, RunError
 
 INFO = '[INFO] [1.0] [zmp_planner]: started'
@@ -61,10 +61,10 @@ def test_a_planner_with_an_invalid_parameter_is_named_with_its_cannot_start_line
 
 def test_no_plan_arriving_names_the_planners_rejection(tmp_path):
     # the planner expects plans in frame 'map'; the footstep publisher sends 'world'
-    opts = demo.WalkOptions(output=tmp_path, quiet=True, plan_timeout=20.0,
-                            planner_params={'world_frame': 'map'})
+    opts = walk_setup.WalkOptions(output=tmp_path, quiet=True, plan_timeout=20.0,
+                                  planner_params={'world_frame': 'map'})
     with pytest.raises(RunError) as err:
-        demo.run_walk(opts)
+        walk_run.run_walk(opts)
     text = str(err.value)
     assert text.startswith('timed out after 20 s waiting for the first plan; ')
     log = tmp_path / 'logs' / 'zmp_planner.log'

@@ -474,7 +474,7 @@ def test_poor_foot_tracking_outlasts_half_a_second_without_replans():
     late); for 1.0 s, the gap of the fallen runs, it falls at 8.0 s after 5 steps
     (measured, not asserted: the margin the controller has).
     """
-    from zmp_lqr_ros.demo import load_plan_file
+    from zmp_lqr_ros.walk_setup import load_plan_file
     from replan_loop import walk_replanned
     plan_steps = load_plan_file(None)
     fell, touchdowns = walk_replanned(plan_steps, seed=1692806639, foot_tracking_gain_scale=0.1,

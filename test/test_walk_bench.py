@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from zmp_lqr_ros import demo
+from zmp_lqr_ros import walk_setup
 from zmp_lqr_ros import walk_bench
 from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, load_plan
 from zmp_lqr_ros.footsteps import Footstep, StepTiming
@@ -30,7 +30,7 @@ def test_every_generated_plan_is_valid_within_the_range_and_loads_back(tmp_path)
     assert len({p.name for p in plans}) == len(plans)
     for plan, path in zip(plans, write_plans(plans, tmp_path)):
         assert range_violations(plan) == [], plan.name
-        loaded = demo.check_plan(path)     # the demo's own validation (planner limits)
+        loaded = walk_setup.check_plan(path)     # the demo's own validation (planner limits)
         assert loaded.name == plan.name and loaded.timing == plan.timing
         np.testing.assert_allclose([s.pose for s in loaded.steps],
                                    [s.pose for s in plan.steps], atol=1e-12)

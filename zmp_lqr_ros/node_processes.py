@@ -1,7 +1,7 @@
 """
 Start, watch and stop ROS 2 node processes: each in its own process group, logged to a file.
 
-Used by the main job (:mod:`zmp_lqr_ros.demo`): a node is started from its
+Used by the main job (:mod:`zmp_lqr_ros.walk_run`): a node is started from its
 console script with its parameter file from config/ plus ``-p`` overrides,
 on a private ROS domain with localhost-only discovery; stopping sends SIGINT,
 then SIGTERM, then SIGKILL to the whole group, so nothing is left behind.

@@ -1,7 +1,7 @@
 """
 Benchmark ``zmp-lqr-walk-bench``: walk the benchmark's plans, or search the largest push, by demo.
 
-Every walk is one ``zmp-lqr-demo`` run (``demo.run_walk``: the three node
+Every walk is one ``zmp-lqr-demo`` run (``walk_run.run_walk``: the three node
 processes, free-running on the estimated state unless told otherwise), so
 the numbers are the demo's ``summary.json``. Two modes:
 
@@ -20,7 +20,7 @@ the numbers are the demo's ``summary.json``. Two modes:
 Output: ``walk_bench.md`` (the tables) and ``walk_bench.json`` (every run's
 record, the load, the command), rewritten after each run; each walk's demo
 outputs in ``runs/``. The tables and the search are in
-:mod:`zmp_lqr_ros.walk_bench_results`; only ``demo.run_walk`` starts ROS
+:mod:`zmp_lqr_ros.walk_bench_results`; only ``walk_run.run_walk`` starts ROS
 (it imports rclpy when a walk starts), so importing this module loads no ROS.
 """
 
@@ -35,7 +35,7 @@ import subprocess
 import sys
 from typing import Callable, List, Optional, Sequence
 
-from zmp_lqr_ros import demo
+from zmp_lqr_ros import walk_run, walk_setup
 from zmp_lqr_ros import walk_bench_plans as bp
 from zmp_lqr_ros.node_processes import RunError
 from zmp_lqr_ros.robot.pybullet_check import pybullet_problem
@@ -44,7 +44,7 @@ from zmp_lqr_ros.walk_bench_results import (aggregate, controller_totals, fmt, m
                                             plan_table, push_table, results_table,
                                             search_push_threshold, totals_table)
 
-PAPER_NAME = Path(demo.PAPER_PLAN).stem   # the demo's default plan
+PAPER_NAME = Path(walk_setup.PAPER_PLAN).stem   # the demo's default plan
 
 
 def now_utc() -> str:
@@ -69,7 +69,7 @@ class Bench:
     def __init__(self, args: argparse.Namespace, walk: Optional[Callable] = None):
         self.args = args
         self.out: Path = args.output
-        self.walk = walk if walk is not None else demo.run_walk
+        self.walk = walk if walk is not None else walk_run.run_walk
         self.records: List[dict] = []
         self.searches: List[dict] = []
         self.plans: List[dict] = []
@@ -91,12 +91,12 @@ class Bench:
         # as zmp-lqr-demo does: free-running, each run its own sensor noise; lockstep, the
         # config's seed (the same walk every time)
         seed = {} if self.args.lockstep else {'sensor_seed': secrets.randbelow(2 ** 31)}
-        opts = demo.WalkOptions(output=self.out / 'runs' / label, plan=plan, push=push,
-                                feedback_gain_scale=feedback_gain_scale,
-                                controller=controller, domain_id=self.args.domain_id,
-                                timeout=self.args.timeout, lockstep=self.args.lockstep,
-                                real_time_factor=0.0 if self.args.lockstep else 1.0,
-                                bridge_params=seed, quiet=True)
+        opts = walk_setup.WalkOptions(output=self.out / 'runs' / label, plan=plan, push=push,
+                                      feedback_gain_scale=feedback_gain_scale,
+                                      controller=controller, domain_id=self.args.domain_id,
+                                      timeout=self.args.timeout, lockstep=self.args.lockstep,
+                                      real_time_factor=0.0 if self.args.lockstep else 1.0,
+                                      bridge_params=seed, quiet=True)
         load, started = uptime(), now_utc()
         error, summary = None, {}
         try:
@@ -239,9 +239,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print('\n'.join(str(f) for f in files))
         return 0
     try:
-        extra = [demo.check_plan(path) for path in args.plan_file]
+        extra = [walk_setup.check_plan(path) for path in args.plan_file]
         for path in files:
-            demo.check_plan(path)     # the demo's validation: the planner's limits
+            walk_setup.check_plan(path)     # the demo's validation: the planner's limits
     except (ValueError, OSError) as err:
         print(f'zmp-lqr-walk-bench: bad plan: {err}', file=sys.stderr)
         return 2
