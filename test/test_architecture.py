@@ -60,6 +60,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.robot.pybullet_check',
     'zmp_lqr_ros.bridge_parameters',
     'zmp_lqr_ros.bridge_statistics',
+    'zmp_lqr_ros.planner_parameters',
+    'zmp_lqr_ros.planner_statistics',
 ]
 
 ROS_MODULE_PREFIXES = ('rclpy', 'geometry_msgs', 'nav_msgs', 'trajectory_msgs',

@@ -27,7 +27,8 @@ from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
 from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
 from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time, time_to_ns
-from zmp_lqr_ros.nodes.zmp_planner import PARAMETERS, ZmpPlannerNode
+from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
+from zmp_lqr_ros.planner_parameters import PARAMETERS
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
 from zmp_lqr_ros.trajectory_interpolation import QuinticHermite

@@ -60,11 +60,8 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE,
-                                           MIN_CONTACT_HYSTERESIS)
-from zmp_lqr_ros.footstep_plans import MAX_STEPS
-from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP, SIDES,
-                                   StepTiming, support_polygon_violations)
+from zmp_lqr_ros.contact_detection import ContactDetector
+from zmp_lqr_ros.footsteps import Footstep, SIDES, support_polygon_violations
 from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
 from zmp_lqr_ros.nodes.footstep_path_messages import path_pose_count, path_to_steps
 from zmp_lqr_ros.nodes.monitoring_messages import diagnostic_array, footstep_markers
@@ -74,9 +71,13 @@ from zmp_lqr_ros.nodes.plan_messages import (com_reference_to_msg, lqr_gains_to_
                                              TrajectoryArrays)
 from zmp_lqr_ros.nodes.sensing_messages import (com_state_from_cdr, normal_force_from_cdr,
                                                 pose_from_cdr)
-from zmp_lqr_ros.replanning import PlanLimits, WalkingSession
+from zmp_lqr_ros.planner_parameters import (CONSTRAINTS, default_feet, has_integer_range,
+                                            LQR_PARAMETERS, normalized, PARAMETERS, plan_limits,
+                                            step_timing, TIMING_PARAMETERS, validate_config,
+                                            weight_matrix)
+from zmp_lqr_ros.planner_statistics import last_latency_values, latency_summary
+from zmp_lqr_ros.replanning import WalkingSession
 from zmp_lqr_ros.trajectory_samples import LEFT_LIMIT_NS, Replan
-from zmp_lqr_ros.validation import finite_array, spd_matrix
 
 NODE_NAME = 'zmp_planner'
 
@@ -93,118 +94,6 @@ def _int_range(lo: int, hi: int) -> List[IntegerRange]:
     return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
 
 
-# name: (default, description, range or None); ranges are also checked by rclpy
-PARAMETERS = {
-    'com_height': (1.14, 'COM height above the ground (m) of the LIPM; changing it '
-                         'recomputes S1 once and replans', _float_range(0.05, 5.0)),
-    'gravity': (9.81, 'Gravitational acceleration (m/s^2)', _float_range(0.1, 100.0)),
-    'zmp_weight': ([1.0, 0.0, 0.0, 1.0],
-                   'Q: ZMP tracking weight, 2x2 row-major, symmetric positive definite', None),
-    'input_weight': ([1e-3, 0.0, 0.0, 1e-3],
-                     'R: COM acceleration weight, 2x2 row-major, symmetric positive definite',
-                     None),
-    'single_support_duration': (0.8, 'Default single support duration (s), used for steps '
-                                     'whose pose stamp is zero', _float_range(0.01, 30.0)),
-    'double_support_duration': (0.4, 'Double support duration after each touchdown (s)',
-                                _float_range(0.01, 30.0)),
-    'initial_shift_duration': (1.0, 'Initial double support shifting the ZMP onto the first '
-                                    'stance foot (s)', _float_range(0.01, 30.0)),
-    'final_settle_duration': (1.0, 'Hold at the final feet midpoint at the end of a plan (s)',
-                              _float_range(0.01, 30.0)),
-    'interpolation': ('linear', 'ZMP reference through the sole centres: '
-                      + INTERPOLATION_HELP, None),
-    'sample_period': (0.2, 'Largest spacing (s) of published trajectory points (a point is '
-                           'also put at every ZMP break and 1 us before it); see '
-                           'doc/planner_node.md for the reconstruction error',
-                      _float_range(0.001, 1.0)),
-    'world_frame': ('world', 'Frame of the footstep plan, foot poses, COM state and outputs',
-                    None),
-    'left_foot_frame': ('l_foot', "Pose frame_id naming the left foot in a footstep Path",
-                        None),
-    'right_foot_frame': ('r_foot', "Pose frame_id naming the right foot in a footstep Path",
-                         None),
-    'contact_force_threshold': (50.0, 'Normal force (N) above which a foot is in contact',
-                                _float_range(0.1, 1.0e5)),
-    'contact_force_hysteresis': (20.0, 'Contact ends below threshold - hysteresis (N)',
-                                 _float_range(MIN_CONTACT_HYSTERESIS, 1.0e5)),
-    'contact_debounce': (0.01, 'A contact change must hold this long (s) before it counts',
-                         _float_range(MIN_CONTACT_DEBOUNCE, 1.0)),
-    'replan_on_contact': (True, 'Replan on every touchdown and lift-off', None),
-    'min_replan_interval': (0.02, 'Smallest time (s, node clock) between two replans on '
-                                  'contact changes; changes in between are coalesced into '
-                                  'one replan at most one interval later',
-                            _float_range(0.001, 10.0)),
-    'max_state_age': (0.1, 'Largest age (s, node clock minus stamp) of com_state and of a '
-                           'foot pose that a replan uses; older: the previous plan\'s '
-                           'predicted state and the planned foot placement, with a WARN',
-                      _float_range(0.001, 3600.0)),
-    'max_steps': (MAX_STEPS, 'Largest number of footsteps accepted in a plan',
-                  _int_range(1, 100000)),
-    'max_step_length': (1.0, 'Largest distance (m) of a step target from the stance foot',
-                        _float_range(0.01, 10.0)),
-    'default_left_foot': ([0.0, 0.13, 0.0],
-                          'Left sole x, y, yaw used until a left foot pose is received', None),
-    'default_right_foot': ([0.0, -0.13, 0.0],
-                           'Right sole x, y, yaw used until a right foot pose is received',
-                           None),
-    'diagnostics_period': (1.0, 'Period (s) of the diagnostics status', _float_range(0.01, 60.0)),
-    'markers_period': (0.5, 'Smallest period (s) between footstep_markers updates',
-                       _float_range(0.01, 60.0)),
-}
-
-# checked by validate_config (rclpy cannot express these); shown by `ros2 param describe`
-CONSTRAINTS = {
-    'zmp_weight': '4 finite numbers: a symmetric positive definite 2x2 matrix, row-major',
-    'input_weight': '4 finite numbers: a symmetric positive definite 2x2 matrix, row-major',
-    'interpolation': INTERPOLATION_HELP,
-    'world_frame': 'not empty',
-    'left_foot_frame': 'not empty, differs from right_foot_frame',
-    'right_foot_frame': 'not empty, differs from left_foot_frame',
-    'contact_force_hysteresis': 'below contact_force_threshold',
-    'contact_force_threshold': 'above contact_force_hysteresis',
-    'default_left_foot': '3 finite numbers [x, y, yaw]',
-    'default_right_foot': '3 finite numbers [x, y, yaw]',
-}
-
-LQR_PARAMETERS = ('com_height', 'gravity', 'zmp_weight', 'input_weight')
-TIMING_PARAMETERS = ('single_support_duration', 'double_support_duration',
-                     'initial_shift_duration', 'final_settle_duration')
-
-
-def _matrix(values, name: str) -> np.ndarray:
-    """Return a 2x2 row-major parameter as a symmetric positive definite matrix."""
-    values = list(values)
-    if len(values) != 4:
-        raise ValueError('%s must have 4 entries (2x2 row-major), got %d' % (name, len(values)))
-    return spd_matrix(np.reshape(finite_array(values, name), (2, 2)), name)
-
-
-def validate_config(cfg: Dict[str, object]) -> None:
-    """Check one full parameter set; ValueError naming the first problem."""
-    for name, (_, _, rng) in PARAMETERS.items():
-        value = cfg[name]
-        if rng and isinstance(rng[0], FloatingPointRange):
-            if not (math.isfinite(value) and rng[0].from_value <= value <= rng[0].to_value):
-                raise ValueError('%s = %r outside [%g, %g]'
-                                 % (name, value, rng[0].from_value, rng[0].to_value))
-    _matrix(cfg['zmp_weight'], 'zmp_weight')
-    _matrix(cfg['input_weight'], 'input_weight')
-    check_interpolation(cfg['interpolation'])
-    for name in ('world_frame', 'left_foot_frame', 'right_foot_frame'):
-        if not cfg[name]:
-            raise ValueError('%s must not be empty' % name)
-    if cfg['left_foot_frame'] == cfg['right_foot_frame']:
-        raise ValueError('left_foot_frame and right_foot_frame must differ')
-    if cfg['contact_force_hysteresis'] >= cfg['contact_force_threshold']:
-        raise ValueError('contact_force_hysteresis (%g) must be below contact_force_threshold '
-                         '(%g)' % (cfg['contact_force_hysteresis'],
-                                   cfg['contact_force_threshold']))
-    for name in ('default_left_foot', 'default_right_foot'):
-        v = [float(x) for x in cfg[name]]
-        if len(v) != 3 or not all(math.isfinite(x) for x in v):
-            raise ValueError('%s must be 3 finite numbers [x, y, yaw], got %r' % (name, v))
-
-
 class ZmpPlannerNode(Node):
     """The planner node (see the module docstring)."""
 
@@ -214,22 +103,22 @@ class ZmpPlannerNode(Node):
         for name, (default, description, rng) in PARAMETERS.items():
             descriptor = ParameterDescriptor(description=description,
                                              additional_constraints=CONSTRAINTS.get(name, ''))
-            if rng and isinstance(rng[0], FloatingPointRange):
-                descriptor.floating_point_range = rng
+            if has_integer_range(name):
+                descriptor.integer_range = _int_range(*rng)
             elif rng:
-                descriptor.integer_range = rng
+                descriptor.floating_point_range = _float_range(*rng)
             if isinstance(default, list):
                 descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY
             self.declare_parameter(name, default, descriptor)
-        self.cfg = {name: self._value(name, self.get_parameter(name).value)
+        self.cfg = {name: normalized(name, self.get_parameter(name).value)
                     for name in PARAMETERS}
         validate_config(self.cfg)  # an invalid params file stops the node here
+        cfg = self.cfg
         self.session = WalkingSession(
-            com_height=self.cfg['com_height'], Q=_matrix(self.cfg['zmp_weight'], 'zmp_weight'),
-            R=_matrix(self.cfg['input_weight'], 'input_weight'), gravity=self.cfg['gravity'],
-            timing=self._timing(self.cfg), interpolation=self.cfg['interpolation'],
-            sample_period=self.cfg['sample_period'], limits=self._limits(self.cfg),
-            **self._default_feet(self.cfg))
+            com_height=cfg['com_height'], Q=weight_matrix(cfg['zmp_weight'], 'zmp_weight'),
+            R=weight_matrix(cfg['input_weight'], 'input_weight'), gravity=cfg['gravity'],
+            timing=step_timing(cfg), interpolation=cfg['interpolation'],
+            sample_period=cfg['sample_period'], limits=plan_limits(cfg), **default_feet(cfg))
         self.session.set_max_state_age(self.cfg['max_state_age'])
         self.detectors = {side: ContactDetector(self.cfg['contact_force_threshold'],
                                                 self.cfg['contact_force_hysteresis'],
@@ -303,32 +192,6 @@ class ZmpPlannerNode(Node):
                'CDR fast path' if self.fast_serialization else 'message objects'))
 
     # ------------------------------------------------------------- helpers
-
-    @staticmethod
-    def _timing(cfg) -> StepTiming:
-        return StepTiming(single_support=cfg['single_support_duration'],
-                          double_support=cfg['double_support_duration'],
-                          initial_shift=cfg['initial_shift_duration'],
-                          final_settle=cfg['final_settle_duration'])
-
-    @staticmethod
-    def _limits(cfg) -> PlanLimits:
-        return PlanLimits(max_steps=int(cfg['max_steps']),
-                          max_step_length=float(cfg['max_step_length']))
-
-    @staticmethod
-    def _default_feet(cfg) -> Dict[str, Footstep]:
-        left = [float(v) for v in cfg['default_left_foot']]
-        right = [float(v) for v in cfg['default_right_foot']]
-        return {'default_left': Footstep('left', left[0], left[1], left[2]),
-                'default_right': Footstep('right', right[0], right[1], right[2])}
-
-    @staticmethod
-    def _value(name: str, value):
-        """Normalize a parameter value (arrays as lists of floats)."""
-        if isinstance(PARAMETERS[name][0], list) and value is not None:
-            return [float(v) for v in value]
-        return value
 
     def now_ns(self) -> int:
         """Return the node clock's time in ns (simulated time with use_sim_time)."""
@@ -515,7 +378,7 @@ class ZmpPlannerNode(Node):
         cfg = dict(self.cfg)
         for p in params:
             if p.name in cfg:
-                cfg[p.name] = self._value(p.name, p.value)
+                cfg[p.name] = normalized(p.name, p.value)
         try:
             validate_config(cfg)
             changed = {k for k in cfg if cfg[k] != self.cfg[k]}
@@ -534,11 +397,11 @@ class ZmpPlannerNode(Node):
         s = self.session
         replan_needed = False
         if changed & set(TIMING_PARAMETERS):
-            s.set_timing(self._timing(cfg))  # the only step that can still fail
+            s.set_timing(step_timing(cfg))  # the only step that can still fail
             replan_needed = True
         if changed & set(LQR_PARAMETERS):
-            s.configure_lqr(cfg['com_height'], _matrix(cfg['zmp_weight'], 'zmp_weight'),
-                            _matrix(cfg['input_weight'], 'input_weight'), cfg['gravity'])
+            s.configure_lqr(cfg['com_height'], weight_matrix(cfg['zmp_weight'], 'zmp_weight'),
+                            weight_matrix(cfg['input_weight'], 'input_weight'), cfg['gravity'])
             replan_needed = True
         if 'interpolation' in changed:
             s.set_interpolation(cfg['interpolation'])
@@ -546,9 +409,9 @@ class ZmpPlannerNode(Node):
         if 'sample_period' in changed:
             s.set_sample_period(cfg['sample_period'])
             replan_needed = True
-        s.set_limits(self._limits(cfg))
+        s.set_limits(plan_limits(cfg))
         s.set_max_state_age(cfg['max_state_age'])
-        feet = self._default_feet(cfg)
+        feet = default_feet(cfg)
         s.default_feet = {'left': feet['default_left'], 'right': feet['default_right']}
         for d in self.detectors.values():
             d.configure(cfg['contact_force_threshold'], cfg['contact_force_hysteresis'],
@@ -697,7 +560,6 @@ class ZmpPlannerNode(Node):
         """Return (level, message, values) of the current diagnostic status."""
         s = self.session
         now = self._t(self.now_ns())
-        lat = self.last_latency
         values = {
             'replans': self.replans, 'last_replan_cause': self.last_cause,
             'errors': self.errors, 'last_error': self.last_error,
@@ -720,8 +582,7 @@ class ZmpPlannerNode(Node):
         for key, name in (('com_state', 'com_state_age_s'), ('left', 'left_pose_age_s'),
                           ('right', 'right_pose_age_s')):
             values[name] = '' if ages[key] is None else '%.3f' % ages[key]
-        for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total', 'cpu'):
-            values['%s_ms' % key] = '%.3f' % (1e3 * lat[key]) if key in lat else ''
+        values.update(last_latency_values(self.last_latency))
         values.update(self.latency_summary())
         warnings = list(self.warnings.values())
         stale = s.stale(now)
@@ -741,18 +602,7 @@ class ZmpPlannerNode(Node):
 
     def latency_summary(self) -> Dict[str, str]:
         """Return part medians and the total's p90, p99, max (ms) over the last 1000 replans."""
-        recent = self.latencies[-1000:]
-        if not recent:
-            return {}
-        out = {}
-        for key in ('spline', 'solve', 'sample', 'message', 'publish', 'total', 'cpu'):
-            out['%s_ms_median' % key] = '%.3f' % (1e3 * float(np.median([r[key] for r in recent])))
-        total = 1e3 * np.array([r['total'] for r in recent])
-        for q in (90, 99):
-            out['total_ms_p%d' % q] = '%.3f' % float(np.percentile(total, q))
-        out['total_ms_max'] = '%.3f' % float(total.max())
-        out['latency_replans'] = str(len(recent))
-        return out
+        return latency_summary(self.latencies)
 
     def _publish_diagnostics(self, level: Optional[str] = None,
                              message: Optional[str] = None) -> None:
