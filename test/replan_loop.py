@@ -9,13 +9,8 @@ of time during which the planner receives nothing (its replans stop), and
 injected contact events.
 """
 
-import numpy as np
-
 from sim_plans import SampledPlan
-from zmp_lqr_ros.contact_detection import ContactDetector
-from zmp_lqr_ros.replanning import WalkingSession
-from zmp_lqr_ros.robot.leg_ik import yaw_of
-from zmp_lqr_ros.robot.model import SIDES, WALK_COM_HEIGHT
+from zmp_lqr_ros.in_process_planner import InProcessPlanner
 from zmp_lqr_ros.robot.sensors import SensorParameters
 from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
 
@@ -36,9 +31,7 @@ def walk_replanned(plan_steps, seed: int, t0: float = 1.0, foot_tracking_gain_sc
     backend = PyBulletBackend(initial_pose=midline, controller='qp',
                               sensor_parameters=SensorParameters(seed=seed),
                               foot_tracking_gain_scale=foot_tracking_gain_scale)
-    session = WalkingSession(com_height=WALK_COM_HEIGHT, Q=np.eye(2), R=1e-3 * np.eye(2),
-                             sample_period=0.2, timing=plan_steps.timing)
-    detectors = {side: ContactDetector(50.0, 20.0, 0.01) for side in SIDES}
+    planner = InProcessPlanner(plan_steps, t0)
     injected = injected or {}
     schedule = plan_steps.zmp_reference(t0=t0).schedule
     t_end = schedule.t_final + 0.5 if t_end is None else t_end
@@ -53,26 +46,12 @@ def walk_replanned(plan_steps, seed: int, t0: float = 1.0, foot_tracking_gain_sc
             if tick % SENSING_EVERY or (planner_deaf and planner_deaf[0] <= t < planner_deaf[1]):
                 continue
             state = backend.sense()
-            for side in SIDES:
-                sole = state.sole_positions[side]
-                session.update_foot_pose(side, sole[0], sole[1], sole[2],
-                                         yaw_of(state.sole_rotations[side]), t)
-            session.update_com_state(np.concatenate([state.com_position[:2],
-                                                     state.com_velocity[:2]]), stamp=t)
-            changes = [(side,) + event for side in SIDES for event in [
-                detectors[side].update(state.contacts[side].normal_force, t)] if event]
-            if t in injected:
-                changes.append(injected[t] + (t,))
-            if plan is None and t >= t0:
-                session.contact = {side: True for side in SIDES}
-                plan = SampledPlan(session.set_plan(plan_steps.steps, t0=t0, now=t).plan)
-            elif plan is not None and changes:
-                for side, in_contact, when in changes:
-                    session.contact_changed(side, in_contact, when)
-                if session.active(t):
-                    plan = SampledPlan(session.replan(t, 'contact').plan)
+            extra = [injected[t] + (t,)] if t in injected else []
+            replan = planner.update(state, t, extra)
+            if replan is not None:
+                plan = SampledPlan(replan.plan)
             if check is not None:
-                check(t, session)
+                check(t, planner.session)
         return None, backend.controller.touchdowns
     finally:
         backend.close()

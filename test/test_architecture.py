@@ -26,6 +26,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.trajectory_samples',
     'zmp_lqr_ros.replan_restarts',
     'zmp_lqr_ros.replanning',
+    'zmp_lqr_ros.in_process_planner',
     'zmp_lqr_ros.trajectory_interpolation',
     'zmp_lqr_ros.angles',
     'zmp_lqr_ros.walk_recording',

@@ -85,10 +85,7 @@ class _Meter:
 def profile_walk(plan_name: str, controller: str = 'qp', t0: float = 1.0) -> Dict:
     """Walk one benchmark plan in-process; return the CPU per part and the walk's outcome."""
     from zmp_lqr_ros import walk_bench_plans as bp
-    from zmp_lqr_ros.contact_detection import ContactDetector
-    from zmp_lqr_ros.replanning import WalkingSession
-    from zmp_lqr_ros.robot.leg_ik import yaw_of
-    from zmp_lqr_ros.robot.model import SIDES, WALK_COM_HEIGHT
+    from zmp_lqr_ros.in_process_planner import InProcessPlanner
     from zmp_lqr_ros.robot.sim_backend import PyBulletBackend
 
     plans = {p.name: p for p in bp.bench_plans()}
@@ -106,9 +103,7 @@ def profile_walk(plan_name: str, controller: str = 'qp', t0: float = 1.0) -> Dic
     backend.sim.state = meter.wrap('robot_state', backend.sim.state)
     backend._sample = meter.wrap('plan_sampling', backend._sample)
     fall_reason = meter.wrap('fall_check', backend.fall_reason)
-    session = WalkingSession(com_height=WALK_COM_HEIGHT, Q=np.eye(2), R=1e-3 * np.eye(2),
-                             sample_period=0.2, timing=steps.timing)
-    detectors = {side: ContactDetector(50.0, 20.0, 0.01) for side in SIDES}
+    planner = InProcessPlanner(steps, t0)
     schedule = steps.zmp_reference(t0=t0).schedule
     t_end = schedule.t_final + 0.5
     plan, t, tick, fell = None, 0.0, 0, None
@@ -127,26 +122,13 @@ def profile_walk(plan_name: str, controller: str = 'qp', t0: float = 1.0) -> Dic
             if not publish:
                 continue
             # the planner (another process in the demo): not charged to the loop
-            for side in SIDES:
-                sole = state.sole_positions[side]
-                session.update_foot_pose(side, sole[0], sole[1], sole[2],
-                                         yaw_of(state.sole_rotations[side]), t)
-            session.update_com_state(np.concatenate([state.com_position[:2],
-                                                     state.com_velocity[:2]]), stamp=t)
-            changes = [(side,) + event for side in SIDES for event in
-                       [detectors[side].update(state.contacts[side].normal_force, t)] if event]
-            if plan is None and t >= t0:
-                session.contact = {side: True for side in SIDES}
-                plan = _message_plan(session.set_plan(steps.steps, t0=t0, now=t).samples)
-            elif plan is not None and changes:
-                for side, in_contact, when in changes:
-                    session.contact_changed(side, in_contact, when)
-                if session.active(t):
-                    plan = _message_plan(session.replan(t, 'contact').samples)
+            replan = planner.update(state, t)
+            if replan is not None:
+                plan = _message_plan(replan.samples)
         final_state = backend.sense()
         stats = backend.controller_stats()
         ticks = backend._tick_count
-        final = session.steps[-1] if session.steps else None
+        final = planner.session.steps[-1] if planner.session.steps else None
     finally:
         backend.close()
     parts = dict(meter.cpu)
