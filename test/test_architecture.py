@@ -65,6 +65,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.bridge_statistics',
     'zmp_lqr_ros.planner_parameters',
     'zmp_lqr_ros.planner_statistics',
+    'zmp_lqr_ros.planner_status',
+    'zmp_lqr_ros.contact_replans',
 ]
 
 ROS_MODULE_PREFIXES = ('rclpy', 'geometry_msgs', 'nav_msgs', 'trajectory_msgs',

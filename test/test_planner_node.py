@@ -258,7 +258,7 @@ def test_replan_latency_reports_the_cpu_time_within_the_wall_time(harness, paper
     latency = harness.planner.last_latency
     # the same thread from the same wrench: its CPU time cannot exceed the wall time
     assert 0.0 < latency['cpu'] <= latency['total'] + 1e-6
-    values = harness.planner.status()[2]
+    values = harness.planner.diagnostics.status()[2]
     assert 0.0 < float(values['cpu_ms']) <= float(values['total_ms']) + 1e-3
     assert float(values['cpu_ms_median']) > 0.0
 
@@ -308,7 +308,7 @@ def test_contact_storm_is_rate_limited_and_ends_in_the_final_state(harness, pape
     assert p.coalesced_replans > coalesced
     for k in range(1, 4):                        # the lift-off holds: the deferred replan
         h.set_time(base + n * 1_000_000 + k * int(interval * 1e9))
-    h.spin_until(lambda: p._pending_cause is None and not p._contact_events)
+    h.spin_until(lambda: p.contact_replans.idle)
     assert p.replans - replans <= bound + 1
     assert p.detectors['left'].in_contact is False and p.session.contact['left'] is False
     assert p.last_cause.startswith('left lift-off')
@@ -321,7 +321,7 @@ def test_stale_com_state_and_feet_replan_from_the_plan_and_warn(harness, paper):
     h, p = harness, harness.planner
     _send_plan(h, plan_to_path(paper, T_START))
     assert p.session.last.x0_source == 'com_state'       # stamped T_START: fresh
-    assert p.status()[0] == 'OK'
+    assert p.diagnostics.status()[0] == 'OK'
     previous = p.session.last.plan
     ref = paper.zmp_reference()
     liftoff, touchdown = ref.schedule.liftoff_times[0], ref.schedule.touchdown_times[0]
@@ -332,7 +332,7 @@ def test_stale_com_state_and_feet_replan_from_the_plan_and_warn(harness, paper):
     last = p.session.last
     assert last.x0_source == 'previous plan (com_state stale)'
     np.testing.assert_allclose(last.x0, previous.com_state(last.start), atol=1e-12)
-    level, message, values = p.status()
+    level, message, values = p.diagnostics.status()
     assert level == 'WARN' and 'stale input' in message and 'com_state 1.050 s old' in message
     assert float(values['com_state_age_s']) == pytest.approx(1.05)
     h.set_time(T_START + 2 * NS)                          # the diagnostics timer says so too
@@ -349,7 +349,7 @@ def test_stale_com_state_and_feet_replan_from_the_plan_and_warn(harness, paper):
     l1, t1 = ref.schedule.liftoff_times[1], ref.schedule.touchdown_times[1]
     t_mid = (T_START - p._epoch_ns) * 1e-9 + 0.5 * (l1 + t1)
     np.testing.assert_allclose(p.session.last.plan.zmp(t_mid), [step.x, step.y], atol=1e-12)
-    assert '%s foot pose 0.500 s old' % step.side in p.status()[1]
+    assert '%s foot pose 0.500 s old' % step.side in p.diagnostics.status()[1]
     # fresh measurements: used again, and the warning goes
     x_now = np.array([0.03, 0.0, 0.1, 0.0])
     feet = {'left': paper.initial_left, 'right': paper.initial_right}
@@ -361,7 +361,7 @@ def test_stale_com_state_and_feet_replan_from_the_plan_and_warn(harness, paper):
         repeat=lambda: h.robot.com.publish(rf.odom_msg(x_now, stamp_ns=land_ns)))
     h.spin_until(lambda: np.array_equal(p.session.com_state, x_now),
                  repeat=lambda: h.robot.com.publish(rf.odom_msg(x_now, stamp_ns=land_ns)))
-    assert p.status()[0] == 'OK'
+    assert p.diagnostics.status()[0] == 'OK'
     p.set_parameters([Parameter('sample_period', value=0.1)])      # forces a replan
     assert p.session.last.x0_source == 'com_state' and not p.session.last.stale
     np.testing.assert_array_equal(p.session.last.x0, x_now)
@@ -470,20 +470,21 @@ def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper,
         ('max_steps', many),
         ('ended', plan_to_path(paper, T_START - 50 * NS)),
     ]
+    bad = p.diagnostics.bad_inputs
     for needle, msg in cases:
-        errors = p.errors
+        errors = bad.count
         r.footsteps.publish(msg)
-        h.spin_until(lambda: p.errors > errors, timeout=3)
-        assert needle in p.last_error
+        h.spin_until(lambda: bad.count > errors, timeout=3)
+        assert needle in bad.last
         h.spin_until(lambda: any(needle in e for e in r.errors()))
-        assert needle in p.last_error
+        assert needle in bad.last
         assert p.session.last is last
     huge = plan_to_path(paper, T_START + NS)
     huge.poses = [huge.poses[0]] * 100_000
-    errors = p.errors
+    errors = bad.count
     r.footsteps.publish(huge)
-    h.spin_until(lambda: p.errors > errors, timeout=60.0)
-    assert '100000 poses' in p.last_error and p.session.last is last
+    h.spin_until(lambda: bad.count > errors, timeout=60.0)
+    assert '100000 poses' in bad.last and p.session.last is last
     h.spin_until(lambda: any('100000 poses' in e for e in r.errors()))
     sensors = [
         ('left foot pose', 'NaN', lambda: r.pose['left'].publish(rf.pose_msg(math.nan, 0.1))),
@@ -495,9 +496,9 @@ def test_bad_inputs_are_rejected_and_the_last_plan_stays_latched(harness, paper,
          lambda: r.com.publish(rf.odom_msg([0.5, 0.0, 0.0, 0.0], frame='odom'))),
     ]
     for needle, detail, publish in sensors:
-        errors = p.errors
-        h.spin_until(lambda: p.errors > errors and needle in p.last_error
-                     and detail in p.last_error, repeat=publish)
+        errors = bad.count
+        h.spin_until(lambda: bad.count > errors and needle in bad.last and detail in bad.last,
+                     repeat=publish)
         h.spin_until(lambda: any(needle in e and detail in e for e in r.errors()),
                      repeat=publish)
     assert p.session.sensed['left'][:2] == (paper.initial_left.x, paper.initial_left.y)
@@ -556,13 +557,14 @@ def test_parameter_updates(harness, paper):
     assert p.get_parameter('interpolation').value == 'linear'
     assert p.session.lqr_builds == builds + 1 and p.replans == replans + 1
     h.spin_until(lambda: any('positive definite' in e for e in h.robot.errors()))
-    assert 'zmp_support' not in p.warnings          # the linear reference stays in the soles
+    warnings = p.diagnostics.warnings
+    assert warnings.get('zmp_support') is None          # the linear reference stays in the soles
     assert p.set_parameters([Parameter('interpolation', value='cubic')])[0].successful
-    assert p.session.last.reference.degree == 3 and 'zmp_support' not in p.warnings
+    assert p.session.last.reference.degree == 3 and warnings.get('zmp_support') is None
     assert p.set_parameters([Parameter('interpolation', value='cubic_clamped')])[0].successful
     assert p.session.last.reference.degree == 3 and p.session.lqr_builds == builds + 1
-    assert 'leaves the support polygon' in p.warnings['zmp_support']   # clamped overshoot
-    assert p.status()[0] == 'WARN'
+    assert 'leaves the support polygon' in warnings.get('zmp_support')   # clamped overshoot
+    assert p.diagnostics.status()[0] == 'WARN'
     # R alone: one more S1, one more replan; an unchanged value rebuilds nothing
     n = len(h.robot.gains)
     assert p.set_parameters([Parameter('input_weight', value=[2e-3, 0.0, 0.0, 1e-3])])[0] \
@@ -585,7 +587,7 @@ def test_default_feet_and_rest_state_without_sensors(ros_context, paper):
         last = h.planner.session.last
         assert last.x0_source == 'feet midpoint at rest'
         assert h.planner.session.initial_feet['left'].y == 0.15
-        level, message, _ = h.planner.status()
+        level, message, _ = h.planner.diagnostics.status()
         assert level == 'WARN' and 'no pose received' in message
     finally:
         h.close()

@@ -5,18 +5,22 @@ Pure (no ROS): the node declares :data:`PARAMETERS` with descriptors built
 from the ranges given here (``(lo, hi)``, integer for an integer default),
 and its set-parameters callback refuses what :func:`validate_config` names.
 The functions below turn a validated parameter set into the session's
-objects (LQR weights, step timing, plan limits, default feet).
+objects (LQR weights, step timing, plan limits, default feet), build the
+session and its contact detectors from one (:func:`make_session`,
+:func:`make_detectors`) and apply a changed one to them (:func:`reconfigure`).
 """
 
 import math
-from typing import Dict
+from typing import Dict, Set
 
 import numpy as np
 
-from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE, MIN_CONTACT_HYSTERESIS
+from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE,
+                                           MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.footstep_plans import MAX_STEPS
-from zmp_lqr_ros.footsteps import check_interpolation, Footstep, INTERPOLATION_HELP, StepTiming
-from zmp_lqr_ros.replanning import PlanLimits
+from zmp_lqr_ros.footsteps import (check_interpolation, Footstep, INTERPOLATION_HELP, SIDES,
+                                   StepTiming)
+from zmp_lqr_ros.replanning import PlanLimits, WalkingSession
 from zmp_lqr_ros.validation import finite_array, spd_matrix
 
 # name: (default, description, (lo, hi) or None); ranges are also checked by rclpy
@@ -161,3 +165,53 @@ def default_feet(cfg: Dict[str, object]) -> Dict[str, Footstep]:
     right = [float(v) for v in cfg['default_right_foot']]
     return {'default_left': Footstep('left', left[0], left[1], left[2]),
             'default_right': Footstep('right', right[0], right[1], right[2])}
+
+
+def make_session(cfg: Dict[str, object]) -> WalkingSession:
+    """Return the WalkingSession of a validated parameter set."""
+    session = WalkingSession(
+        com_height=cfg['com_height'], Q=weight_matrix(cfg['zmp_weight'], 'zmp_weight'),
+        R=weight_matrix(cfg['input_weight'], 'input_weight'), gravity=cfg['gravity'],
+        timing=step_timing(cfg), interpolation=cfg['interpolation'],
+        sample_period=cfg['sample_period'], limits=plan_limits(cfg), **default_feet(cfg))
+    session.set_max_state_age(cfg['max_state_age'])
+    return session
+
+
+def make_detectors(cfg: Dict[str, object]) -> Dict[str, ContactDetector]:
+    """Return each foot's ContactDetector of a validated parameter set."""
+    return {side: ContactDetector(cfg['contact_force_threshold'],
+                                  cfg['contact_force_hysteresis'], cfg['contact_debounce'])
+            for side in SIDES}
+
+
+def reconfigure(session: WalkingSession, detectors: Dict[str, ContactDetector],
+                cfg: Dict[str, object], changed: Set[str]) -> bool:
+    """
+    Apply a validated parameter set whose ``changed`` names differ; True if it needs a replan.
+
+    S1 is re-solved only when an LQR parameter changed.  ValueError (from the
+    step timing, checked first) leaves everything unchanged.
+    """
+    replan_needed = False
+    if changed & set(TIMING_PARAMETERS):
+        session.set_timing(step_timing(cfg))  # the only step that can still fail
+        replan_needed = True
+    if changed & set(LQR_PARAMETERS):
+        session.configure_lqr(cfg['com_height'], weight_matrix(cfg['zmp_weight'], 'zmp_weight'),
+                              weight_matrix(cfg['input_weight'], 'input_weight'), cfg['gravity'])
+        replan_needed = True
+    if 'interpolation' in changed:
+        session.set_interpolation(cfg['interpolation'])
+        replan_needed = True
+    if 'sample_period' in changed:
+        session.set_sample_period(cfg['sample_period'])
+        replan_needed = True
+    session.set_limits(plan_limits(cfg))
+    session.set_max_state_age(cfg['max_state_age'])
+    feet = default_feet(cfg)
+    session.default_feet = {'left': feet['default_left'], 'right': feet['default_right']}
+    for detector in detectors.values():
+        detector.configure(cfg['contact_force_threshold'], cfg['contact_force_hysteresis'],
+                           cfg['contact_debounce'])
+    return replan_needed

@@ -2,8 +2,8 @@
 The planner's replan latency statistics for its diagnostics: the last replan's parts, medians.
 
 Pure (no ROS): the ``zmp_planner`` node times each replan's parts (seconds,
-keys :data:`LATENCY_KEYS`) and keeps the records in a list; the functions
-here turn them into diagnostic values in ms (doc/planner_node.md).
+keys :data:`LATENCY_KEYS`) and keeps the records in a :class:`LatencyRecord`;
+the functions here turn them into diagnostic values in ms (doc/planner_node.md).
 """
 
 from typing import Dict, List, Sequence
@@ -36,3 +36,26 @@ def latency_summary(latencies: Sequence[Dict[str, float]]) -> Dict[str, str]:
     out['total_ms_max'] = '%.3f' % float(total.max())
     out['latency_replans'] = str(len(recent))
     return out
+
+
+class LatencyRecord:
+    """The timed parts of the last replans: the last one, and a bounded history."""
+
+    #: history length at which the oldest half is dropped
+    MAX_RECORDS = 10000
+
+    def __init__(self) -> None:
+        """Start with no replan."""
+        self.last: Dict[str, float] = {}
+        self.records: List[Dict[str, float]] = []
+
+    def add(self, latency: Dict[str, float]) -> None:
+        """Record one replan's parts (s)."""
+        self.last = latency
+        self.records.append(latency)
+        if len(self.records) > self.MAX_RECORDS:
+            del self.records[:self.MAX_RECORDS // 2]
+
+    def summary(self) -> Dict[str, str]:
+        """Return :func:`latency_summary` of the recorded replans."""
+        return latency_summary(self.records)

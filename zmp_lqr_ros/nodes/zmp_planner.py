@@ -8,18 +8,20 @@ transient local), ``left_foot/pose``, ``right_foot/pose``
 topics use the sensor-data QoS (best effort, keep last), which matches
 reliable and best-effort publishers alike.
 
-Publishes (reliable, transient local, depth 1): ``com_reference``
-(trajectory_msgs/MultiDOFJointTrajectory), ``lqr_gains``
-(trajectory_msgs/JointTrajectory), ``com_reference_path`` and
-``zmp_reference_path`` (nav_msgs/Path, for RViz), ``footstep_markers``
-(visualization_msgs/MarkerArray); and ``diagnostics``
-(diagnostic_msgs/DiagnosticArray).  See doc/planner_node.md for every field.
+Publishes ``com_reference``, ``lqr_gains``, the RViz paths and markers
+(latched, :mod:`zmp_lqr_ros.nodes.planner_outputs`) and ``diagnostics``
+(:mod:`zmp_lqr_ros.nodes.planner_diagnostics`).  See doc/planner_node.md for
+every field.
 
 A new plan is planned at once from the current COM state and feet; every
 debounced contact change (touchdown or lift-off) replans from now with the
 sensed feet (S1 is never re-solved; only changing com_height, gravity,
-zmp_weight or input_weight builds a new ZmpLqr).  All logic lives in
-:mod:`zmp_lqr_ros.replanning`; this node converts messages and publishes.
+zmp_weight or input_weight builds a new ZmpLqr).  The logic lives in the
+pure core: the session in :mod:`zmp_lqr_ros.replanning`, the contact
+replans' queue and rate limit in :mod:`zmp_lqr_ros.contact_replans`, the
+parameters in :mod:`zmp_lqr_ros.planner_parameters`, the status decisions in
+:mod:`zmp_lqr_ros.planner_status`.  This node converts messages and calls
+them.
 
 Threads and callback groups.  ``main`` spins rclpy's C++ events executor
 (:mod:`zmp_lqr_ros.nodes.executors`): one thread dispatches every callback,
@@ -36,62 +38,39 @@ application may add it to one); the sensor callbacks' stores are single
 reference assignments, which need none.
 """
 
-import collections
-import math
 import sys
 import threading
 import time
-from typing import Dict, List, Optional
+from typing import Optional
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
-import numpy as np
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, qos_profile_sensor_data,
-                       ReliabilityPolicy)
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
-from visualization_msgs.msg import MarkerArray
 
-from zmp_lqr_ros.contact_detection import ContactDetector
+from zmp_lqr_ros.contact_replans import ContactReplans
 from zmp_lqr_ros.footsteps import Footstep, SIDES, support_polygon_violations
 from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
 from zmp_lqr_ros.nodes.footstep_path_messages import path_pose_count, path_to_steps
-from zmp_lqr_ros.nodes.monitoring_messages import diagnostic_array, footstep_markers
-from zmp_lqr_ros.nodes.plan_cdr_writers import (cdr_self_test, com_reference_to_cdr,
-                                                lqr_gains_to_cdr, path_to_cdr)
-from zmp_lqr_ros.nodes.plan_messages import (com_reference_to_msg, lqr_gains_to_msg, path_to_msg,
-                                             TrajectoryArrays)
+from zmp_lqr_ros.nodes.parameter_descriptors import parameter_descriptor
+from zmp_lqr_ros.nodes.planner_diagnostics import PlannerDiagnostics
+from zmp_lqr_ros.nodes.planner_outputs import LATCHED_QOS, PlanOutputs
 from zmp_lqr_ros.nodes.sensing_messages import (com_state_from_cdr, normal_force_from_cdr,
                                                 pose_from_cdr)
-from zmp_lqr_ros.planner_parameters import (CONSTRAINTS, default_feet, has_integer_range,
-                                            LQR_PARAMETERS, normalized, PARAMETERS, plan_limits,
-                                            step_timing, TIMING_PARAMETERS, validate_config,
-                                            weight_matrix)
-from zmp_lqr_ros.planner_statistics import last_latency_values, latency_summary
-from zmp_lqr_ros.replanning import WalkingSession
-from zmp_lqr_ros.trajectory_samples import LEFT_LIMIT_NS, Replan
+from zmp_lqr_ros.planner_parameters import (CONSTRAINTS, has_integer_range, make_detectors,
+                                            make_session, normalized, PARAMETERS, reconfigure,
+                                            validate_config)
+from zmp_lqr_ros.planner_statistics import LatencyRecord
+from zmp_lqr_ros.planner_status import missing_feet_warning, support_warning
+from zmp_lqr_ros.trajectory_samples import Replan
 
 NODE_NAME = 'zmp_planner'
-
-LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def _float_range(lo: float, hi: float) -> List[FloatingPointRange]:
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-
-
-def _int_range(lo: int, hi: int) -> List[IntegerRange]:
-    return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
 
 
 class ZmpPlannerNode(Node):
@@ -101,69 +80,29 @@ class ZmpPlannerNode(Node):
         """Declare parameters, build the session, create topics and timers."""
         super().__init__(node_name, **kwargs)
         for name, (default, description, rng) in PARAMETERS.items():
-            descriptor = ParameterDescriptor(description=description,
-                                             additional_constraints=CONSTRAINTS.get(name, ''))
-            if has_integer_range(name):
-                descriptor.integer_range = _int_range(*rng)
-            elif rng:
-                descriptor.floating_point_range = _float_range(*rng)
-            if isinstance(default, list):
-                descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY
-            self.declare_parameter(name, default, descriptor)
+            lo, hi = rng or (None, None)
+            self.declare_parameter(name, default, parameter_descriptor(
+                description, lo, hi, integer=has_integer_range(name),
+                constraints=CONSTRAINTS.get(name, ''), double_array=isinstance(default, list)))
         self.cfg = {name: normalized(name, self.get_parameter(name).value)
                     for name in PARAMETERS}
         validate_config(self.cfg)  # an invalid params file stops the node here
-        cfg = self.cfg
-        self.session = WalkingSession(
-            com_height=cfg['com_height'], Q=weight_matrix(cfg['zmp_weight'], 'zmp_weight'),
-            R=weight_matrix(cfg['input_weight'], 'input_weight'), gravity=cfg['gravity'],
-            timing=step_timing(cfg), interpolation=cfg['interpolation'],
-            sample_period=cfg['sample_period'], limits=plan_limits(cfg), **default_feet(cfg))
-        self.session.set_max_state_age(self.cfg['max_state_age'])
-        self.detectors = {side: ContactDetector(self.cfg['contact_force_threshold'],
-                                                self.cfg['contact_force_hysteresis'],
-                                                self.cfg['contact_debounce'])
-                          for side in SIDES}
-        mismatch = cdr_self_test()
-        self.fast_serialization = mismatch is None
-        if mismatch:
-            self.get_logger().warn('CDR fast path disabled (%s): publishing message objects'
-                                   % mismatch)
+        self.session = make_session(self.cfg)
+        self.detectors = make_detectors(self.cfg)
+        self.outputs = PlanOutputs(self)
+        self.diagnostics = PlannerDiagnostics(self)
         self._epoch_ns: Optional[int] = None
         self.replans = 0
         self.wrench_count = 0
-        self.errors = 0
-        self.last_error = ''
-        self.last_error_ns = 0
         self.last_cause = ''
-        self.last_latency: Dict[str, float] = {}
-        self.latencies: List[Dict[str, float]] = []  # per replan, bounded (see _publish)
-        self.warnings: Dict[str, str] = {}
+        self.latency = LatencyRecord()   # per replan
         self._markers_dirty = False
-        self._last_markers = -math.inf
-        self._diag_error_wall = -math.inf
-        self._diag_error_text = ''
-        # contact changes: (side, in_contact, time), appended by the wrench callback and
-        # applied to the session by whoever holds the lock next
-        self._contact_events: collections.deque = collections.deque()
-        self._pending_cause: Optional[str] = None
-        self._coalesced = 0
-        self._last_contact_replan = -math.inf
-        self.contact_changes = 0
-        self.coalesced_replans = 0
-        self.deferred_replans = 0
+        self.contact_replans = ContactReplans()
         self.path_seconds = 0.0
         # per thread: the CPU time at the input that started a replan (wall - CPU = waiting)
         self._replan_clock = threading.local()
         self._lock = threading.Lock()
 
-        self.pub_com = self.create_publisher(MultiDOFJointTrajectory, 'com_reference',
-                                             LATCHED_QOS)
-        self.pub_gains = self.create_publisher(JointTrajectory, 'lqr_gains', LATCHED_QOS)
-        self.pub_com_path = self.create_publisher(Path, 'com_reference_path', LATCHED_QOS)
-        self.pub_zmp_path = self.create_publisher(Path, 'zmp_reference_path', LATCHED_QOS)
-        self.pub_markers = self.create_publisher(MarkerArray, 'footstep_markers', LATCHED_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         # planning group: the node's default group (footsteps, parameters, timers)
         self.create_subscription(Path, 'footsteps', self._on_footsteps_raw, LATCHED_QOS,
                                  raw=True)
@@ -181,7 +120,7 @@ class ZmpPlannerNode(Node):
                                  qos_profile_sensor_data, callback_group=sensors, raw=True)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diag_timer = self.create_timer(self.cfg['diagnostics_period'],
-                                             self._publish_diagnostics)
+                                             self.diagnostics.publish)
         self._marker_timer = self.create_timer(self.cfg['markers_period'],
                                                self._publish_markers_if_dirty)
         self._replan_timer = self.create_timer(self.cfg['min_replan_interval'],
@@ -189,7 +128,14 @@ class ZmpPlannerNode(Node):
         self.get_logger().info(
             'zmp_planner ready: com_height %.3f m, sample_period %.3f s, %s ZMP, %s'
             % (self.cfg['com_height'], self.cfg['sample_period'], self.cfg['interpolation'],
-               'CDR fast path' if self.fast_serialization else 'message objects'))
+               'CDR fast path' if self.outputs.fast_serialization else 'message objects'))
+
+    # the counts that the diagnostics report and the benchmarks read
+
+    last_latency = property(lambda self: self.latency.last)
+    contact_changes = property(lambda self: self.contact_replans.contact_changes)
+    coalesced_replans = property(lambda self: self.contact_replans.coalesced_replans)
+    deferred_replans = property(lambda self: self.contact_replans.deferred_replans)
 
     # ------------------------------------------------------------- helpers
 
@@ -197,7 +143,7 @@ class ZmpPlannerNode(Node):
         """Return the node clock's time in ns (simulated time with use_sim_time)."""
         return self.get_clock().now().nanoseconds
 
-    def _t(self, ns: int) -> float:
+    def session_time(self, ns: int) -> float:
         """Seconds on the session's time axis (relative to the node's epoch)."""
         if self._epoch_ns is None:
             self._epoch_ns = int(ns)
@@ -205,18 +151,6 @@ class ZmpPlannerNode(Node):
 
     def _ns(self, t: float) -> int:
         return self._epoch_ns + int(round(t * 1e9))
-
-    def _error(self, what: str, error: Exception) -> None:
-        """Log a bad input, count it, publish an ERROR diagnostic (repeats at most 20/s)."""
-        self.errors += 1
-        self.last_error = '%s: %s' % (what, error)
-        self.last_error_ns = self.now_ns()
-        self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
-        wall = time.monotonic()
-        if wall - self._diag_error_wall >= 0.05 or self.last_error != self._diag_error_text:
-            self._diag_error_wall = wall
-            self._diag_error_text = self.last_error
-            self._publish_diagnostics(level='ERROR', message=self.last_error)
 
     # ------------------------------------------------------------ callbacks
 
@@ -231,7 +165,7 @@ class ZmpPlannerNode(Node):
                                  % (count, int(self.cfg['max_steps'])))
             msg = deserialize_message(data, Path)
         except Exception as e:  # noqa: B902 - any undecodable plan is a bad input
-            self._error('rejected footstep plan', e)
+            self.diagnostics.error('rejected footstep plan', e)
             return
         self._on_footsteps(msg, received)
 
@@ -241,11 +175,11 @@ class ZmpPlannerNode(Node):
             replan = self._new_plan(msg, received)
         if replan is not None:
             self._check_support(replan)   # outside the lock: not on any latency path
-            self._publish_diagnostics()
+            self.diagnostics.publish()
 
     def _new_plan(self, msg: Path, received: float) -> Optional[Replan]:
         now_ns = self.now_ns()
-        self._apply_contact_events(self._t(now_ns))  # contact states current for the plan
+        self._apply_contact_events(self.session_time(now_ns))  # contact states for the plan
         try:
             decoded = path_to_steps(msg, self.cfg['world_frame'],
                                     self.cfg['left_foot_frame'],
@@ -254,33 +188,23 @@ class ZmpPlannerNode(Node):
             steps = [Footstep(side, p[0], p[1], p[3])
                      for side, p in zip(decoded.sides, decoded.poses)]
             t0_ns = decoded.t0_ns or now_ns
-            now = self._t(now_ns)
-            touchdown = [self._t(ns) if ns else None for ns in decoded.touchdown_ns]
-            self._update_feet_warnings()
-            replan = self.session.set_plan(steps, self._t(t0_ns), now, touchdown)
+            now = self.session_time(now_ns)
+            touchdown = [self.session_time(ns) if ns else None for ns in decoded.touchdown_ns]
+            self.diagnostics.warn('feet', missing_feet_warning(
+                [s for s in SIDES if self.session.sensed[s] is None]))
+            replan = self.session.set_plan(steps, self.session_time(t0_ns), now, touchdown)
         except ValueError as e:
-            self._error('rejected footstep plan', e)
+            self.diagnostics.error('rejected footstep plan', e)
             return None  # a pending contact replan of the old plan stays pending
-        self._replan_covers_pending()
+        self.contact_replans.covered()
         self.get_logger().info('new footstep plan: %d steps, start %.3f s, %d points'
                                % (len(steps), t0_ns * 1e-9, replan.samples.offsets_ns.size))
         self._publish(replan, received)
         return replan
 
-    def _update_feet_warnings(self) -> None:
-        missing = [s for s in SIDES if self.session.sensed[s] is None]
-        if missing:
-            text = ('no pose received yet for the %s foot: planning from the default '
-                    'placement (parameters default_*_foot)' % ' and '.join(missing))
-            if self.warnings.get('feet') != text:
-                self.get_logger().warn(text)
-            self.warnings['feet'] = text
-        else:
-            self.warnings.pop('feet', None)
-
     def _stamp_ns(self, stamp_ns: int) -> float:
         """Session time of a stamp in ns (zero means now)."""
-        return self._t(stamp_ns or self.now_ns())
+        return self.session_time(stamp_ns or self.now_ns())
 
     # sensor group: parse, validate, store (single assignments), detect contacts
 
@@ -290,14 +214,14 @@ class ZmpPlannerNode(Node):
                                                      '%s_foot/pose' % side)
             self.session.update_foot_pose(side, x, y, z, yaw, self._stamp_ns(stamp_ns))
         except ValueError as e:
-            self._error('ignored %s foot pose' % side, e)
+            self.diagnostics.error('ignored %s foot pose' % side, e)
 
     def _on_com_state(self, data: bytes) -> None:
         try:
             stamp_ns, x0, z = com_state_from_cdr(data, self.cfg['world_frame'])
             self.session.update_com_state(x0, z, self._stamp_ns(stamp_ns))
         except ValueError as e:
-            self._error('ignored com_state', e)
+            self.diagnostics.error('ignored com_state', e)
 
     def _on_wrench(self, side: str, data: bytes) -> None:
         received = self._start_clock()
@@ -305,7 +229,7 @@ class ZmpPlannerNode(Node):
         try:
             stamp_ns, force, _ = normal_force_from_cdr(data, '%s_foot/wrench' % side)
         except ValueError as e:
-            self._error('ignored %s foot wrench' % side, e)
+            self.diagnostics.error('ignored %s foot wrench' % side, e)
             return
         detector = self.detectors[side]
         event = detector.update(force, self._stamp_ns(stamp_ns))
@@ -313,8 +237,7 @@ class ZmpPlannerNode(Node):
             if self.session.contact[side] is None:
                 self.session.contact[side] = detector.in_contact  # first sample: no event
             return
-        self.contact_changes += 1
-        self._contact_events.append((side,) + event)
+        self.contact_replans.add(side, *event)
         # inline replan unless the planning group holds the session (it then replans these
         # events itself, through the deferred-replan timer)
         if self._lock.acquire(blocking=False):
@@ -327,52 +250,33 @@ class ZmpPlannerNode(Node):
 
     def _apply_contact_events(self, now: float) -> None:
         """Apply the queued contact changes to the session; remember the replan they ask."""
-        while self._contact_events:
-            side, in_contact, t_event = self._contact_events.popleft()
-            active = self.session.contact_changed(side, in_contact, min(t_event, now))
-            if active and self.cfg['replan_on_contact']:
-                if self._pending_cause is not None:
-                    self._coalesced += 1
-                self._pending_cause = '%s %s' % (side, 'touchdown' if in_contact else 'lift-off')
-
-    def _replan_covers_pending(self) -> None:
-        """Mark the contact changes waiting for the rate limit as covered by this replan."""
-        self._pending_cause = None
-        self._coalesced = 0
+        self.contact_replans.apply(self.session, now, self.cfg['replan_on_contact'])
 
     def _replan_on_contacts(self, received: Optional[float]) -> None:
         """Apply queued changes; replan once for all of them if the rate limit allows."""
-        now = self._t(self.now_ns())
+        now = self.session_time(self.now_ns())
         self._apply_contact_events(now)
-        if self._pending_cause is None:
+        # None while the rate limit holds: the deferred-replan timer replans at its end
+        cause = self.contact_replans.due(now, self.cfg['min_replan_interval'])
+        if cause is None or not self.session.active(now):
             return
-        if now - self._last_contact_replan < self.cfg['min_replan_interval']:
-            return  # coalesced: the deferred-replan timer replans at the interval's end
-        cause = self._pending_cause
-        if self._coalesced:
-            cause += ' (and %d earlier changes, coalesced)' % self._coalesced
-            self.coalesced_replans += 1
-        self._pending_cause = None
-        self._coalesced = 0
-        if not self.session.active(now):
-            return
-        self._last_contact_replan = now
+        self.contact_replans.replanning(now)
         try:
             replan = self.session.replan(now, cause)
         except ValueError as e:
-            self._error('replan after %s failed' % cause, e)
+            self.diagnostics.error('replan after %s failed' % cause, e)
             return
         self._publish(replan, time.perf_counter() if received is None else received,
                       record_latency=received is not None)
 
     def _replan_deferred(self) -> None:
         """Timer (planning group): replan the changes that the rate limit held back."""
-        if not self._contact_events and self._pending_cause is None:
+        if self.contact_replans.idle:
             return
         with self._lock:
             before = self.replans
             self._replan_on_contacts(None)
-            self.deferred_replans += self.replans - before
+            self.contact_replans.deferred_replans += self.replans - before
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         cfg = dict(self.cfg)
@@ -386,7 +290,7 @@ class ZmpPlannerNode(Node):
                 replan = self._apply(cfg, changed)
         except (ValueError, TypeError) as e:
             reason = 'invalid parameters: %s' % e
-            self._error('rejected parameter update', e)
+            self.diagnostics.error('rejected parameter update', e)
             return SetParametersResult(successful=False, reason=reason)
         if replan is not None:
             self._check_support(replan)   # after publishing, outside the lock
@@ -394,52 +298,27 @@ class ZmpPlannerNode(Node):
 
     def _apply(self, cfg, changed) -> Optional[Replan]:
         """Apply a validated configuration (ValueError leaves everything unchanged)."""
-        s = self.session
-        replan_needed = False
-        if changed & set(TIMING_PARAMETERS):
-            s.set_timing(step_timing(cfg))  # the only step that can still fail
-            replan_needed = True
-        if changed & set(LQR_PARAMETERS):
-            s.configure_lqr(cfg['com_height'], weight_matrix(cfg['zmp_weight'], 'zmp_weight'),
-                            weight_matrix(cfg['input_weight'], 'input_weight'), cfg['gravity'])
-            replan_needed = True
-        if 'interpolation' in changed:
-            s.set_interpolation(cfg['interpolation'])
-            replan_needed = True
-        if 'sample_period' in changed:
-            s.set_sample_period(cfg['sample_period'])
-            replan_needed = True
-        s.set_limits(plan_limits(cfg))
-        s.set_max_state_age(cfg['max_state_age'])
-        feet = default_feet(cfg)
-        s.default_feet = {'left': feet['default_left'], 'right': feet['default_right']}
-        for d in self.detectors.values():
-            d.configure(cfg['contact_force_threshold'], cfg['contact_force_hysteresis'],
-                        cfg['contact_debounce'])
+        replan_needed = reconfigure(self.session, self.detectors, cfg, changed)
         self.cfg = cfg
-        if 'diagnostics_period' in changed:
-            self._diag_timer.cancel()
-            self._diag_timer = self.create_timer(cfg['diagnostics_period'],
-                                                 self._publish_diagnostics)
-        if 'markers_period' in changed:
-            self._marker_timer.cancel()
-            self._marker_timer = self.create_timer(cfg['markers_period'],
-                                                   self._publish_markers_if_dirty)
-        if 'min_replan_interval' in changed:
-            self._replan_timer.cancel()
-            self._replan_timer = self.create_timer(cfg['min_replan_interval'],
-                                                   self._replan_deferred)
+        for name, timer, callback in (
+                ('diagnostics_period', '_diag_timer', self.diagnostics.publish),
+                ('markers_period', '_marker_timer', self._publish_markers_if_dirty),
+                ('min_replan_interval', '_replan_timer', self._replan_deferred)):
+            if name in changed:
+                getattr(self, timer).cancel()
+                setattr(self, timer, self.create_timer(cfg[name], callback))
+        s = self.session
         if replan_needed and s.has_plan:
-            now = self._t(self.now_ns())
+            now = self.session_time(self.now_ns())
             self._apply_contact_events(now)
             if s.active(now):
                 received = self._start_clock()
                 try:
                     replan = s.replan(now, 'parameters: ' + ', '.join(sorted(changed)))
                 except ValueError as e:
-                    self._error('replan after parameter change failed', e)
+                    self.diagnostics.error('replan after parameter change failed', e)
                     return None
-                self._replan_covers_pending()
+                self.contact_replans.covered()
                 self._publish(replan, received)
                 return replan
         return None
@@ -452,82 +331,25 @@ class ZmpPlannerNode(Node):
         self._replan_clock.cpu = time.thread_time()   # read inside the wall interval
         return wall
 
-    def _arrays(self, replan: Replan) -> TrajectoryArrays:
-        s = replan.samples
-        return TrajectoryArrays(
-            self._epoch_ns + s.start_ns, s.offsets_ns, s.com, s.com_velocity,
-            s.com_acceleration, s.zmp, s.zmp_velocity, s.zmp_acceleration, s.com_z, s.gains,
-            zmp_z=s.ground_z)
-
     def _publish(self, replan: Replan, received: float, record_latency: bool = True) -> None:
         """Publish com_reference and lqr_gains of a replan (record the latency), then paths."""
-        c0 = time.perf_counter()
-        arrays = self._arrays(replan)
-        frame = self.cfg['world_frame']
-        if self.fast_serialization:
-            com = com_reference_to_cdr(arrays, frame)
-            gains = lqr_gains_to_cdr(arrays, frame)
-        else:
-            com = com_reference_to_msg(arrays, frame)
-            gains = lqr_gains_to_msg(arrays, frame)
-        c1 = time.perf_counter()
-        self.pub_com.publish(com)
-        self.pub_gains.publish(gains)
-        cpu_end = time.thread_time()
-        c2 = time.perf_counter()
-        cpu = cpu_end - getattr(self._replan_clock, 'cpu', cpu_end)
+        latency, self.path_seconds = self.outputs.publish_replan(
+            replan, self._epoch_ns, self.cfg['world_frame'], received,
+            getattr(self._replan_clock, 'cpu', None))
         self.replans += 1
         self.last_cause = replan.cause
-        latency = dict(replan.durations)
-        latency['message'] = c1 - c0
-        latency['publish'] = c2 - c1
-        latency['total'] = c2 - received
-        latency['cpu'] = cpu
         if record_latency:  # a deferred replan's wait is the rate limit's, not a latency
-            self.last_latency = latency
-            self.latencies.append(latency)
-            if len(self.latencies) > 10000:
-                del self.latencies[:5000]
+            self.latency.add(latency)
         self._markers_dirty = True
-        self._publish_paths(arrays, replan)
-        self.path_seconds = time.perf_counter() - c2
         # after a solved plan: the placement responses that later replans restart from
         if not self.session.prepare_responses() and self.session.responses_error:
-            self._error('placement responses (replans keep solving)',
-                        ValueError(self.session.responses_error))
-
-    def _publish_paths(self, arrays: TrajectoryArrays, replan: Replan) -> None:
-        """Publish com_reference_path and zmp_reference_path (RViz) at the plan's points."""
-        frame = self.cfg['world_frame']
-        keep = self._path_points(arrays.offsets_ns)
-        offsets = arrays.offsets_ns[keep]
-        build = path_to_cdr if self.fast_serialization else path_to_msg
-        self.pub_com_path.publish(build(arrays.stamp_ns, frame, offsets, arrays.com[keep],
-                                        arrays.com_z))
-        self.pub_zmp_path.publish(build(arrays.stamp_ns, frame, offsets, arrays.zmp[keep],
-                                        arrays.zmp_z))
-
-    @staticmethod
-    def _path_points(offsets_ns: np.ndarray) -> np.ndarray:
-        """Mask of the points without the left-limit points (1 us before a break)."""
-        keep = np.ones(offsets_ns.size, dtype=bool)
-        keep[:-1] = np.diff(offsets_ns) > LEFT_LIMIT_NS
-        return keep
+            self.diagnostics.error('placement responses (replans keep solving)',
+                                   ValueError(self.session.responses_error))
 
     def _check_support(self, replan: Replan) -> None:
         """Warn while the plan's ZMP reference leaves the support polygon (cubic overshoot)."""
-        violations = support_polygon_violations(replan.reference)
-        if not violations:
-            self.warnings.pop('zmp_support', None)
-            return
-        text = ('the %s ZMP reference leaves the support polygon %d times, by up to %.1f cm: '
-                'a controller that keeps the centre of pressure in the soles cannot track it '
-                '(interpolations linear and cubic stay inside)'
-                % (self.session.interpolation, len(violations),
-                   100.0 * max(v.max_distance for v in violations)))
-        if self.warnings.get('zmp_support') != text:
-            self.get_logger().warn(text)
-        self.warnings['zmp_support'] = text
+        self.diagnostics.warn('zmp_support', support_warning(
+            self.session.interpolation, support_polygon_violations(replan.reference)))
 
     def _publish_markers_if_dirty(self) -> None:
         if self._markers_dirty:
@@ -536,80 +358,10 @@ class ZmpPlannerNode(Node):
     def publish_markers(self) -> None:
         """Publish footstep_markers for the last replan."""
         with self._lock:
-            self._publish_markers()
-
-    def _publish_markers(self) -> None:
-        last = self.session.last
-        if last is None:
-            return
-        self._markers_dirty = False
-        s = self.session
-        taken = last.steps_taken
-        steps = s.steps[taken:]
-        planned = np.array([[f.x, f.y, f.yaw] for f in steps]).reshape(-1, 3)
-        sensed = np.array([[x, y, yaw] for _, _, x, y, yaw in s.sensed_touchdowns])
-        stride = max(1, last.samples.times.size // 200)
-        msg = footstep_markers(
-            self.cfg['world_frame'], self._epoch_ns + last.samples.start_ns, planned,
-            [f.side for f in steps], sensed.reshape(-1, 3), last.samples.zmp[::stride],
-            last.samples.com[::stride], ground_z=last.samples.ground_z,
-            com_z=last.samples.com_z)
-        self.pub_markers.publish(msg)
-
-    def status(self):
-        """Return (level, message, values) of the current diagnostic status."""
-        s = self.session
-        now = self._t(self.now_ns())
-        values = {
-            'replans': self.replans, 'last_replan_cause': self.last_cause,
-            'errors': self.errors, 'last_error': self.last_error,
-            'plan_active': s.active(now),
-            'steps_taken': s.last.steps_taken if s.last else 0,
-            'steps_remaining': s.last.steps_remaining if s.last else 0,
-            'segments': s.last.reference.segment_count if s.last else 0,
-            'points': s.last.samples.offsets_ns.size if s.last else 0,
-            'x0_source': s.last.x0_source if s.last else '',
-            'contact_left': self.detectors['left'].in_contact,
-            'contact_right': self.detectors['right'].in_contact,
-            'lqr_builds': s.lqr_builds,
-            'solved_replans': s.solved_replans,
-            'serialization': 'cdr' if self.fast_serialization else 'objects',
-            'contact_changes': self.contact_changes,
-            'coalesced_replans': self.coalesced_replans,
-            'deferred_replans': self.deferred_replans,
-        }
-        ages = s.ages(now)
-        for key, name in (('com_state', 'com_state_age_s'), ('left', 'left_pose_age_s'),
-                          ('right', 'right_pose_age_s')):
-            values[name] = '' if ages[key] is None else '%.3f' % ages[key]
-        values.update(last_latency_values(self.last_latency))
-        values.update(self.latency_summary())
-        warnings = list(self.warnings.values())
-        stale = s.stale(now)
-        if stale and s.has_plan:
-            names = {'com_state': 'com_state', 'left': 'left foot pose',
-                     'right': 'right foot pose'}
-            warnings.append(
-                'stale input (max_state_age %g s): %s; replans use the previous plan\'s '
-                'predicted COM state and the planned foot placements instead'
-                % (self.cfg['max_state_age'],
-                   ', '.join('%s %.3f s old' % (names[k], a) for k, a in sorted(stale.items()))))
-        if warnings:
-            return 'WARN', '; '.join(warnings), values
-        if not s.has_plan:
-            return 'OK', 'waiting for a footstep plan', values
-        return 'OK', ('walking' if s.active(now) else 'plan finished'), values
-
-    def latency_summary(self) -> Dict[str, str]:
-        """Return part medians and the total's p90, p99, max (ms) over the last 1000 replans."""
-        return latency_summary(self.latencies)
-
-    def _publish_diagnostics(self, level: Optional[str] = None,
-                             message: Optional[str] = None) -> None:
-        lvl, msg, values = self.status()
-        self.pub_diag.publish(diagnostic_array(
-            self.now_ns(), '%s: replanning' % self.get_name(), level or lvl, message or msg,
-            values, hardware_id=self.get_fully_qualified_name()))
+            if self.session.last is not None:
+                self._markers_dirty = False
+                self.outputs.publish_markers(self.session, self.cfg['world_frame'],
+                                             self._epoch_ns)
 
 
 def main(args=None) -> None:
@@ -623,9 +375,9 @@ def main(args=None) -> None:
         executor.add_node(node)
         spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None and node.latencies:
+        if node is not None and node.latency.records:
             node.get_logger().info('replan latency (ms): %s' % ', '.join(
-                '%s %s' % kv for kv in node.latency_summary().items()))
+                '%s %s' % kv for kv in node.latency.summary().items()))
     except (ValueError, ParameterException) as e:  # invalid parameters file
         rclpy.logging.get_logger(NODE_NAME).error('cannot start: %s' % e)
         code = 1
