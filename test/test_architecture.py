@@ -63,6 +63,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.robot.pybullet_check',
     'zmp_lqr_ros.bridge_parameters',
     'zmp_lqr_ros.bridge_statistics',
+    'zmp_lqr_ros.bridge_plans',
+    'zmp_lqr_ros.bridge_timing',
     'zmp_lqr_ros.planner_parameters',
     'zmp_lqr_ros.planner_statistics',
     'zmp_lqr_ros.planner_status',

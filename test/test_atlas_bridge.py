@@ -265,12 +265,12 @@ def test_bad_messages_are_logged_and_ignored(harness_factory):
     h.wait(lambda: len(backend.plans_seen) == 1)
     good = backend.plans_seen[0]
     for i, bad in enumerate(('nan', 'names', 'frame', 'order')):
-        errors_before = int(h.bridge.diagnostic_values()['errors'])
+        errors_before = int(h.bridge.diagnostics.values()['errors'])
         h.publish_plan(200_000_000 + i * 10_000_000, bad=bad)
-        h.wait(lambda: int(h.bridge.diagnostic_values()['errors']) > errors_before)
+        h.wait(lambda: int(h.bridge.diagnostics.values()['errors']) > errors_before)
     time.sleep(0.1)
     assert backend.plans_seen == [good]          # last valid plan kept
-    assert h.bridge._active_plan is good
+    assert h.bridge.active_plan is good
     errors = [s for m in h.diag for s in m.status if s.level == DiagnosticStatus.ERROR]
     assert errors and any('NaN' in s.message for s in errors)
     assert any('joint_names' in s.message for s in errors)
@@ -288,22 +288,22 @@ def test_footsteps_in_single_support_are_rejected_like_the_planner_does(harness_
     before = harness_factory(FakeBackend(lift_at=0.1), real_time_factor=2.0)
     before.start()
     before.wait(lambda: before.bridge._contacts['left'].in_contact is False)
-    before.bridge._on_footsteps(path)       # no plan yet (standing up, start-up): taken
-    assert before.bridge._steps is not None
+    before.bridge.plan_inputs.on_footsteps(path)       # no plan yet (standing up, start-up): taken
+    assert before.bridge.inbox.steps is not None
     standing = harness_factory(FakeBackend(), real_time_factor=2.0, wait_for_plan=True)
     standing.publish_plan(0)
     standing.start()
-    standing.wait(lambda: standing.bridge._active_plan is not None)
-    standing.bridge._on_footsteps(path)     # walking, both feet down: taken
-    assert standing.bridge._steps is not None
+    standing.wait(lambda: standing.bridge.active_plan is not None)
+    standing.bridge.plan_inputs.on_footsteps(path)     # walking, both feet down: taken
+    assert standing.bridge.inbox.steps is not None
     lifted = harness_factory(FakeBackend(lift_at=0.1), real_time_factor=2.0,
                              wait_for_plan=True)
     lifted.publish_plan(0)
     lifted.start()
     lifted.wait(lambda: lifted.bridge._contacts['left'].in_contact is False)
-    lifted.bridge._on_footsteps(path)       # walking, left foot in the air: rejected
-    assert lifted.bridge._steps is None
-    values = lifted.bridge.diagnostic_values()
+    lifted.bridge.plan_inputs.on_footsteps(path)       # walking, left foot in the air: rejected
+    assert lifted.bridge.inbox.steps is None
+    values = lifted.bridge.diagnostics.values()
     assert values['errors'] == '1' and 'left foot is off the ground' in values['last_error']
 
 
@@ -316,14 +316,14 @@ def test_lockstep_holds_sim_time_until_the_replan(harness_factory):
     h.start()
     h.wait(lambda: len(backend.plans_seen) == 1)
     # the contact change is committed after the debounce; then sim time stops
-    h.wait(lambda: h.bridge._waiting_since is not None)
+    h.wait(lambda: h.bridge.lockstep.waiting)
     held = h.bridge.sim_ns
     time.sleep(0.5)
     assert h.bridge.sim_ns == held
     assert 0.4e9 <= held <= 0.43e9
     h.publish_plan(held)                        # the planner's replan, stamped "now"
     h.wait(lambda: h.bridge.sim_ns > held + 50_000_000)
-    values = h.bridge.diagnostic_values()
+    values = h.bridge.diagnostics.values()
     assert values['lockstep_waits'] == '1' and values['lockstep_timeouts'] == '0'
     assert float(values['replan_lag_sim_ms_median']) == pytest.approx(0.0)
     assert float(values['lockstep_wait_wall_ms_median']) >= 400.0
@@ -349,7 +349,7 @@ def test_an_older_plan_arriving_late_is_ignored(harness_factory):
     h.start()
     h.wait(lambda: len(backend.plans_seen) == 1)
     h.publish_plan(100_000_000)                  # e.g. re-delivered history
-    h.wait(lambda: h.bridge.diagnostic_values()['stale_plans_ignored'] == '1')
+    h.wait(lambda: h.bridge.diagnostics.values()['stale_plans_ignored'] == '1')
     time.sleep(0.05)
     assert [p.stamp_ns for p in backend.plans_seen] == [200_000_000]
     h.publish_plan(300_000_000)                  # a newer one is taken
@@ -363,12 +363,12 @@ def test_without_lockstep_the_lag_is_measured(harness_factory):
                         wait_for_plan=True)
     h.publish_plan(0)
     h.start()
-    h.wait(lambda: h.bridge.diagnostic_values()['contact_changes'] == '1')
+    h.wait(lambda: h.bridge.diagnostics.values()['contact_changes'] == '1')
     changed_at = h.bridge.sim_ns
     time.sleep(0.1)
     h.publish_plan(changed_at)
-    h.wait(lambda: h.bridge.diagnostic_values()['replan_lag_sim_ms_median'] != 'nan')
-    lag = float(h.bridge.diagnostic_values()['replan_lag_sim_ms_median'])
+    h.wait(lambda: h.bridge.diagnostics.values()['replan_lag_sim_ms_median'] != 'nan')
+    lag = float(h.bridge.diagnostics.values()['replan_lag_sim_ms_median'])
     assert 50.0 < lag < 1000.0
 
 
@@ -379,8 +379,8 @@ def test_fall_is_reported(harness_factory):
     h.wait(lambda: True in h.fallen)
     h.wait(lambda: any(s.level == DiagnosticStatus.ERROR and 'fell' in s.message
                        for m in h.diag for s in m.status))
-    assert h.bridge.diagnostic_values()['fall_reason'] == 'scripted fall'
-    assert float(h.bridge.diagnostic_values()['fall_time_s']) == pytest.approx(0.3, abs=0.01)
+    assert h.bridge.diagnostics.values()['fall_reason'] == 'scripted fall'
+    assert float(h.bridge.diagnostics.values()['fall_time_s']) == pytest.approx(0.3, abs=0.01)
     # the controller stops at the fall (the backend then only damps the joints)
     assert backend.control_stopped_at == pytest.approx(0.3, abs=0.01)
 

@@ -5,15 +5,16 @@ Pure (no ROS): the node declares :data:`PARAMETERS` with descriptors built
 from the ranges given here, and its set-parameters callback refuses what
 :func:`parameter_error` names. The ranges are enforced by ROS from the
 descriptors; the checks here are the ones a range cannot express.
+:func:`backend_arguments` turns the parameters into the simulator's.
 """
 
 import math
-from typing import Callable, Optional
+from typing import Callable, Dict, Optional
 
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE, MIN_CONTACT_HYSTERESIS
 from zmp_lqr_ros.contact_schedule import StepTiming
 from zmp_lqr_ros.robot.sensors import SensorParameters
-from zmp_lqr_ros.robot.sim_backend import CONTROLLERS
+from zmp_lqr_ros.robot.sim_backend import CONTROLLERS, SENSING_MODES
 
 PARAMETERS = {
     # name: (default, description, lo, hi, read_only)
@@ -140,3 +141,16 @@ def step_timing(value: Callable[[str], object]) -> StepTiming:
                       double_support=value('double_support_duration'),
                       initial_shift=value('initial_shift_duration'),
                       final_settle=value('final_settle_duration'))
+
+
+def backend_arguments(value: Callable[[str], object]) -> Dict[str, object]:
+    """Return PyBulletBackend's keyword arguments from the node's parameters (SI units)."""
+    if value('sensing') not in SENSING_MODES:
+        raise ValueError(f"sensing must be one of {SENSING_MODES}, got {value('sensing')!r}")
+    return dict(gui=value('gui'), rate=value('physics_rate'), sensing=value('sensing'),
+                sensor_parameters=sensor_parameters(value),
+                initial_pose=list(value('initial_pose')), stance_width=value('stance_width'),
+                fall_height=value('fall_height'), fall_tilt=math.radians(value('fall_tilt_deg')),
+                control_period=1.0 / value('control_rate'),
+                foot_tracking_gain_scale=value('foot_tracking_gain_scale'),
+                feedback_gain_scale=value('feedback_gain_scale'), controller=value('controller'))
