@@ -1,6 +1,6 @@
 """Test helper: a core plan behind the query methods PyBulletBackend samples."""
 
-from zmp_lqr_ros.robot.walking_controller import PlanSampler
+from zmp_lqr_ros.robot.reference_sample import PlanSampler
 from zmp_lqr_ros.trajectory_interpolation import PlanPoint
 
 

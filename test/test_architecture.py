@@ -42,6 +42,10 @@ PURE_MODULES = [
     'zmp_lqr_ros.robot.leg_ik',
     'zmp_lqr_ros.robot.tuple_math',
     'zmp_lqr_ros.robot.walking_controller',
+    'zmp_lqr_ros.robot.reference_sample',
+    'zmp_lqr_ros.robot.stance_wrench',
+    'zmp_lqr_ros.robot.swing_foot',
+    'zmp_lqr_ros.robot.joint_torques',
     'zmp_lqr_ros.robot.dynamics',
     'zmp_lqr_ros.robot.contact_model',
     'zmp_lqr_ros.robot.qp_problem',
@@ -160,7 +164,8 @@ def test_no_planning_or_control_code_reads_ground_truth():
 def test_the_controller_and_estimator_import_no_simulator():
     package = Path(__file__).resolve().parent.parent / 'zmp_lqr_ros'
     paths = [package / 'robot' / f'{name}.py' for name in (
-        'walking_controller', 'qp_controller', 'qp_problem', 'contact_model', 'dynamics')]
+        'walking_controller', 'reference_sample', 'stance_wrench', 'swing_foot', 'joint_torques',
+        'qp_controller', 'qp_problem', 'contact_model', 'dynamics')]
     paths += sorted((package / 'estimation').glob('*.py'))
     for path in paths:
         for node in ast.walk(ast.parse(path.read_text())):

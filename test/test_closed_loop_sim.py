@@ -19,8 +19,9 @@ from zmp_lqr_ros.footsteps import (
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import WALK_COM_HEIGHT
+from zmp_lqr_ros.robot.reference_sample import PlanSampler
 from zmp_lqr_ros.robot.simulator import GRAVITY, Simulator
-from zmp_lqr_ros.robot.walking_controller import PlanSampler, WalkingController
+from zmp_lqr_ros.robot.walking_controller import WalkingController
 
 pytestmark = pytest.mark.sim
 

@@ -18,8 +18,8 @@ from zmp_lqr_ros.robot.leg_ik import rot_z
 from zmp_lqr_ros.robot.model import SIDES, SOLE_X_RANGE, SOLE_Y_RANGE_LEFT, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.qp_controller import (
     com_hamiltonian, lqr_terms, QpController, QpGains)
+from zmp_lqr_ros.robot.reference_sample import PlanSampler, ReferenceSample
 from zmp_lqr_ros.robot.simulator import cop_from_wrench, Simulator
-from zmp_lqr_ros.robot.walking_controller import PlanSampler, ReferenceSample
 
 pytestmark = pytest.mark.sim
 

@@ -25,7 +25,7 @@ from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import SIDES, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.qp_problem import (
     com_hamiltonian, lqr_terms, N_TORQUE, NB, NV, QpGains, QpProblem)
-from zmp_lqr_ros.robot.walking_controller import ReferenceSample
+from zmp_lqr_ros.robot.reference_sample import ReferenceSample
 
 GRAVITY = 9.81
 SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED

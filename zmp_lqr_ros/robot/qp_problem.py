@@ -33,7 +33,7 @@ from zmp_lqr_ros.robot.contact_model import (
 from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
 from zmp_lqr_ros.robot.leg_ik import rot_z, yaw_of
 from zmp_lqr_ros.robot.model import nominal_joint_positions, SIDES
-from zmp_lqr_ros.robot.walking_controller import ReferenceSample
+from zmp_lqr_ros.robot.reference_sample import ReferenceSample
 
 INFINITY = 1e20
 NV = 22

@@ -27,8 +27,9 @@ from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEst
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, SIDES
+from zmp_lqr_ros.robot.reference_sample import ReferenceSample
 from zmp_lqr_ros.robot.sensors import RobotSensors, SensorParameters
-from zmp_lqr_ros.robot.walking_controller import ReferenceSample, WalkingController
+from zmp_lqr_ros.robot.walking_controller import WalkingController
 
 #: Physics time the robot stands before the clock starts (s).
 SETTLE_TIME = 0.05

@@ -33,6 +33,11 @@ cost-to-go):
    pelvis pose) to joint PD torques with gravity compensation.
 5. Trunk joints: PD to upright plus gravity compensation. All torques are
    clipped to the URDF effort limits.
+
+The steps live in their modules: the reference (robot.reference_sample),
+the COP and stance wrench (robot.stance_wrench), the swing foot
+(robot.swing_foot) and the torques (robot.joint_torques); this module holds
+the gains, the contact events and the tick that chains them.
 """
 
 from dataclasses import dataclass, field
@@ -42,135 +47,14 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from zmp_lqr_ros.robot.contact_model import Touchdown
-from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_z, wrap_angle, yaw_of
+from zmp_lqr_ros.robot.joint_torques import JointTorques
+from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_z, yaw_of
 from zmp_lqr_ros.robot.model import (
-    ACTUATED_JOINTS, LEG_SLICE, load_model, RobotModel, SIDES, SOLE_X_RANGE,
-    SOLE_Y_RANGE_LEFT, TRUNK_JOINTS, WALK_COM_HEIGHT, WALK_PELVIS_HEIGHT)
-
-GRAVITY = 9.81
-#: COM hold gain (about K1 of ZmpLqr(1.14, I, 1e-3 I)) for ReferenceSample.hold.
-HOLD_K1 = np.array([[-8.3, 0.0, -5.7, 0.0], [0.0, -8.3, 0.0, -5.7]])
-
-
-@dataclass
-class ReferenceSample:
-    """
-    The planner's outputs at time t, as the ROS messages carry them.
-
-    com/com_velocity/com_acceleration: nominal COM (2,) each (com_reference);
-    zmp: desired ZMP y_d(t) (2,); k2 (2,), s2 (4,), K1 (2, 4), S1 (4, 4) and
-    zmp_final (2,) from lqr_gains.
-    """
-
-    t: float
-    com: np.ndarray
-    com_velocity: np.ndarray
-    com_acceleration: np.ndarray
-    zmp: np.ndarray
-    k2: np.ndarray
-    s2: np.ndarray
-    K1: np.ndarray
-    S1: np.ndarray
-    zmp_final: np.ndarray
-
-    _SHAPES = (('com', (2,)), ('com_velocity', (2,)), ('com_acceleration', (2,)),
-               ('zmp', (2,)), ('k2', (2,)), ('s2', (4,)), ('K1', (2, 4)), ('S1', (4, 4)),
-               ('zmp_final', (2,)))
-
-    def __post_init__(self):
-        self.t = float(self.t)
-        if not math.isfinite(self.t):
-            raise ValueError('reference time must be finite')
-        total = 0.0
-        for name, shape in self._SHAPES:
-            value = np.asarray(getattr(self, name), dtype=float)
-            if value.shape != shape:
-                raise ValueError(f'reference {name} must have shape {shape}, got {value.shape}')
-            total += np.add.reduce(value, axis=None)
-            setattr(self, name, value)
-        if not math.isfinite(total):     # NaN or inf anywhere makes the sum non-finite
-            for name, _ in self._SHAPES:
-                if not math.isfinite(getattr(self, name).sum()):
-                    raise ValueError(f'reference {name} must be finite')
-
-    @classmethod
-    def trusted(cls, t, com, com_velocity, com_acceleration, zmp, k2, s2, K1, S1, zmp_final
-                ) -> 'ReferenceSample':
-        """Build a sample from float arrays of the right shapes without checking them."""
-        sample = cls.__new__(cls)
-        sample.t, sample.com, sample.com_velocity = t, com, com_velocity
-        sample.com_acceleration, sample.zmp, sample.k2, sample.s2 = com_acceleration, zmp, k2, s2
-        sample.K1, sample.S1, sample.zmp_final = K1, S1, zmp_final
-        return sample
-
-    @classmethod
-    def hold(cls, t: float, point, K1: Optional[np.ndarray] = None,
-             S1: Optional[np.ndarray] = None) -> 'ReferenceSample':
-        """
-        Return a sample that holds the COM over ``point`` (2,) (standing still).
-
-        With k2 = s2 = 0 and zmp_final = point, eq. 20 is u = K1 (x - [point; 0]).
-        K1 defaults to HOLD_K1 (about the LQR gain of the walking defaults).
-        """
-        point = np.asarray(point, dtype=float).reshape(2)
-        zero2 = np.zeros(2)
-        return cls(t, point, zero2, zero2, point, zero2, np.zeros(4),
-                   HOLD_K1 if K1 is None else K1, np.eye(4) if S1 is None else S1, point)
-
-    def control(self, x: np.ndarray) -> np.ndarray:
-        """Return u = K1 (x - [zmp_final; 0]) + k2 (eq. 20)."""
-        xbar = np.asarray(x, dtype=float).copy()
-        xbar[:2] -= self.zmp_final
-        return self.K1 @ xbar + self.k2
-
-
-def sample_plan(plan, t: float) -> ReferenceSample:
-    """Return the ReferenceSample of a ``zmp_lqr_ros.lqr`` plan at time t."""
-    state = plan.com_state(t)
-    return ReferenceSample(
-        t=t, com=state[:2], com_velocity=state[2:], com_acceleration=plan.com_acceleration(t),
-        zmp=plan.zmp(t), k2=plan.k2(t), s2=plan.s2(t), K1=plan.lqr.K1, S1=plan.lqr.S1,
-        zmp_final=plan.zmp_final)
-
-
-class PlanSampler:
-    """
-    ReferenceSamples of a ``zmp_lqr_ros.lqr`` plan, tabulated once on a grid.
-
-    Evaluating the closed-form plan costs far more than a control tick can
-    afford; like the ROS bridge (which interpolates the published messages)
-    this samples the plan every ``dt`` seconds up to ``horizon`` seconds past
-    t_final and interpolates linearly in between (COM, ZMP and gains).
-    """
-
-    def __init__(self, plan, dt: float = 0.002, horizon: float = 10.0):
-        """Tabulate the plan on [breaks[0], t_final + horizon] every dt seconds."""
-        if not (dt > 0.0 and math.isfinite(dt)):
-            raise ValueError(f'dt must be positive, got {dt}')
-        self.plan = plan
-        self.t0 = float(plan.breaks[0])
-        self.dt = float(dt)
-        times = np.arange(self.t0, plan.t_final + horizon + dt, dt)
-        self._table = np.hstack([plan.com_state(times), plan.com_acceleration(times),
-                                 plan.zmp(times), plan.k2(times), plan.s2(times)])
-        self._last = len(times) - 1
-        self.K1 = np.array(plan.lqr.K1, dtype=float)
-        self.S1 = np.array(plan.lqr.S1, dtype=float)
-        self.zmp_final = np.array(plan.zmp_final, dtype=float)
-
-    def __call__(self, t: float) -> ReferenceSample:
-        """Return the sample at time t (clamped to the table)."""
-        x = (float(t) - self.t0) / self.dt
-        if x <= 0.0:
-            row = self._table[0]
-        elif x >= self._last:
-            row = self._table[self._last]
-        else:
-            i = int(x)
-            f = x - i
-            row = (1.0 - f) * self._table[i] + f * self._table[i + 1]
-        return ReferenceSample.trusted(t, row[0:2], row[2:4], row[4:6], row[6:8], row[8:10],
-                                       row[10:14], self.K1, self.S1, self.zmp_final)
+    ACTUATED_JOINTS, LEG_SLICE, load_model, RobotModel, SIDES, WALK_COM_HEIGHT, WALK_PELVIS_HEIGHT)
+from zmp_lqr_ros.robot.reference_sample import ReferenceSample
+from zmp_lqr_ros.robot.stance_wrench import (
+    distribute_cop, GRAVITY, sole_half_extents, stance_wrench)
+from zmp_lqr_ros.robot.swing_foot import start_swing_tracker, swing_sole_target, SwingTracker
 
 
 @dataclass
@@ -229,31 +113,6 @@ class ControllerOutput:
     ik_exact: bool = True
 
 
-def minimum_jerk(s: float):
-    """Return h(s) = 10 s^3 - 15 s^4 + 6 s^5 and dh/ds, s clipped to [0, 1]."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s)), 30.0 * s * s * (1.0 - s) ** 2
-
-
-class SwingTracker:
-    """Second-order task-space tracker of the swing-foot x, y reference."""
-
-    def __init__(self, position, kp: float, kd: float):
-        """Start at rest at ``position`` (2,) with gains kp (1/s^2), kd (1/s)."""
-        self.position = np.array(position, dtype=float)
-        self.velocity = np.zeros(2)
-        self.kp = float(kp)
-        self.kd = float(kd)
-
-    def update(self, reference, reference_velocity, dt: float) -> np.ndarray:
-        """Advance dt toward the reference (semi-implicit Euler); return the position."""
-        acc = (self.kp * (np.asarray(reference) - self.position)
-               + self.kd * (np.asarray(reference_velocity) - self.velocity))
-        self.velocity = self.velocity + dt * acc
-        self.position = self.position + dt * self.velocity
-        return self.position
-
-
 class WalkingController:
     """The pure whole-body walking controller (no ROS, no PyBullet)."""
 
@@ -287,40 +146,15 @@ class WalkingController:
         self.mass = self.model.total_mass
         self._lower = self.model.lower_limits()
         self._upper = self.model.upper_limits()
-        self._trunk_setup()
-        self._trunk_tuples = [(tuple(arm.tolist()), tuple(axis.tolist()), float(mass))
-                              for arm, axis, mass in self._trunk]
-        self._set_gain_lists()
-        x_lo, x_hi = SOLE_X_RANGE
-        y_lo, y_hi = SOLE_Y_RANGE_LEFT
-        # sole rectangle around the sole centre, shrunk by the margin
-        self._half_length = max(0.5 * (x_hi - x_lo) - cop_margin, 0.0)
-        self._half_width = max(0.5 * (y_hi - y_lo) - cop_margin, 0.0)
+        self._joint_torques = JointTorques(self.model, self.legs, self.gains, self.efforts)
+        self._half_length, self._half_width = sole_half_extents(cop_margin)
         self.touchdowns: List[Touchdown] = []
         self.output = ControllerOutput()
         self._initialised = False
 
     def _set_gain_lists(self) -> None:
-        """Cache the joint gains as float lists for the scalar torque code."""
-        g = self.gains
-        self._trunk_kp = [float(v) for v in g.trunk_kp]
-        self._trunk_kd = [float(v) for v in g.trunk_kd]
-        self._swing_kp = [float(v) for v in g.swing_kp]
-        self._swing_kd = [float(v) for v in g.swing_kd]
-        self._stance_kd = [float(v) for v in g.stance_kd]
-
-    def _trunk_setup(self) -> None:
-        """Precompute the upper-body gravity moments for the back and neck joints."""
-        model = self.model
-        self._trunk = []
-        for name in TRUNK_JOINTS:
-            joint = model.joint(name)
-            links = model.subtree_links(joint.child)
-            mass = sum(model.links[n].mass for n in links)
-            com = sum(model.links[n].mass * (model.link_origin_zero(n) + model.links[n].com)
-                      for n in links) / mass
-            self._trunk.append((com - model.link_origin_zero(joint.child),
-                                np.array(joint.axis), mass))
+        """Cache the joint gains of ``self.gains`` for the scalar torque code."""
+        self._joint_torques.set_gains(self.gains)
 
     # ---- state -----------------------------------------------------------------
     def reset(self, state) -> None:
@@ -359,14 +193,16 @@ class WalkingController:
         # 2. the COP that gives the measured COM the acceleration u (LIPM, eq. 2),
         #    limited to the soles in support
         zmp_des = x_meas[:2] - self.com_height / GRAVITY * u
-        points, shares, zmp = self._distribute_cop(zmp_des, support)
+        points, shares, zmp = distribute_cop(zmp_des, support, self._holds,
+                                             self._half_length, self._half_width)
         # 3. stance wrench: vertical force for the pelvis height, horizontal force
         #    through the COM from the achieved COP, orientation moment on the trunk
         targets = {side: (self._swing_target(side, phase, t, state) if side == phase.swing_side
                           else self._holds[side]) for side in SIDES}
         yaw = math.atan2(math.sin(targets['left'][3]) + math.sin(targets['right'][3]),
                          math.cos(targets['left'][3]) + math.cos(targets['right'][3]))
-        force, moment = self._stance_wrench(state, zmp, yaw)
+        force, moment = stance_wrench(state, zmp, yaw, self.gains, self.mass,
+                                      self.pelvis_height)
         # 4. swing leg IK from the measured pelvis pose, joint PD; stance legs J^T
         q_des = np.array(state.q, dtype=float)
         q_des[:4] = 0.0
@@ -382,53 +218,13 @@ class WalkingController:
         q_des = np.clip(q_des, self._lower, self._upper)
         qd_des = (q_des - self._q_des_prev) / self.dt
         self._q_des_prev = q_des
-        tau = self._torques(state, q_des, qd_des, support, points, shares, force, moment)
+        tau = self._joint_torques(state, q_des, qd_des, support, points, shares, force, moment)
         self.output = ControllerOutput(
             t=t, u=u, com_state=x_meas, zmp_desired=zmp_des, zmp_command=zmp,
             ground_force=force, pelvis_yaw=yaw,
             foot_targets={s: np.array(targets[s]) for s in SIDES},
             q_desired=q_des, torques=tau, support=support, ik_exact=exact)
         return tau
-
-    def _distribute_cop(self, zmp_des, support):
-        """Split the desired COP over the support soles; return points, shares, COP."""
-        if len(support) == 1:
-            side = support[0]
-            point = self._clip_to_sole(side, zmp_des)
-            return {side: point}, {side: 1.0}, point[:2]
-        pl, pr = self._holds['left'][:2], self._holds['right'][:2]
-        d = pl - pr
-        alpha = float(np.clip((zmp_des - pr) @ d / max(d @ d, 1e-9), 0.0, 1.0))
-        centre = alpha * pl + (1.0 - alpha) * pr
-        offset = zmp_des - centre
-        points = {side: self._clip_to_sole(side, self._holds[side][:2] + offset)
-                  for side in SIDES}
-        zmp = alpha * points['left'][:2] + (1.0 - alpha) * points['right'][:2]
-        return points, {'left': alpha, 'right': 1.0 - alpha}, zmp
-
-    def _stance_wrench(self, state, zmp, yaw):
-        """Return the total ground force (3,) and trunk moment (3,) to apply."""
-        g = self.gains
-        height = float(state.pelvis_position[2])
-        fz = self.mass * (GRAVITY + g.height_kp * (self.pelvis_height - height)
-                          - g.height_kd * float(state.pelvis_velocity[2]))
-        fz = max(fz, 0.0)
-        cx, cy, cz = state.com_position.tolist()
-        lever = max(cz, 0.3)
-        force = np.array([fz * (cx - zmp[0]) / lever, fz * (cy - zmp[1]) / lever, fz])
-        # orientation error E = Rz(yaw)^T R of the pelvis against upright with the
-        # commanded yaw; its small-angle rotation vector, rotated back to the world
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, _) = state.pelvis_rotation.tolist()
-        c, s = math.cos(yaw), math.sin(yaw)
-        e21, e12 = r21, -s * r02 + c * r12
-        e02, e20 = c * r02 + s * r12, r20
-        e10, e01 = -s * r00 + c * r10, c * r01 + s * r11
-        v0, v1, v2 = 0.5 * (e21 - e12), 0.5 * (e02 - e20), 0.5 * (e10 - e01)
-        wx, wy, wz = c * v0 - s * v1, s * v0 + c * v1, v2
-        ox, oy, oz = state.pelvis_angular_velocity.tolist()
-        moment = np.array([-g.tilt_kp * wx - g.tilt_kd * ox, -g.tilt_kp * wy - g.tilt_kd * oy,
-                           -g.yaw_kp * wz - g.yaw_kd * oz])
-        return force, moment
 
     def _contact_events(self, state, phase) -> None:
         """Record touchdowns (hold the sensed pose) and lift-offs (start a tracker)."""
@@ -455,115 +251,13 @@ class WalkingController:
     def _new_tracker(self, side: str, state) -> SwingTracker:
         """Start a swing tracker at the held foot, at rest in the world."""
         scale = self.foot_tracking_gain_scale
-        tracker = SwingTracker(self._holds[side][:2] - state.pelvis_position[:2],
-                               scale * self.gains.foot_kp, scale * self.gains.foot_kd)
-        tracker.velocity = -np.array(state.pelvis_velocity[:2], dtype=float)
-        return tracker
+        return start_swing_tracker(self._holds[side], state, scale * self.gains.foot_kp,
+                                   scale * self.gains.foot_kd)
 
     def _swing_target(self, side: str, phase, t: float, state) -> np.ndarray:
-        """
-        Return the commanded swing sole (x, y, z, yaw) at time t.
-
-        The x, y tracker works on the foot position relative to the measured
-        pelvis (like a leg servo): with weak gains the foot lags its reference
-        and is dragged along by the pelvis sway.
-        """
-        start = self._holds[side]
-        goal = phase.swing_target
-        duration = max(phase.end - phase.start, 1e-6)
-        s = (t - phase.start) / duration
-        # x, y, yaw travel in the middle 80 % of the swing; z lifts and lands
-        s_xy = (s - 0.1) / 0.8
-        h, dh = minimum_jerk(s_xy)
-        dh = dh / (0.8 * duration) if 0.0 < s_xy < 1.0 else 0.0
-        delta = np.array([goal.x - start[0], goal.y - start[1]])
-        pelvis = state.pelvis_position[:2]
-        ref = start[:2] + h * delta - pelvis
-        ref_vel = dh * delta - state.pelvis_velocity[:2]
+        """Return the commanded swing sole (x, y, z, yaw) at time t (robot.swing_foot)."""
         tracker = self._trackers.get(side)
         if tracker is None:
             tracker = self._trackers[side] = self._new_tracker(side, state)
-        xy = tracker.update(ref, ref_vel, self.dt) + pelvis
-        sc = min(max(s, 0.0), 1.0)
-        z = self.step_height * 64.0 * sc ** 3 * (1.0 - sc) ** 3
-        yaw = start[3] + h * wrap_angle(goal.yaw - start[3])
-        return np.array([xy[0], xy[1], z, yaw])
-
-    def _torques(self, state, q_des, qd_des, support, points, shares, force, moment
-                 ) -> np.ndarray:
-        """Return the joint torques, clipped to the effort limits (scalar code)."""
-        q, qd = state.q.tolist(), state.qd.tolist()
-        qdes, qddes = q_des.tolist(), qd_des.tolist()
-        r0 = tuple(state.pelvis_rotation.ravel().tolist())
-        p0 = tuple(state.pelvis_position.tolist())
-        tau = [0.0] * len(ACTUATED_JOINTS)
-        # trunk: PD to upright plus the gravity of the links above each joint
-        for i, (arm, axis, mass) in enumerate(self._trunk_tuples):
-            ax, ay = r0[0] * arm[0] + r0[1] * arm[1] + r0[2] * arm[2], \
-                r0[3] * arm[0] + r0[4] * arm[1] + r0[5] * arm[2]
-            wx, wy = r0[0] * axis[0] + r0[1] * axis[1] + r0[2] * axis[2], \
-                r0[3] * axis[0] + r0[4] * axis[1] + r0[5] * axis[2]
-            tau[i] = (self._trunk_kp[i] * (qdes[i] - q[i]) + self._trunk_kd[i] * (qddes[i] - qd[i])
-                      + mass * GRAVITY * (wx * ay - wy * ax))
-        force_l, moment_l = force.tolist(), moment.tolist()
-        for side in SIDES:
-            sl = LEG_SLICE[side]
-            start = sl.start
-            wrench = None
-            if side in support:
-                share = shares.get(side, 0.0)
-                if share > 0.0:
-                    wrench = [share * v for v in force_l] + [share * v for v in moment_l] + \
-                        points[side].tolist()
-                kd = self._stance_kd
-                pd = [-kd[j] * qd[start + j] for j in range(6)]
-            else:
-                kp, kd = self._swing_kp, self._swing_kd
-                pd = [kp[j] * (qdes[start + j] - q[start + j])
-                      + kd[j] * (qddes[start + j] - qd[start + j]) for j in range(6)]
-            static = self._leg_static_torques(side, q[sl], p0, r0, wrench)
-            for j in range(6):
-                tau[start + j] = pd[j] + static[j]
-        return np.clip(np.array(tau), -self.efforts, self.efforts)
-
-    def _leg_static_torques(self, side, q, p0, r0, wrench):
-        """
-        Return the leg torques that hold its links against gravity and apply a foot wrench.
-
-        tau_j = -a_j . [sum over the links distal to joint j of (c_l - p_j) x m_l g
-        + (c - p_j) x f + m] for the ground wrench (f at point c, moment m) on
-        the foot, i.e. tau = -J^T w plus gravity compensation (scalar code).
-        """
-        leg = self.legs[side]
-        positions, axes, coms, _, _ = leg.frame_tuples(q, p0, r0)
-        out = [0.0] * 6
-        cwx = cwy = ws = 0.0
-        if wrench is not None:
-            fx, fy, fz, nx, ny, nz, cx, cy, cz = wrench
-        for j in range(5, -1, -1):
-            w = -GRAVITY * leg._masses[j]       # link j is the child of joint j
-            com = coms[j]
-            cwx += com[0] * w
-            cwy += com[1] * w
-            ws += w
-            px, py, pz = positions[j]
-            mx = cwy - py * ws
-            my = px * ws - cwx
-            mz = 0.0
-            if wrench is not None:
-                rx, ry, rz = cx - px, cy - py, cz - pz
-                mx += ry * fz - rz * fy + nx
-                my += rz * fx - rx * fz + ny
-                mz += rx * fy - ry * fx + nz
-            ax, ay, az = axes[j]
-            out[j] = -(ax * mx + ay * my + az * mz)
-        return out
-
-    def _clip_to_sole(self, side: str, point) -> np.ndarray:
-        """Return a ground point clipped into the held sole rectangle of a foot."""
-        x, y, _, yaw = self._holds[side]
-        c, s = math.cos(yaw), math.sin(yaw)
-        dx, dy = point[0] - x, point[1] - y
-        lx = min(max(c * dx + s * dy, -self._half_length), self._half_length)
-        ly = min(max(-s * dx + c * dy, -self._half_width), self._half_width)
-        return np.array([x + c * lx - s * ly, y + s * lx + c * ly, 0.0])
+        return swing_sole_target(self._holds[side], phase, t, state, tracker, self.dt,
+                                 self.step_height)
