@@ -40,6 +40,7 @@ PURE_MODULES = [
     'zmp_lqr_ros.plotting',
     'zmp_lqr_ros.robot.model',
     'zmp_lqr_ros.robot.leg_ik',
+    'zmp_lqr_ros.robot.rotations',
     'zmp_lqr_ros.robot.tuple_math',
     'zmp_lqr_ros.robot.walking_controller',
     'zmp_lqr_ros.robot.reference_sample',

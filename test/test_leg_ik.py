@@ -7,10 +7,11 @@ import pybullet
 import pytest
 
 from zmp_lqr_ros.resources import urdf_path
-from zmp_lqr_ros.robot.leg_ik import (
-    LegKinematics, matrix_to_quat, quat_to_matrix, rot_x, rot_y, rot_z, rpy_matrix)
+from zmp_lqr_ros.robot.leg_ik import LegKinematics
 from zmp_lqr_ros.robot.model import SOLE_LINKS
 from zmp_lqr_ros.robot import tuple_math
+from zmp_lqr_ros.robot.rotations import (
+    matrix_to_quat, quat_to_matrix, rot_x, rot_y, rot_z, rpy_matrix)
 
 
 @pytest.fixture(scope='module')

@@ -14,11 +14,11 @@ from zmp_lqr_ros.footsteps import build_zmp_reference, ContactPhase, Footstep, S
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.contact_model import (
     cone_edges, ContactRoles, sole_contact_points, SoleCone, SwingPath)
-from zmp_lqr_ros.robot.leg_ik import rot_z
 from zmp_lqr_ros.robot.model import SIDES, SOLE_X_RANGE, SOLE_Y_RANGE_LEFT, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.qp_controller import (
     com_hamiltonian, lqr_terms, QpController, QpGains)
 from zmp_lqr_ros.robot.reference_sample import PlanSampler, ReferenceSample
+from zmp_lqr_ros.robot.rotations import rot_z
 from zmp_lqr_ros.robot.simulator import cop_from_wrench, Simulator
 
 pytestmark = pytest.mark.sim

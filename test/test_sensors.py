@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from zmp_lqr_ros.robot.leg_ik import rot_x, rot_z, yaw_of
 from zmp_lqr_ros.robot.model import nominal_joint_positions, SIDES
+from zmp_lqr_ros.robot.rotations import rot_x, rot_z, yaw_of
 from zmp_lqr_ros.robot.sensors import GRAVITY_VECTOR, RobotSensors, SensorParameters
 from zmp_lqr_ros.robot.simulator import FootContact, RobotState
 

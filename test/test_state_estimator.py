@@ -20,8 +20,9 @@ from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEst
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.resources import config_path
-from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_x, rot_z, yaw_of
+from zmp_lqr_ros.robot.leg_ik import BodyKinematics
 from zmp_lqr_ros.robot.model import LEG_SLICE, nominal_joint_positions, SIDES, WALK_COM_HEIGHT
+from zmp_lqr_ros.robot.rotations import rot_x, rot_z, yaw_of
 from zmp_lqr_ros.robot.sensors import SensorParameters, SensorReadings
 
 #: Bounds over the paper walk (measured on this branch: pelvis drift 4 mm, yaw 3 mrad,

@@ -6,7 +6,7 @@ import pytest
 from zmp_lqr_ros import video
 from zmp_lqr_ros.walk_recording import WalkRecording
 from zmp_lqr_ros.robot.model import ACTUATED_JOINTS
-from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
+from zmp_lqr_ros.robot.rotations import matrix_to_quat
 from zmp_lqr_ros.robot.simulator import Simulator
 
 pytestmark = pytest.mark.sim

@@ -7,9 +7,10 @@ import pytest
 
 from zmp_lqr_ros.footstep_plans import generate_plan
 from zmp_lqr_ros.lqr import ZmpLqr
-from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_z
+from zmp_lqr_ros.robot.leg_ik import BodyKinematics
 from zmp_lqr_ros.robot.model import LEG_SLICE, load_model, nominal_joint_positions
 from zmp_lqr_ros.robot.reference_sample import PlanSampler, ReferenceSample, sample_plan
+from zmp_lqr_ros.robot.rotations import rot_z
 from zmp_lqr_ros.robot.simulator import FootContact, RobotState
 from zmp_lqr_ros.robot.swing_foot import minimum_jerk, SwingTracker
 from zmp_lqr_ros.robot.walking_controller import WalkingController

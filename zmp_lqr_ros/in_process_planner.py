@@ -14,8 +14,8 @@ import numpy as np
 
 from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.replanning import WalkingSession
-from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import SIDES, WALK_COM_HEIGHT
+from zmp_lqr_ros.robot.rotations import yaw_of
 
 #: The planner node's defaults (config/planner.yaml): contact threshold (N),
 #: hysteresis (N), debounce (s); the LQR weights and the sample period (s).

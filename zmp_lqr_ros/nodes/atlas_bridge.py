@@ -101,8 +101,8 @@ from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps
 from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
 from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time
 from zmp_lqr_ros.nodes.bridge_sensing import SensingPublisher
-from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.pybullet_check import PyBulletMissing, require_pybullet
+from zmp_lqr_ros.robot.rotations import yaw_of
 from zmp_lqr_ros.robot.sim_backend import PyBulletBackend, SENSING_MODES
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 

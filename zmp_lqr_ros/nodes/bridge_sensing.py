@@ -21,7 +21,7 @@ from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME
 from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time
 from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,
                                              POSE_FIELDS, WRENCH_FIELDS)
-from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
+from zmp_lqr_ros.robot.rotations import matrix_to_quat
 
 
 class SensingPublisher:

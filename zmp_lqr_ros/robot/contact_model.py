@@ -27,7 +27,7 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.robot.leg_ik import wrap_angle
+from zmp_lqr_ros.angles import wrap_angle
 from zmp_lqr_ros.robot.model import sole_corners, sole_offset, SIDES
 
 EDGES_PER_CORNER = 4

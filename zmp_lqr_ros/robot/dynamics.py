@@ -30,8 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from zmp_lqr_ros.resources import urdf_path
-from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
 from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, load_model, SIDES, SOLE_LINKS
+from zmp_lqr_ros.robot.rotations import matrix_to_quat
 
 WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

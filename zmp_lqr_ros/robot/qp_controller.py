@@ -21,11 +21,11 @@ from proxsuite import proxqp
 from zmp_lqr_ros.robot.contact_model import (
     BETAS_PER_SOLE, ContactRoles, SwingPath, Touchdown)
 from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
-from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import SIDES, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.qp_problem import (
     com_hamiltonian, lqr_terms, N_TORQUE, NB, NV, QpGains, QpProblem)
 from zmp_lqr_ros.robot.reference_sample import ReferenceSample
+from zmp_lqr_ros.robot.rotations import yaw_of
 
 GRAVITY = 9.81
 SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED

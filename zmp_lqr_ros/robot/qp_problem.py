@@ -31,9 +31,9 @@ from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
 from zmp_lqr_ros.robot.contact_model import (
     BETAS_PER_SOLE, cone_edges, sole_contact_points, SoleCone, SwingPath)
 from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
-from zmp_lqr_ros.robot.leg_ik import rot_z, yaw_of
 from zmp_lqr_ros.robot.model import nominal_joint_positions, SIDES
 from zmp_lqr_ros.robot.reference_sample import ReferenceSample
+from zmp_lqr_ros.robot.rotations import rot_z, yaw_of
 
 INFINITY = 1e20
 NV = 22

@@ -10,7 +10,7 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.robot.leg_ik import matrix_to_quat
+from zmp_lqr_ros.robot.rotations import matrix_to_quat
 
 
 @dataclass

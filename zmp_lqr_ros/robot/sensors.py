@@ -43,8 +43,8 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from zmp_lqr_ros.robot.leg_ik import rot_x, rot_y, rot_z
 from zmp_lqr_ros.robot.model import load_model, SIDES
+from zmp_lqr_ros.robot.rotations import rot_x, rot_y, rot_z
 
 GRAVITY_VECTOR = np.array([0.0, 0.0, -9.81])
 

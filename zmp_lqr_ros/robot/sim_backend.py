@@ -25,9 +25,9 @@ import numpy as np
 
 from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
-from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, SIDES
 from zmp_lqr_ros.robot.reference_sample import ReferenceSample
+from zmp_lqr_ros.robot.rotations import yaw_of
 from zmp_lqr_ros.robot.sensors import RobotSensors, SensorParameters
 from zmp_lqr_ros.robot.walking_controller import WalkingController
 

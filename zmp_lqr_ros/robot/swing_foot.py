@@ -10,7 +10,7 @@ measured pelvis like a leg servo; z and yaw follow the reference itself.
 
 import numpy as np
 
-from zmp_lqr_ros.robot.leg_ik import wrap_angle
+from zmp_lqr_ros.angles import wrap_angle
 
 
 def minimum_jerk(s: float):
