@@ -25,6 +25,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.contact_detection',
     'zmp_lqr_ros.trajectory_samples',
     'zmp_lqr_ros.replan_restarts',
+    'zmp_lqr_ros.sensed_state',
+    'zmp_lqr_ros.footstep_progress',
     'zmp_lqr_ros.replanning',
     'zmp_lqr_ros.in_process_planner',
     'zmp_lqr_ros.trajectory_interpolation',

@@ -25,13 +25,10 @@ Step 3 is skipped when the replan can restart the last solve of the same
 reference or use the placement responses of the plan's timing
 (:mod:`zmp_lqr_ros.replan_restarts`).
 
-Timing is the plan's: contact events change where the feet are, not when the
-steps happen (the bridge follows the same touchdown stamps).  A touchdown of
-the foot of the next step, after that foot was seen lifting off, completes
-the step even before its planned touchdown time (an early touchdown), once
-``EARLY_TOUCHDOWN_FRACTION`` of its swing has passed (a foot unloaded before
-its lift-off flickers across the contact threshold where it stands); a step
-whose planned touchdown time has passed counts as taken as well.
+The plan, its schedule and the steps taken are
+:class:`~zmp_lqr_ros.footstep_progress.FootstepProgress`'s, the sensed feet
+and COM state :class:`~zmp_lqr_ros.sensed_state.SensedState`'s; this module
+holds the session's start-up and configuration, and the replan itself.
 
 Times are floats in seconds on the caller's time axis (the node uses
 seconds since the plan's t0, so that they stay exact to the nanosecond).
@@ -45,21 +42,15 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
 from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_steps
+from zmp_lqr_ros.footstep_progress import FootstepProgress
 from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep, SIDES,
                                    StepTiming)
 from zmp_lqr_ros.lqr import ZmpLqr
-from zmp_lqr_ros.plan_responses import PlacementResponses
 from zmp_lqr_ros.replan_restarts import ReplanRestarts
+from zmp_lqr_ros.sensed_state import SensedState
 from zmp_lqr_ros.trajectory_samples import PlanSampling, Replan
 from zmp_lqr_ros.validation import finite_float
-
-
-def _side(side: str) -> str:
-    if side not in SIDES:
-        raise ValueError("foot side must be 'left' or 'right', got %r" % (side,))
-    return side
 
 
 @dataclass(frozen=True)
@@ -84,12 +75,14 @@ class PlanLimits:
                        self.max_steps)
 
 
-class WalkingSession(ReplanRestarts, PlanSampling):
+class WalkingSession(FootstepProgress, SensedState, ReplanRestarts, PlanSampling):
     """
     One walk: plan, sensed feet and COM, and the held ZmpLqr (see module doc).
 
-    Replans that need no solve are :class:`ReplanRestarts`'s, the sampling of a
-    plan on its grid :class:`PlanSampling`'s.
+    The plan and its progress are :class:`FootstepProgress`'s, the
+    measurements :class:`SensedState`'s, replans that need no solve
+    :class:`ReplanRestarts`'s, the sampling of a plan on its grid
+    :class:`PlanSampling`'s.
 
     Configuration setters validate everything first and change nothing on a
     ValueError; so do set_plan and replan (the last valid plan stays).
@@ -151,277 +144,11 @@ class WalkingSession(ReplanRestarts, PlanSampling):
             raise ValueError('sample_period must be positive, got %g' % sample_period)
         self.sample_period = sample_period
 
-    def set_timing(self, timing: StepTiming) -> None:
-        """
-        Change the default timing; the current plan's schedule follows.
-
-        ValueError (nothing changed) if the current plan is infeasible with it
-        (an explicit touchdown time leaving no single support).
-        """
-        if not isinstance(timing, StepTiming):
-            raise ValueError('timing must be a StepTiming, got %s' % type(timing).__name__)
-        if self._steps:
-            full = build_zmp_reference(self._initial['left'], self._initial['right'],
-                                       self._steps, timing, t0=self._t0,
-                                       interpolation=self.interpolation,
-                                       touchdown_times=self._touchdown_times)
-            self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
-            self._planned_liftoffs = np.asarray(full.schedule.liftoff_times, dtype=float)
-            self._t_final = full.t_final
-        self.timing = timing
-
-    def set_max_state_age(self, max_age: float) -> None:
-        """Set the largest age (s) of a COM state or foot pose that a replan uses."""
-        max_age = float(max_age)
-        if not max_age > 0.0:  # inf allowed: never stale
-            raise ValueError('max_state_age must be positive, got %r' % (max_age,))
-        self.max_state_age = max_age
-
     def set_limits(self, limits: PlanLimits) -> None:
         """Set the sanity limits applied to the next plans."""
         if not isinstance(limits, PlanLimits):
             raise ValueError('limits must be a PlanLimits, got %s' % type(limits).__name__)
         self.limits = limits
-
-    @property
-    def t_final(self) -> float:
-        """Return the end of the current plan (settle included), -inf without a plan."""
-        return self._t_final
-
-    # ------------------------------------------------------------------ sensing
-
-    def update_foot_pose(self, side: str, x: float, y: float, z: float, yaw: float,
-                         stamp: Optional[float] = None) -> None:
-        """Record the sensed sole-centre pose of a foot (world frame) measured at stamp."""
-        side = _side(side)
-        values = tuple(finite_float(v, '%s foot pose' % side) for v in (x, y, z, yaw))
-        self.sensed_time[side] = None if stamp is None else finite_float(stamp, 'pose stamp')
-        self.sensed[side] = values
-        self._sensed_feet[side] = Footstep(side, values[0], values[1], values[3])  # for replans
-
-    def update_com_state(self, x0: Sequence[float], z: Optional[float] = None,
-                         stamp: Optional[float] = None) -> None:
-        """Record the measured COM state [x, y, xd, yd] (and height z) measured at stamp."""
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (4,):
-            raise ValueError('COM state must have 4 entries [x, y, xd, yd], got shape %s'
-                             % (x0.shape,))
-        if not np.all(np.isfinite(x0)):
-            raise ValueError('COM state contains NaN or inf')
-        if z is not None:
-            z = finite_float(z, 'COM height')
-        if stamp is not None:
-            stamp = finite_float(stamp, 'COM state stamp')
-        self._com_record = (x0.copy(), z, stamp)
-
-    @property
-    def com_state(self) -> Optional[np.ndarray]:
-        """Return the last measured COM state [x, y, xd, yd] (None before the first)."""
-        return None if self._com_record is None else self._com_record[0]
-
-    @property
-    def com_state_z(self) -> Optional[float]:
-        """Return the last measured COM height."""
-        return None if self._com_record is None else self._com_record[1]
-
-    def ages(self, now: float) -> Dict[str, Optional[float]]:
-        """
-        Age (s) at now of the COM state and of each foot pose.
-
-        Keys 'com_state', 'left', 'right'; None when never received, 0 for an
-        unstamped measurement (never stale) or one stamped after now.
-        """
-        out: Dict[str, Optional[float]] = {}
-        com = self._com_record
-        out['com_state'] = None if com is None else (
-            0.0 if com[2] is None else max(0.0, now - com[2]))
-        for side in SIDES:
-            stamp = self.sensed_time[side]
-            out[side] = None if self.sensed[side] is None else (
-                0.0 if stamp is None else max(0.0, now - stamp))
-        return out
-
-    def stale(self, now: float) -> Dict[str, float]:
-        """Return {name: age} of the measurements older than max_state_age at now."""
-        return {k: a for k, a in self.ages(now).items()
-                if a is not None and a > self.max_state_age}
-
-    def contact_changed(self, side: str, in_contact: bool, t: float) -> bool:
-        """
-        Record a debounced contact change of a foot at time t.
-
-        Returns True when a plan is active at t (the caller should replan).
-        A touchdown of the next step's foot after it was seen lifting off
-        completes that step (its placement becomes the sensed pose at the next
-        replan).
-        """
-        side = _side(side)
-        t = finite_float(t, 'contact event time')
-        self.contact[side] = bool(in_contact)
-        if not in_contact:
-            self._lifted[side] = t
-        elif self.active(t):
-            self._just_landed.add(side)
-            k = self.steps_taken(t)
-            lifted = self._lifted[side]
-            if (k < len(self._steps) and self._steps[k].side == side and lifted is not None
-                    and lifted >= self._completed_at and t >= self._early_touchdown_from(k)):
-                self._completed = k + 1  # an early touchdown completes the step now
-                self._completed_at = t
-        return self.active(t)
-
-    def _early_touchdown_from(self, k: int) -> float:
-        """Earliest time a touchdown lands step k: EARLY_TOUCHDOWN_FRACTION into its swing."""
-        liftoff, touchdown = self._planned_liftoffs[k], self._planned_touchdowns[k]
-        return float(liftoff + EARLY_TOUCHDOWN_FRACTION * (touchdown - liftoff))
-
-    # ------------------------------------------------------------------ planning
-
-    def _clear_plan(self) -> None:
-        self._steps: List[Footstep] = []
-        self._initial: Dict[str, Footstep] = {}
-        self._touchdown_times: List[Optional[float]] = []
-        self._planned_touchdowns = np.zeros(0)
-        self._planned_liftoffs = np.zeros(0)
-        self._t0 = 0.0
-        self._t_final = -math.inf
-        self._completed = 0
-        self._completed_at = -math.inf
-        self._just_landed = set()
-        self._full_cache = None
-        self._grid_cache = None
-        self._gains_cache = None
-        self._base: Optional[Tuple[Replan, float]] = None   # last solved replan (restarts)
-        self._responses: Optional[Tuple[tuple, PlacementResponses]] = None
-        self.responses_error = ''
-        self.last: Optional[Replan] = None
-
-    @property
-    def has_plan(self) -> bool:
-        """Return True once a plan was accepted."""
-        return self.last is not None
-
-    def active(self, now: float) -> bool:
-        """Return True when a plan is loaded and not finished at now."""
-        return self.last is not None and now < self._t_final
-
-    @property
-    def steps(self) -> List[Footstep]:
-        """Return the plan's steps with the sensed placements substituted so far."""
-        return list(self._steps)
-
-    @property
-    def initial_feet(self) -> Dict[str, Footstep]:
-        """Return the initial feet of the current plan (sensed at plan time, then updated)."""
-        return dict(self._initial)
-
-    @property
-    def t0(self) -> float:
-        """Start time of the current plan."""
-        return self._t0
-
-    def steps_taken(self, now: float) -> int:
-        """Count the steps whose touchdown was sensed or whose planned time has passed."""
-        by_time = int(np.searchsorted(self._planned_touchdowns, now, side='right'))
-        return max(self._completed, by_time)
-
-    def current_feet(self, now: Optional[float] = None) -> Dict[str, Footstep]:
-        """
-        Where each foot is now.
-
-        Its sensed pose if fresh at now (see max_state_age; always when now is
-        None), else its placement in the current plan if there is one, else
-        the stale sensed pose, else the default foot.
-        """
-        stale = self.stale(now) if now is not None else {}
-        planned = self._planned_feet(now) if stale and self._steps else {}
-        out = {}
-        for side in SIDES:
-            sensed = self._sensed_feet[side]
-            if sensed is not None and side not in stale:
-                out[side] = sensed
-            elif side in planned:
-                out[side] = planned[side]
-            elif sensed is not None:
-                out[side] = sensed
-            else:
-                out[side] = self.default_feet[side]
-        return out
-
-    def _planned_feet(self, now: float) -> Dict[str, Footstep]:
-        """Return each foot's placement in the current plan at now (its last step taken)."""
-        feet = dict(self._initial)
-        for step in self._steps[:self.steps_taken(now)]:
-            feet[step.side] = step
-        return feet
-
-    def set_plan(self, steps: Sequence[Footstep], t0: float, now: float,
-                 touchdown_times: Optional[Sequence[Optional[float]]] = None) -> Replan:
-        """
-        Accept a new footstep plan starting at t0 and plan it at now.
-
-        The initial feet are the current sensed feet (a foot never sensed: its
-        default placement).  ValueError (nothing changed) on any invalid plan,
-        including one that has already ended at now.
-        """
-        t0 = finite_float(t0, 'plan start time t0')
-        now = finite_float(now, 'now')
-        steps = list(steps)
-        for i, s in enumerate(steps):
-            if not isinstance(s, Footstep):
-                raise ValueError('step %d must be a Footstep, got %s' % (i, type(s).__name__))
-        if touchdown_times is None:
-            touchdown_times = [None] * len(steps)
-        touchdown_times = [None if t is None else finite_float(t, 'touchdown time of step %d' % i)
-                           for i, t in enumerate(touchdown_times)]
-        if len(touchdown_times) != len(steps):
-            raise ValueError('touchdown_times has %d entries for %d steps'
-                             % (len(touchdown_times), len(steps)))
-        lifted = [side for side in SIDES if self.contact[side] is False]
-        if lifted and self.has_plan and self.active(now):
-            # mid-walk in single support: the new reference would start between the feet
-            # while one of them is in the air
-            raise ValueError('a new footstep plan while the %s foot is off the ground: send it '
-                             'while both feet are down' % ' and '.join(lifted))
-        initial = self.current_feet(now)
-        self.limits.check(initial, steps)
-        full = build_zmp_reference(initial['left'], initial['right'], steps, self.timing,
-                                   t0=t0, interpolation=self.interpolation,
-                                   touchdown_times=touchdown_times)
-        if now >= full.t_final:
-            raise ValueError('footstep plan ended at %.3f s, before now (%.3f s): stamps in '
-                             'the past?' % (full.t_final, now))
-        previous = self._snapshot()
-        self._steps = steps
-        self._initial = initial
-        self._touchdown_times = touchdown_times
-        self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
-        self._planned_liftoffs = np.asarray(full.schedule.liftoff_times, dtype=float)
-        self._t0 = t0
-        self._t_final = full.t_final
-        self._completed = 0
-        self._completed_at = t0
-        self._just_landed = set()
-        self._lifted = {s: (t if t is not None and t >= t0 else None)
-                        for s, t in self._lifted.items()}
-        self.sensed_touchdowns = []
-        self.last = None
-        try:
-            return self.replan(now, 'new plan')
-        except ValueError:
-            self._restore(previous)
-            raise
-
-    def _snapshot(self):
-        return (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
-                self._planned_liftoffs, self._t0, self._t_final, self._completed,
-                self._completed_at, set(self._just_landed), dict(self._lifted),
-                list(self.sensed_touchdowns), self.last)
-
-    def _restore(self, snap) -> None:
-        (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
-         self._planned_liftoffs, self._t0, self._t_final, self._completed, self._completed_at,
-         self._just_landed, self._lifted, self.sensed_touchdowns, self.last) = snap
 
     def replan(self, now: float, cause: str = 'replan') -> Replan:
         """
@@ -522,8 +249,3 @@ class WalkingSession(ReplanRestarts, PlanSampling):
             feet[step.side] = step
         mid = 0.5 * (feet['left'].position + feet['right'].position)
         return np.array([mid[0], mid[1], 0.0, 0.0]), 'feet midpoint at rest'
-
-    def ground_z(self) -> float:
-        """Mean sensed sole height (0 when no foot was sensed)."""
-        zs = [s[2] for s in self.sensed.values() if s is not None]
-        return math.fsum(zs) / len(zs) if zs else 0.0
