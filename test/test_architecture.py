@@ -55,6 +55,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.estimation.kinematics',
     'zmp_lqr_ros.estimation.state_estimator',
     'zmp_lqr_ros.bench',
+    'zmp_lqr_ros.latency_bench_drake',
+    'zmp_lqr_ros.latency_bench_results',
     'zmp_lqr_ros.walk_bench',
     'zmp_lqr_ros.walk_bench_plans',
     'zmp_lqr_ros.walk_bench_results',

@@ -21,10 +21,11 @@ from rclpy.parameter import Parameter
 import ros_fixtures as rf
 from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference, StepTiming
+from zmp_lqr_ros.latency_bench_results import KEYS as LATENCY_BENCH_KEYS
 from zmp_lqr_ros.lqr import ZmpLqr
-from zmp_lqr_ros.nodes import latency_bench
 from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
+from zmp_lqr_ros.nodes.latency_bench_walk import latency_benchmark
 from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
 from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time, time_to_ns
 from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
@@ -727,12 +728,12 @@ def test_latency_bench_runs_one_walk():
     """zmp-lqr-node-bench part 1 on one walk: every contact change replans (no timing checks)."""
     rclpy.init()
     try:
-        result = latency_bench.latency_benchmark(repeats=1)
+        result = latency_benchmark(repeats=1)
     finally:
         rclpy.try_shutdown()
     assert result['contact_changes'] == 32  # a lift-off and a touchdown per step
     assert result['points_max'] > result['points_median'] > 0
-    for key in latency_bench.KEYS:
+    for key in LATENCY_BENCH_KEYS:
         assert result['%s_ms_median' % key] >= 0.0
     # Drake's Plan() timed beside it solves the same problem (same COM)
     assert result['drake_com_difference_m'] < 1e-9
