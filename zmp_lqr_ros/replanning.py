@@ -150,6 +150,8 @@ class WalkingSession(FootstepProgress, SensedState, ReplanRestarts, PlanSampling
             raise ValueError('limits must be a PlanLimits, got %s' % type(limits).__name__)
         self.limits = limits
 
+    # ---------------------------------------------------------------- replanning
+
     def replan(self, now: float, cause: str = 'replan') -> Replan:
         """
         Replan the current plan from now (see the module doc).
