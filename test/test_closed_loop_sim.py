@@ -17,10 +17,10 @@ from zmp_lqr_ros.footstep_plans import generate_plan
 from zmp_lqr_ros.footsteps import (
     build_zmp_reference, distance_outside_polygon, Footstep, SoleGeometry)
 from zmp_lqr_ros.lqr import ZmpLqr
-from zmp_lqr_ros.robot.model import WALK_COM_HEIGHT
+from zmp_lqr_ros.robot.model import GRAVITY, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.reference_sample import PlanSampler
 from zmp_lqr_ros.robot.rotations import yaw_of
-from zmp_lqr_ros.robot.simulator import GRAVITY, Simulator
+from zmp_lqr_ros.robot.simulator import Simulator
 from zmp_lqr_ros.robot.walking_controller import WalkingController
 
 pytestmark = pytest.mark.sim

@@ -13,8 +13,8 @@ from typing import List, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, LEG_SLICE, RobotModel, SIDES, TRUNK_JOINTS
-from zmp_lqr_ros.robot.stance_wrench import GRAVITY
+from zmp_lqr_ros.robot.model import (
+    ACTUATED_JOINTS, GRAVITY, LEG_SLICE, RobotModel, SIDES, TRUNK_JOINTS)
 
 
 def trunk_gravity_arms(model: RobotModel) -> List[Tuple[tuple, tuple, float]]:

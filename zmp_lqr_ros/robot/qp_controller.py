@@ -21,13 +21,12 @@ from proxsuite import proxqp
 from zmp_lqr_ros.robot.contact_model import (
     BETAS_PER_SOLE, ContactRoles, SwingPath, Touchdown)
 from zmp_lqr_ros.robot.dynamics import WholeBodyDynamics
-from zmp_lqr_ros.robot.model import SIDES, WALK_COM_HEIGHT
+from zmp_lqr_ros.robot.model import GRAVITY, SIDES, WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.qp_problem import (
     com_hamiltonian, lqr_terms, N_TORQUE, NB, NV, QpGains, QpProblem)
 from zmp_lqr_ros.robot.reference_sample import ReferenceSample
 from zmp_lqr_ros.robot.rotations import yaw_of
 
-GRAVITY = 9.81
 SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 #: The planner's default input weight R (Q = I): for gains that are no LQR's only.
 DEFAULT_R = 1e-3

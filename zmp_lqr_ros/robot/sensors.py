@@ -43,10 +43,10 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from zmp_lqr_ros.robot.model import load_model, SIDES
+from zmp_lqr_ros.robot.model import GRAVITY, load_model, SIDES
 from zmp_lqr_ros.robot.rotations import rot_x, rot_y, rot_z
 
-GRAVITY_VECTOR = np.array([0.0, 0.0, -9.81])
+GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

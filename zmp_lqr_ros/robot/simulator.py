@@ -29,11 +29,9 @@ from zmp_lqr_ros.resources import urdf_path
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics
 from zmp_lqr_ros.robot.robot_state import cop_from_wrench, FootContact, RobotState  # noqa: F401
 from zmp_lqr_ros.robot.model import (
-    ACTUATED_JOINTS, FOOT_LINKS, load_model, nominal_joint_positions, SIDE_PREFIX, SIDES,
+    ACTUATED_JOINTS, FOOT_LINKS, GRAVITY, load_model, nominal_joint_positions, SIDE_PREFIX, SIDES,
     SOLE_LINKS, WALK_PELVIS_HEIGHT)
 from zmp_lqr_ros.robot.rotations import matrix_to_quat, quat_to_matrix, rot_z
-
-GRAVITY = 9.81
 
 
 class Simulator:

@@ -14,9 +14,7 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.robot.model import SIDES, SOLE_X_RANGE, SOLE_Y_RANGE_LEFT
-
-GRAVITY = 9.81
+from zmp_lqr_ros.robot.model import GRAVITY, SIDES, SOLE_X_RANGE, SOLE_Y_RANGE_LEFT
 
 
 def sole_half_extents(cop_margin: float) -> Tuple[float, float]:

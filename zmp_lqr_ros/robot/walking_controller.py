@@ -50,11 +50,12 @@ from zmp_lqr_ros.robot.contact_model import Touchdown
 from zmp_lqr_ros.robot.joint_torques import JointTorques
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics
 from zmp_lqr_ros.robot.model import (
-    ACTUATED_JOINTS, LEG_SLICE, load_model, RobotModel, SIDES, WALK_COM_HEIGHT, WALK_PELVIS_HEIGHT)
+    ACTUATED_JOINTS, GRAVITY, LEG_SLICE, load_model, RobotModel, SIDES, WALK_COM_HEIGHT,
+    WALK_PELVIS_HEIGHT)
 from zmp_lqr_ros.robot.reference_sample import ReferenceSample
 from zmp_lqr_ros.robot.rotations import rot_z, yaw_of
 from zmp_lqr_ros.robot.stance_wrench import (
-    distribute_cop, GRAVITY, sole_half_extents, stance_wrench)
+    distribute_cop, sole_half_extents, stance_wrench)
 from zmp_lqr_ros.robot.swing_foot import start_swing_tracker, swing_sole_target, SwingTracker
 
 
