@@ -7,7 +7,7 @@ import pytest
 from zmp_lqr_ros.resources import urdf_path
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics
 from zmp_lqr_ros.robot.model import (
-    ACTUATED_JOINTS, load_model, nominal_joint_positions, parse_urdf, SOLE_LENGTH,
+    check_side, ACTUATED_JOINTS, load_model, nominal_joint_positions, parse_urdf, SOLE_LENGTH,
     sole_corners, SOLE_WIDTH, WALK_COM_HEIGHT, WALK_PELVIS_HEIGHT)
 
 
@@ -137,3 +137,13 @@ def test_bad_urdf_raises(tmp_path):
         parse_urdf(tmp_path / 'missing.urdf')
     with pytest.raises(ValueError, match='no joint'):
         load_model().joint('l_arm_elx')
+
+
+@pytest.mark.parametrize('bad', ['up', 'Left', '', None, 1, ('left',)])
+def test_check_side_rejects_anything_but_the_two_sides(bad):
+    with pytest.raises(ValueError, match=r"footstep side must be 'left' or 'right', got "):
+        check_side(bad, 'footstep side')
+
+
+def test_check_side_returns_a_valid_side():
+    assert [check_side(side) for side in ('left', 'right')] == ['left', 'right']

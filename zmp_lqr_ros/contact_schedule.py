@@ -15,7 +15,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.robot.model import SIDES, SOLE_LENGTH, SOLE_WIDTH
+from zmp_lqr_ros.robot.model import check_side, SIDES, SOLE_LENGTH, SOLE_WIDTH
 from zmp_lqr_ros.sole_geometry import sole_corners
 from zmp_lqr_ros.validation import finite_float
 
@@ -31,9 +31,7 @@ EARLY_TOUCHDOWN_FRACTION = 0.5
 
 def other_side(side: str) -> str:
     """Return the other foot: 'left' <-> 'right'."""
-    if side not in SIDES:
-        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
-    return 'right' if side == 'left' else 'left'
+    return 'right' if check_side(side) == 'left' else 'left'
 
 
 def _require_positive(instance, what: str) -> None:
@@ -70,8 +68,7 @@ class Footstep:
     yaw: float = 0.0
 
     def __post_init__(self):
-        if self.side not in SIDES:
-            raise ValueError(f"footstep side must be 'left' or 'right', got {self.side!r}")
+        check_side(self.side, 'footstep side')
         for name in ('x', 'y', 'yaw'):
             object.__setattr__(self, name, finite_float(getattr(self, name),
                                                         f'footstep {name}'))

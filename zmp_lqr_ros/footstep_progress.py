@@ -24,7 +24,7 @@ import numpy as np
 from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
 from zmp_lqr_ros.plan_responses import PlacementResponses
-from zmp_lqr_ros.sensed_state import check_side
+from zmp_lqr_ros.robot.model import check_side
 from zmp_lqr_ros.trajectory_samples import Replan
 from zmp_lqr_ros.validation import finite_float
 
@@ -73,7 +73,7 @@ class FootstepProgress:
         completes that step (its placement becomes the sensed pose at the next
         replan).
         """
-        side = check_side(side)
+        side = check_side(side, 'foot side')
         t = finite_float(t, 'contact event time')
         self.contact[side] = bool(in_contact)
         if not in_contact:

@@ -14,14 +14,8 @@ from typing import Dict, Optional, Sequence
 import numpy as np
 
 from zmp_lqr_ros.footsteps import Footstep, SIDES
+from zmp_lqr_ros.robot.model import check_side
 from zmp_lqr_ros.validation import finite_float
-
-
-def check_side(side: str) -> str:
-    """Return side if it is 'left' or 'right', else raise ValueError."""
-    if side not in SIDES:
-        raise ValueError("foot side must be 'left' or 'right', got %r" % (side,))
-    return side
 
 
 class SensedState:
@@ -42,7 +36,7 @@ class SensedState:
     def update_foot_pose(self, side: str, x: float, y: float, z: float, yaw: float,
                          stamp: Optional[float] = None) -> None:
         """Record the sensed sole-centre pose of a foot (world frame) measured at stamp."""
-        side = check_side(side)
+        side = check_side(side, 'foot side')
         values = tuple(finite_float(v, '%s foot pose' % side) for v in (x, y, z, yaw))
         self.sensed_time[side] = None if stamp is None else finite_float(stamp, 'pose stamp')
         self.sensed[side] = values

@@ -23,7 +23,7 @@ import numpy as np
 
 from zmp_lqr_ros.angles import wrap_angle
 from zmp_lqr_ros.robot.model import (
-    leg_joint_names, load_model, RobotModel, SIDE_PREFIX, sole_offset, SIDES)
+    check_side, leg_joint_names, load_model, RobotModel, SIDE_PREFIX, sole_offset, SIDES)
 from zmp_lqr_ros.robot.tuple_math import (
     rotate, rotation_product, ROTATION_IDENTITY, vector_sum)
 
@@ -44,8 +44,7 @@ class LegKinematics:
 
     def __init__(self, side: str, model: Optional[RobotModel] = None):
         """Read the leg's joint offsets, limits and link inertials from the model."""
-        if side not in SIDES:
-            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        check_side(side)
         model = model or load_model()
         self.side = side
         self.names = leg_joint_names(side)

@@ -29,11 +29,16 @@ TRUNK_JOINTS = ('back_bkz', 'back_bky', 'back_bkx', 'neck_ay')
 GRAVITY = 9.81
 
 
+def check_side(side: object, what: str = 'side') -> str:
+    """Return side if it is one of SIDES, else raise ValueError naming ``what``."""
+    if not isinstance(side, str) or side not in SIDES:
+        raise ValueError(f"{what} must be 'left' or 'right', got {side!r}")
+    return side
+
+
 def leg_joint_names(side: str) -> Tuple[str, ...]:
     """Return the six leg joint names of one side, hip to ankle."""
-    if side not in SIDES:
-        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
-    prefix = SIDE_PREFIX[side]
+    prefix = SIDE_PREFIX[check_side(side)]
     return tuple(f'{prefix}_leg_{suffix}' for suffix in LEG_SUFFIXES)
 
 
