@@ -24,7 +24,7 @@ from typing import Dict, Optional, Tuple
 
 from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
-from zmp_lqr_ros.robot.leg_ik import yaw_of
+from zmp_lqr_ros.robot.rotations import yaw_of
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 
 NS = 1_000_000_000
