@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.contact_replans import ContactReplans
 from zmp_lqr_ros.footsteps import Footstep
 from zmp_lqr_ros.planner_parameters import (make_detectors, make_session, normalized, PARAMETERS,
@@ -17,33 +18,59 @@ def _defaults():
 
 
 class _Session:
-    """Records the contact changes it is given; a plan is active while ``active``."""
+    """Records the contact changes it is given; a plan is active while ``plan_active``."""
 
     def __init__(self, active=True):
-        self.active, self.changes = active, []
+        self.plan_active, self.changes = active, []
+        self.contact = {'left': None, 'right': None}
 
     def contact_changed(self, side, in_contact, t):
         self.changes.append((side, in_contact, t))
-        return self.active
+        return self.plan_active
+
+    def active(self, now):
+        return self.plan_active
 
 
 def test_changes_within_the_interval_are_coalesced_into_one_later_replan():
     replans, session = ContactReplans(), _Session()
     replans.add('left', False, 1.000)
-    replans.apply(session, 1.000, replan_on_contact=True)
-    assert replans.due(1.000, 0.02) == 'left lift-off'
-    replans.replanning(1.000)
+    assert replans.take(session, 1.000, True, 0.02) == 'left lift-off'
     replans.add('right', True, 1.005)
-    replans.apply(session, 1.006, True)
-    assert replans.due(1.006, 0.02) is None and not replans.idle   # held by the rate limit
+    assert replans.take(session, 1.006, True, 0.02) is None   # held by the rate limit
+    assert not replans.idle
     replans.add('left', True, 1.012)
-    replans.apply(session, 1.013, True)
-    assert replans.due(1.019, 0.02) is None
-    assert replans.due(1.020, 0.02) == 'left touchdown (and 1 earlier changes, coalesced)'
-    assert replans.idle and replans.due(1.5, 0.02) is None
+    assert replans.take(session, 1.019, True, 0.02) is None
+    assert replans.take(session, 1.020, True, 0.02) == ('left touchdown (and 1 earlier '
+                                                        'changes, coalesced)')
+    assert replans.idle and replans.take(session, 1.5, True, 0.02) is None
     assert (replans.contact_changes, replans.coalesced_replans) == (3, 1)
     assert session.changes == [('left', False, 1.0), ('right', True, 1.005),
                                ('left', True, 1.012)]
+
+
+def test_a_replan_due_after_the_plan_ended_is_dropped_and_does_not_restart_the_limit():
+    replans, session = ContactReplans(), _Session()
+    replans.add('left', False, 1.0)
+    assert replans.take(session, 1.0, True, 0.02) == 'left lift-off'
+    replans.add('right', False, 1.021)
+    replans.apply(session, 1.021, True)     # asks for a replan while the plan runs
+    session.plan_active = False             # ... which has ended when the replan is due
+    assert replans.take(session, 1.030, True, 0.02) is None and replans.idle
+    session.plan_active = True
+    replans.add('right', True, 1.031)       # the last replan made was at 1.0 s: due
+    assert replans.take(session, 1.041, True, 0.02) == 'right touchdown'
+
+
+def test_forces_queue_debounced_changes_and_the_first_one_sets_the_contact():
+    replans, session, detector = ContactReplans(), _Session(), ContactDetector(50.0, 20.0, 0.01)
+    assert not replans.force_sample(session, 'left', detector, 800.0, 0.0)
+    assert session.contact['left'] is True and replans.idle      # first sample: no change
+    assert not replans.force_sample(session, 'left', detector, 10.0, 0.100)
+    assert replans.force_sample(session, 'left', detector, 10.0, 0.111)   # held 11 ms
+    assert replans.contact_changes == 1
+    assert replans.take(session, 0.111, True, 0.02) == 'left lift-off'
+    assert session.changes == [('left', False, 0.100)]           # at the first crossing
 
 
 def test_a_change_stamped_after_now_is_applied_at_now():

@@ -1,11 +1,11 @@
 """
 The planner's contact replans: queued contact changes, coalesced and rate limited (pure).
 
-The ``zmp_planner`` node queues every debounced contact change here from its
-wrench callback (:meth:`ContactReplans.add`) and, holding its session lock,
-applies the queue to its :class:`~zmp_lqr_ros.replanning.WalkingSession`
-(:meth:`ContactReplans.apply`) and asks whether a replan is due now
-(:meth:`ContactReplans.due`): at most one per ``min_replan_interval``; the
+The ``zmp_planner`` node feeds each foot's normal force through here from its
+wrench callback (:meth:`ContactReplans.force_sample`, which queues every
+debounced contact change) and, holding its session lock, applies the queue
+to its :class:`~zmp_lqr_ros.replanning.WalkingSession` and takes the replan
+due now, if any (:meth:`ContactReplans.take`): at most one per ``min_replan_interval``; the
 changes in between are coalesced into one replan, which the node's
 deferred-replan timer asks for once the interval has passed
 (doc/planner_node.md).
@@ -14,6 +14,8 @@ deferred-replan timer asks for once the interval has passed
 import collections
 import math
 from typing import Deque, Optional, Tuple
+
+from zmp_lqr_ros.contact_detection import ContactDetector
 
 
 class ContactReplans:
@@ -35,6 +37,21 @@ class ContactReplans:
         """Queue one debounced contact change of ``side`` at time ``t``."""
         self.contact_changes += 1
         self._events.append((side, in_contact, t))
+
+    def force_sample(self, session, side: str, detector: ContactDetector, force: float,
+                     t: float) -> bool:
+        """
+        Feed one normal force of ``side`` at time ``t``; return True if a change was queued.
+
+        The first sample of a foot only sets the session's contact state (no change).
+        """
+        event = detector.update(force, t)
+        if event is None:
+            if session.contact[side] is None:
+                session.contact[side] = detector.in_contact
+            return False
+        self.add(side, *event)
+        return True
 
     @property
     def idle(self) -> bool:
@@ -78,6 +95,17 @@ class ContactReplans:
         self.covered()
         return cause
 
-    def replanning(self, now: float) -> None:
-        """Record that a contact replan starts at ``now`` (the rate limit counts from it)."""
+    def take(self, session, now: float, replan_on_contact: bool,
+             min_interval: float) -> Optional[str]:
+        """
+        Apply the queue to ``session``; return the cause of the contact replan to make now.
+
+        None when none is due (see :meth:`due`) or no plan is active at ``now``;
+        otherwise the rate limit counts from ``now``.
+        """
+        self.apply(session, now, replan_on_contact)
+        cause = self.due(now, min_interval)
+        if cause is None or not session.active(now):
+            return None
         self._last_replan = now
+        return cause

@@ -56,6 +56,7 @@ class PlanOutputs:
         self.pub_com_path = node.create_publisher(Path, 'com_reference_path', LATCHED_QOS)
         self.pub_zmp_path = node.create_publisher(Path, 'zmp_reference_path', LATCHED_QOS)
         self.pub_markers = node.create_publisher(MarkerArray, 'footstep_markers', LATCHED_QOS)
+        self.markers_due = False    # a replan since the last footstep_markers
         mismatch = cdr_self_test()
         self.fast_serialization = mismatch is None
         if mismatch:
@@ -85,6 +86,7 @@ class PlanOutputs:
         c2 = time.perf_counter()
         latency = dict(replan.durations, message=c1 - c0, publish=c2 - c1, total=c2 - received,
                        cpu=cpu_end - (cpu_end if cpu_start is None else cpu_start))
+        self.markers_due = True
         self.publish_paths(arrays, frame)
         return latency, time.perf_counter() - c2
 
@@ -101,6 +103,9 @@ class PlanOutputs:
     def publish_markers(self, session, frame: str, epoch_ns: int) -> None:
         """Publish footstep_markers: the steps still to take, the sensed ones, ZMP and COM."""
         last = session.last
+        if last is None:
+            return
+        self.markers_due = False
         steps = session.steps[last.steps_taken:]
         planned = np.array([[f.x, f.y, f.yaw] for f in steps]).reshape(-1, 3)
         sensed = np.array([[x, y, yaw] for _, _, x, y, yaw in session.sensed_touchdowns])

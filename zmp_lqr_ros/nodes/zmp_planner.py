@@ -96,7 +96,6 @@ class ZmpPlannerNode(Node):
         self.wrench_count = 0
         self.last_cause = ''
         self.latency = LatencyRecord()   # per replan
-        self._markers_dirty = False
         self.contact_replans = ContactReplans()
         self.path_seconds = 0.0
         # per thread: the CPU time at the input that started a replan (wall - CPU = waiting)
@@ -122,7 +121,7 @@ class ZmpPlannerNode(Node):
         self._diag_timer = self.create_timer(self.cfg['diagnostics_period'],
                                              self.diagnostics.publish)
         self._marker_timer = self.create_timer(self.cfg['markers_period'],
-                                               self._publish_markers_if_dirty)
+                                               self._publish_markers_if_due)
         self._replan_timer = self.create_timer(self.cfg['min_replan_interval'],
                                                self._replan_deferred)
         self.get_logger().info(
@@ -231,13 +230,9 @@ class ZmpPlannerNode(Node):
         except ValueError as e:
             self.diagnostics.error('ignored %s foot wrench' % side, e)
             return
-        detector = self.detectors[side]
-        event = detector.update(force, self._stamp_ns(stamp_ns))
-        if event is None:
-            if self.session.contact[side] is None:
-                self.session.contact[side] = detector.in_contact  # first sample: no event
+        if not self.contact_replans.force_sample(self.session, side, self.detectors[side],
+                                                 force, self._stamp_ns(stamp_ns)):
             return
-        self.contact_replans.add(side, *event)
         # inline replan unless the planning group holds the session (it then replans these
         # events itself, through the deferred-replan timer)
         if self._lock.acquire(blocking=False):
@@ -255,12 +250,11 @@ class ZmpPlannerNode(Node):
     def _replan_on_contacts(self, received: Optional[float]) -> None:
         """Apply queued changes; replan once for all of them if the rate limit allows."""
         now = self.session_time(self.now_ns())
-        self._apply_contact_events(now)
         # None while the rate limit holds: the deferred-replan timer replans at its end
-        cause = self.contact_replans.due(now, self.cfg['min_replan_interval'])
-        if cause is None or not self.session.active(now):
+        cause = self.contact_replans.take(self.session, now, self.cfg['replan_on_contact'],
+                                          self.cfg['min_replan_interval'])
+        if cause is None:
             return
-        self.contact_replans.replanning(now)
         try:
             replan = self.session.replan(now, cause)
         except ValueError as e:
@@ -302,7 +296,7 @@ class ZmpPlannerNode(Node):
         self.cfg = cfg
         for name, timer, callback in (
                 ('diagnostics_period', '_diag_timer', self.diagnostics.publish),
-                ('markers_period', '_marker_timer', self._publish_markers_if_dirty),
+                ('markers_period', '_marker_timer', self._publish_markers_if_due),
                 ('min_replan_interval', '_replan_timer', self._replan_deferred)):
             if name in changed:
                 getattr(self, timer).cancel()
@@ -340,7 +334,6 @@ class ZmpPlannerNode(Node):
         self.last_cause = replan.cause
         if record_latency:  # a deferred replan's wait is the rate limit's, not a latency
             self.latency.add(latency)
-        self._markers_dirty = True
         # after a solved plan: the placement responses that later replans restart from
         if not self.session.prepare_responses() and self.session.responses_error:
             self.diagnostics.error('placement responses (replans keep solving)',
@@ -351,15 +344,10 @@ class ZmpPlannerNode(Node):
         self.diagnostics.warn('zmp_support', support_warning(
             self.session.interpolation, support_polygon_violations(replan.reference)))
 
-    def _publish_markers_if_dirty(self) -> None:
-        if self._markers_dirty:
-            self.publish_markers()
-
-    def publish_markers(self) -> None:
-        """Publish footstep_markers for the last replan."""
-        with self._lock:
-            if self.session.last is not None:
-                self._markers_dirty = False
+    def _publish_markers_if_due(self) -> None:
+        """Timer: publish footstep_markers if a replan came since the last ones."""
+        if self.outputs.markers_due:
+            with self._lock:
                 self.outputs.publish_markers(self.session, self.cfg['world_frame'],
                                              self._epoch_ns)
 
