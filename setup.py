@@ -27,7 +27,7 @@ setup(
         ('share/' + package_name + '/urdf', glob(package_name + '/robot/*.urdf')),
     ],
     python_requires='>=3.10',
-    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'numba', 'pyyaml', 'matplotlib'],
     extras_require={
         'ros': ROS_FROM_PYPI,
         # simulation side: physics, the whole-body QP (rigid-body dynamics + QP solver),

@@ -13,6 +13,7 @@ import pytest
 PURE_MODULES = [
     'zmp_lqr_ros.lqr',
     'zmp_lqr_ros.lqr_fast',
+    'zmp_lqr_ros.lqr_kernel',
     'zmp_lqr_ros.lqr_reference',
     'zmp_lqr_ros.validation',
     'zmp_lqr_ros.polynomials',

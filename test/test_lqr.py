@@ -9,6 +9,7 @@ with the reference path (Algorithms 1 and 2 with expm).
 """
 
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -557,8 +558,11 @@ def test_overflow_raises_instead_of_returning_garbage(lqr, method):
     breaks = np.array([0.0, 1.0, 2.0])
     coefs = np.zeros((2, 2, 2))
     coefs[0, 1] = 1e308
-    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match='not finite'):
-        lqr.solve(breaks, coefs, np.zeros(4), method=method)
+    with warnings.catch_warnings():
+        # numpy's overflow warnings on the reference path; the compiled kernel emits none
+        warnings.simplefilter('ignore', RuntimeWarning)
+        with pytest.raises(ValueError, match='not finite'):
+            lqr.solve(breaks, coefs, np.zeros(4), method=method)
     coefs[0, 1] = 1e3                                    # large but fine
     assert np.all(np.isfinite(lqr.solve(breaks, coefs, np.zeros(4), method=method).com(1.5)))
 
@@ -706,31 +710,10 @@ def test_scaled_expm_matches_scipy():
         assert np.all(np.isfinite(decay)) and np.max(np.abs(decay)) < 1e-300
 
 
-def test_unit_bidiagonal_solve_is_the_recurrence():
-    """The fast path's passes (eqs. F3, F4) against the recurrences written out in Python."""
-    from zmp_lqr_ros.lqr_fast import _unit_bidiagonal_solve
-    rng = np.random.default_rng(21)
-    m, k = 9, 2
-    e = np.exp((-1.4 + 1.0j) * rng.uniform(0.1, 1.0, m - 1))   # |e_j| < 1
-    band = np.zeros((m, 2), dtype=complex)
-    band[1:, 0] = -e                                            # U[j, j+1] = -e_j
-    rhs = rng.normal(size=(m, k)) + 1j * rng.normal(size=(m, k))
-    backward, forward = rhs.copy(), rhs.copy()
-    for j in range(m - 2, -1, -1):                               # x_j = rhs_j + e_j x_{j+1}
-        backward[j] += e[j] * backward[j + 1]
-    for j in range(1, m):                                        # x_j = rhs_j + e_{j-1} x_{j-1}
-        forward[j] += e[j - 1] * forward[j - 1]
-    for trans, want in (('N', backward), ('T', forward)):
-        for order in ('F', 'C'):                # in place, and copied back by the helper
-            x = np.array(rhs, order=order)
-            _unit_bidiagonal_solve(band.T, x, trans)
-            assert np.max(np.abs(x - want)) < 1e-13, (trans, order)
-
-
 def test_fast_path_shares_recurrences_of_equal_eigenvalues():
-    """Isotropic cost: x and y modes share e^{lam dt}, one solve per pass; same plan."""
+    """Isotropic cost: x and y modes share e^{lam dt} (one distinct eigenvalue); same plan."""
     lqr = ZmpLqr(HEIGHT, np.eye(2), 0.1 * np.eye(2))
-    assert lqr._mode_groups == [(0, 2)] and lqr._distinct_lam_col.shape == (1, 1)
+    assert lqr._distinct_lam.size == 1 and lqr._mode_group.tolist() == [0, 0]
     rng = np.random.default_rng(22)
     breaks, coefs = random_reference(rng, 30, 3)
     x0 = rng.normal(size=4)
@@ -740,6 +723,66 @@ def test_fast_path_shares_recurrences_of_equal_eigenvalues():
     for name in ('com_state', 's2', 'k2'):
         a, b = getattr(fast, name)(ts), getattr(ref, name)(ts)
         assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
+
+
+@pytest.mark.parametrize('k', [1, 3])
+def test_fast_path_without_exact_conjugate_pairs(monkeypatch, k):
+    """
+    Eigenvectors that are not exact conjugates: all four modes kept with weight 1.
+
+    np.linalg.eig returns exact conjugate pairs for this real A + B K1, so the
+    fallback is forced by rotating every second eigenvector's phase (still an
+    eigenbasis); the plan must equal the reference path's (which uses no eig).
+    """
+    eig = np.linalg.eig
+
+    def unpaired(mat):
+        lam, V = eig(mat)
+        V = V.copy()
+        V[:, 1::2] *= np.exp(0.7j)
+        return lam, V
+    monkeypatch.setattr(np.linalg, 'eig', unpaired)
+    lqr = ZmpLqr(HEIGHT, Q_ND, R_ND)
+    monkeypatch.undo()
+    assert lqr.fast_path_available and lqr._n_modes == 4 and lqr._distinct_lam.size == 4
+    rng = np.random.default_rng(23)
+    breaks, coefs = random_reference(rng, 20, k)
+    x0 = rng.normal(size=4)
+    fast = lqr.solve(breaks, coefs, x0, method='fast')
+    ref = lqr.solve(breaks, coefs, x0, method='reference')
+    ts = np.r_[np.linspace(breaks[0], breaks[-1] + 3, 300), breaks]
+    for name in ('com_state', 's2', 'k2', 'com_acceleration'):
+        a, b = getattr(fast, name)(ts), getattr(ref, name)(ts)
+        assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b))), name
+    inside = np.linspace(breaks[0], breaks[-1], 200)         # sample_block's domain
+    got = fast.sample_block(inside, np.minimum(
+        np.searchsorted(breaks, inside, side='right') - 1, breaks.size - 2))
+    assert np.max(np.abs(got[:, 8:12] - ref.s2(inside))) <= 1e-10
+    assert np.max(np.abs(got[:, 0:4] - ref.com_state(inside))) <= 1e-10
+
+
+def test_fast_path_takes_any_float_array_layout(lqr):
+    """Strided, read-only and list inputs give the reference path's plan; inputs untouched."""
+    rng = np.random.default_rng(24)
+    breaks, coefs = random_reference(rng, 12, 2)
+    x0 = rng.normal(size=4)
+    ref = lqr.solve(breaks, coefs, x0, method='reference')
+    ts = np.linspace(breaks[0], breaks[-1] + 2, 91)
+    held = [np.zeros(2 * a.size) for a in (breaks, coefs, x0)]    # every second element
+    for h, a in zip(held, (breaks, coefs, x0)):
+        h[1::2] = a.ravel()
+    strided = [h[1::2].reshape(a.shape) for h, a in zip(held, (breaks, coefs, x0))]
+    assert not any(a.flags.c_contiguous for a in strided)
+    readonly = [a.copy() for a in (breaks, coefs, x0)]
+    for a in readonly:
+        a.setflags(write=False)
+    cases = [strided, readonly, (breaks.tolist(), coefs.tolist(), x0.tolist())]
+    for b, c, x in cases:
+        plan = lqr.solve(b, c, x)
+        assert plan.method == 'fast'
+        assert np.max(np.abs(plan.com_state(ts) - ref.com_state(ts))) <= 1e-10
+        assert np.max(np.abs(plan.s2(ts) - ref.s2(ts))) <= 1e-10
+    assert all(np.array_equal(a, b) for a, b in zip(strided, (breaks, coefs, x0)))
 
 
 def test_constant_reference_at_rest_is_stationary(lqr):
@@ -790,6 +833,7 @@ GOOD = (np.array([0.0, 1.0, 2.0]), np.zeros((2, 2, 2)), np.zeros(4))
     (0, np.array([0.0, np.nan, 2.0]), 'breaks contains non-finite'),
     (0, np.array([0.0, 1.0, np.inf]), 'breaks contains non-finite'),
     (0, np.array([-np.inf, 1.0, 2.0]), 'breaks contains non-finite'),
+    (0, np.array([-1e308, 0.0, 1e308]), 'finite span'),
     (0, np.zeros((3, 1)), 'breaks must have shape'),
     (1, np.zeros((2, 2)), 'coefs must have shape'),
     (1, np.zeros((2, 2, 3)), 'coefs must have shape'),

@@ -19,8 +19,8 @@ Two solvers produce the same plan, both exact for segments of any length:
 * the fast path (``method='fast'``, lqr_fast.py, the default whenever the
   eigenbasis of Az is well conditioned; doc section "The fast path"): scalar
   eigen-modes, a backward recurrence over the unstable ones (s2) and a forward
-  one over the stable ones (the COM), each one compiled bidiagonal solve over
-  all segments.
+  one over the stable ones (the COM), the whole solve one call of a compiled
+  numba kernel (lqr_kernel.py).
 
 This module holds the paper's matrices (computed once per (height, Q, R)), the
 input checks and the choice of path.
@@ -110,18 +110,10 @@ class ZmpLqr(FastPathMixin, ReferencePathMixin):
         maps = self._maps.get(degree)
         if maps is not None:
             return maps
-        k1 = degree + 1
-        b_map = particular_solution_map(self.Az, self.Bz, degree)
         maps = {
             'beta': particular_solution_map(self.A2, self.B2, degree),     # Alg. 1
-            'b': b_map,                                                      # Alg. 2
-            'b00': b_map[:8, :2].copy(),         # b_{j,0} per unit of c_{j,0}: the shift
-            # sum_i dt^i b_{j,i} = end @ vec(dt^i c_{j,l})  (b's value at t_{j+1}).
-            'end': np.ascontiguousarray(
-                b_map.reshape(k1, 8, 2 * k1).transpose(1, 0, 2).reshape(8, 2 * k1 * k1)),
+            'b': particular_solution_map(self.Az, self.Bz, degree),        # Alg. 2
         }
-        if self.fast_path_available:
-            self._add_fast_maps(maps, b_map, k1)
         self._maps[degree] = maps
         return maps
 
@@ -142,14 +134,14 @@ class ZmpLqr(FastPathMixin, ReferencePathMixin):
         elif method not in ('fast', 'reference'):
             raise ValueError("method must be 'auto', 'fast' or 'reference', got %r"
                              % (method,))
-        breaks, coefs, x0 = self._copy_inputs(breaks, coefs, x0)
+        breaks, coefs, x0 = self._input_arrays(breaks, coefs, x0)
         if method == 'fast':
             if not self.fast_path_available:
                 raise ValueError('fast path unavailable: eigenbasis condition %.3g'
                                  % self.eigenbasis_condition)
-            return self._solve_fast(breaks, coefs, x0)
+            return self._solve_fast(breaks, coefs, x0)          # the kernel copies them
         self._check_values(breaks, coefs, x0)
-        return self._solve_reference(breaks, coefs, x0)
+        return self._solve_reference(breaks.copy(), coefs.copy(), x0)
 
     def solve_trusted(self, breaks: np.ndarray, coefs: np.ndarray,
                       x0: np.ndarray) -> ZmpPlan:
@@ -157,9 +149,10 @@ class ZmpLqr(FastPathMixin, ReferencePathMixin):
         Solve like ``solve`` (method 'auto') for inputs the caller hands over.
 
         For internal callers whose arrays are float64, of the right shapes,
-        with finite, increasing breaks (a ZmpReference from footsteps) and
-        never written again: no copies, no shape checks (the plan makes them
-        read-only).  A non-finite solution still raises ValueError.
+        with finite, increasing breaks (a ZmpReference from footsteps): no
+        conversions, no shape checks; the reference path keeps them (made
+        read-only), the fast path's kernel copies them.  Invalid values and a
+        non-finite solution still raise ValueError.
         """
         if self.fast_path_available:
             return self._solve_fast(breaks, coefs, x0)
@@ -167,13 +160,13 @@ class ZmpLqr(FastPathMixin, ReferencePathMixin):
         return self._solve_reference(breaks, coefs, x0)
 
     @staticmethod
-    def _copy_inputs(breaks: ArrayLike, coefs: ArrayLike,
-                     x0: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Copy the solve() inputs to float arrays and check their shapes."""
+    def _input_arrays(breaks: ArrayLike, coefs: ArrayLike,
+                      x0: ArrayLike) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the solve() inputs as float arrays (not copied) and check their shapes."""
         try:
-            breaks = np.array(breaks, dtype=float)
-            coefs = np.array(coefs, dtype=float)
-            x0 = np.array(x0, dtype=float)
+            breaks = np.asarray(breaks, dtype=float)
+            coefs = np.asarray(coefs, dtype=float)
+            x0 = np.asarray(x0, dtype=float)
         except (TypeError, ValueError) as err:
             raise ValueError('breaks, coefs and x0 must be numeric arrays: %s' % err) from None
         shape = coefs.shape

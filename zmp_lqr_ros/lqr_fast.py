@@ -3,19 +3,16 @@ The fast path of ZmpLqr (doc/derivation.md, "The fast path", eqs. F1-F5).
 
 Az = Z diag(lam, -lam) Z^-1 is diagonalised once; in those eigen-coordinates
 the unstable modes (s2) obey a backward first-order recurrence over the
-segments and the stable ones (the COM) a forward one.  Each pass is one unit
-bidiagonal triangular solve per distinct eigenvalue (LAPACK ``ztbtrs``, compiled:
-no Python loop over segments, no chunks), with coefficients e^{lam dt_j} of
-modulus below 1, so nothing grows for plans or segments of any length.  A mixin
-of ZmpLqr: it reads the paper's matrices of lqr.py.  Pure: numpy and scipy.
+segments and the stable ones (the COM) a forward one, with coefficients
+e^{lam dt_j} of modulus below 1, so nothing grows for plans or segments of any
+length.  The solve itself is one call of the compiled kernel of lqr_kernel.py.
+A mixin of ZmpLqr: it reads the paper's matrices of lqr.py.  Pure: numpy and
+numba.
 """
 
-import cmath
-
 import numpy as np
-from scipy.linalg.lapack import ztbtrs
 
-from zmp_lqr_ros.lqr_reference import blocked_product
+from zmp_lqr_ros.lqr_kernel import INVALID_INPUT, solve_segments
 from zmp_lqr_ros.zmp_plan import ZmpPlan
 
 #: Largest condition number of Z (the eigenbasis of Az) for which the fast path is used:
@@ -23,20 +20,6 @@ from zmp_lqr_ros.zmp_plan import ZmpPlan
 MAX_EIGENBASIS_CONDITION = 1e6
 #: Largest |Z diag(lam, -lam) Z^-1 - Az|, relative to max(1, |Az|), accepted as a basis.
 MAX_EIGENBASIS_RESIDUAL = 1e-9
-
-
-def _unit_bidiagonal_solve(band: np.ndarray, rhs: np.ndarray, trans: str) -> None:
-    """
-    Solve U x = rhs ('N') or U^T x = rhs ('T') in place, U unit upper bidiagonal.
-
-    ``band`` (2, m) is U in LAPACK band storage (U[j, j+1] at band[0, j+1]; the
-    diagonal is not read), ``rhs`` (m, k) Fortran-ordered.  This is the first-order
-    recurrence x_j = rhs_j - U[j, j+1] x_{j+1} (or its transpose, forward), run
-    in compiled code (LAPACK ztbtrs).
-    """
-    x, _ = ztbtrs(band, rhs, 'U', trans, 'U', 1)    # uplo, trans, diag, overwrite_b
-    if x is not rhs:                            # f2py copied rhs: not in place
-        rhs[...] = x
 
 
 def _interleave_real_imag(mat: np.ndarray) -> np.ndarray:
@@ -91,19 +74,17 @@ class FastPathMixin:
                 kept, weight = list(range(4)), [1.0] * 4
                 break
         # Kept modes with equal eigenvalues (x and y for an isotropic cost) share the
-        # recurrences' coefficients e^{lam dt_j}: ordered by eigenvalue, so that each
-        # distinct eigenvalue is one banded solve per pass over contiguous modes.
+        # recurrences' coefficients e^{lam dt_j}: the kernel computes them once per
+        # distinct eigenvalue (``_mode_group[m]`` is kept mode m's).
         distinct = []
         for i in kept:
             if not any(lam[i] == value for value in distinct):
                 distinct.append(lam[i])
-        group = [next(d for d, value in enumerate(distinct) if lam[i] == value) for i in kept]
-        order = np.argsort(group, kind='stable')
-        kept, weight = np.array(kept)[order], np.array(weight)[order]
-        counts = np.bincount(group).tolist()
-        bounds = np.cumsum([0] + counts).tolist()
-        self._mode_groups = list(zip(bounds[:-1], bounds[1:]))
-        self._distinct_lam_col = np.array(distinct)[:, None]
+        self._distinct_lam = np.array(distinct)
+        self._mode_group = np.array(
+            [next(d for d, value in enumerate(distinct) if lam[i] == value) for i in kept],
+            dtype=np.int64)
+        kept, weight = np.array(kept), np.array(weight)
         nm = kept.size
         modes = np.r_[kept, kept + 4]
         self._n_modes = nm
@@ -111,13 +92,7 @@ class FastPathMixin:
         self._lam_col = lam[kept][:, None]
         self._to_z = Z[:, modes] * np.r_[weight, weight]  # z = Re(_to_z zeta)
         self._from_z = Z_inv[modes]                         # zeta = _from_z z
-        # Unstable rows negated: the backward pass sums -g^u (eq. F3) without a sign flip.
-        self._jumps_to_modes = np.vstack([self._from_z[:nm], -self._from_z[nm:]])
-        # s2's exponential part Re(W_kept eps) = L [Re eps_0, Im eps_0, ...] for complex eps.
-        W_kept = self._to_z[4:, nm:]
-        L = np.empty((4, 2 * nm))
-        L[:, 0::2], L[:, 1::2] = W_kept.real, -W_kept.imag
-        self._s2_from_unstable = L
+        self._to_s2 = np.ascontiguousarray(self._to_z[4:, nm:])  # s2 = Re(_to_s2 r) + poly
         # ZmpPlan.sample_points: Re(_to_z zeta) = [Re zeta_0, Im zeta_0, ...] @ _modes_to_z
         self._modes_to_z = np.empty((4 * nm, 8))
         self._modes_to_z[0::2], self._modes_to_z[1::2] = self._to_z.T.real, -self._to_z.T.imag
@@ -142,88 +117,23 @@ class FastPathMixin:
                 np.eye(2)
         self._row_map[30:] = self._modes_to_z @ values_to_row[:8]
 
-    def _add_fast_maps(self, maps: dict, b_map: np.ndarray, k1: int) -> None:
-        """Add the fast path's maps for references of k1 coefficients to ``maps``."""
-        # q_0 (eq. F5) as one linear map of [x0; y_f; c_0; Re, Im of e^{lam dt_0} r_0]:
-        # q_0 = [Z^-1]_s (z(t0) - b_0(0)) with z(t0) = [x0 - (y_f, 0); s2(t0)],
-        # b_0(0) = b00 c_0 - b00 y_f and s2(t0) = W e^{lam dt_0} r_0 + [b_0(0)]_s2.
-        nm = self._n_modes
-        Zs = self._from_z
-        Zx, Zv = Zs[:nm, :4], Zs[:nm, 4:]
-        b0_map, b00 = b_map[:8], maps['b00']
-        K = Zv @ self._s2_from_unstable
-        maps['q0'] = np.hstack([
-            Zx,
-            -Zx[:, :2] + Zs[:nm] @ b00 - K @ _interleave_real_imag(Zs[nm:] @ b00),
-            K @ _interleave_real_imag(Zs[nm:] @ b0_map) - Zs[:nm] @ b0_map,
-            K[:, 0::2], K[:, 1::2],
-        ])
-        maps['q0'] = _interleave_real_imag(maps['q0'])     # real product, complex view
-        # One real product of the features (see _solve_fast) gives b_j, the modes of
-        # b_j(dt_j) and those of b_j(0): rows [b; Re, Im end; Re, Im start].
-        ends = self._jumps_to_modes @ maps['end']
-        starts = np.zeros_like(ends)
-        starts[:, :2 * k1] = self._jumps_to_modes @ b0_map
-        b_pad = np.zeros((8 * k1, 2 * k1 * k1))      # b_{j,i} from the rows dt^0 c_j
-        b_pad[:, :2 * k1] = b_map
-        maps['features'] = np.vstack([b_pad, ends.real, ends.imag, starts.real, starts.imag])
-        # y_d(t_f) = sum_i dt_{n-1}^i c_{n-1,i}: the held column [y_d(t_f); 0] (eq. 6)
-        maps['held'] = np.zeros((2 * k1 * k1, 2 * k1 * k1))
-        for i in range(k1):
-            maps['held'][:2, i * 2 * k1 + 2 * i:i * 2 * k1 + 2 * i + 2] = np.eye(2)
-
     def _solve_fast(self, breaks: np.ndarray, coefs: np.ndarray,
                     x0: np.ndarray) -> ZmpPlan:
         """
-        Eigen-coordinate solve of all segments at once (doc/derivation.md, "The fast path").
+        Eigen-coordinate solve of all segments in one kernel call (doc/derivation.md, F1-F5).
 
-        One product maps every segment's coefficients to b_j and to its jump in
-        modes (F2); two unit bidiagonal solves per distinct eigenvalue run the
-        backward (F3) and forward (F4) recurrences.  Arrays are laid out
-        (component, segment).  Non-finite inputs are detected at the end (they
-        reach the last forward coefficient), keeping the common path short.
+        ``lqr_kernel.solve_segments`` computes the particular solutions b_j, the
+        jumps in modes (F2), the backward (F3) and forward (F4) recurrences and
+        q_0 (F5), checks the inputs and the result, and returns the plan's
+        arrays (copies of the inputs included).  Float64 arrays of the shapes
+        that ``solve`` checks; raises ValueError like ``_check_values`` on
+        invalid input and ``_raise_not_finite`` on a non-finite solution.
         """
-        n, k1 = coefs.shape[0], coefs.shape[1]
-        dt = breaks[1:] - breaks[:-1]
-        if not np.minimum.reduce(dt) > 0.0:
-            self._check_values(breaks, coefs, x0)
-        maps = self._polynomial_maps(k1 - 1)
-        # Column j: dt_j^i c_{j,l}, rows i-major (the particular solution is linear in
-        # them); column n: the reference held at y_d(t_f) after t_f (eq. 6), so that
-        # b_n(0) is the shift b00 y_d(t_f) that the last jump subtracts.
-        rows = 2 * k1
-        features = np.empty((k1 * rows, n + 1))
-        features[:rows, :n] = coefs.reshape(n, rows).T
-        for i in range(1, k1):
-            np.multiply(features[(i - 1) * rows:i * rows, :n], dt,
-                        out=features[i * rows:(i + 1) * rows, :n])
-        np.matmul(maps['held'], features[:, n - 1], out=features[:, n])
-        out = blocked_product(maps['features'], features)
-        nb, nm = 8 * k1, self._n_modes
-        m2 = 2 * nm
-        # zeta[:, j+1] = g_j = b_j(dt_j) - b_{j+1}(0) in modes (eq. F2; unstable rows
-        # negated); column 0 becomes [q_0; e^{lam dt_0} r_0].
-        zeta = np.empty((m2, n + 1), dtype=complex)
-        np.subtract(out[nb:nb + m2, :n], out[nb + 2 * m2:nb + 3 * m2, 1:],
-                    out=zeta.real[:, 1:])
-        np.subtract(out[nb + m2:nb + 2 * m2, :n], out[nb + 3 * m2:, 1:], out=zeta.imag[:, 1:])
-        zeta[nm:, 0] = 0.0
-        # Per distinct eigenvalue, the band of the unit upper bidiagonal U with
-        # U[j, j+1] = -e^{lam dt_j} (LAPACK band storage: row 0, column j+1).
-        bands = np.empty((len(self._mode_groups), n + 1, 2), dtype=complex)
-        np.negative(np.exp(self._distinct_lam_col * dt), out=bands[:, 1:, 0])
-        for band, (s, e) in zip(bands, self._mode_groups):
-            # F3 backward: U [e^{lam dt_0} r_0; r_0; ...; r_{n-1}] = [0; -g^u_0; ...]
-            _unit_bidiagonal_solve(band.T, zeta[nm + s:nm + e].T, 'N')
-        y_f = features[:2, n]                               # y_d(t_f) (eq. 6)
-        zeta[:nm, 0] = (maps['q0'] @ np.concatenate(
-            (x0, y_f, coefs[0].ravel(), zeta.real[nm:, 0], zeta.imag[nm:, 0]))).view(complex)
-        for band, (s, e) in zip(bands, self._mode_groups):
-            # F4 forward: U^T [q_0; ...; q_n] = [q_0; g^s_0; ...; g^s_{n-1}]
-            _unit_bidiagonal_solve(band.T, zeta[s:e].T, 'T')
-        # Every input reaches q_n (through q_0 and the jumps) or the b_j, and a NaN or inf
-        # (or an overflow) in any of them makes the sum non-finite: one scalar test.
-        if not cmath.isfinite(np.add.reduce(zeta[:nm, -1]) + np.add.reduce(out[:nb].ravel())):
+        status, breaks, coefs_copy, dt, stacked, offset, modes = solve_segments(
+            breaks, coefs, x0, self._polynomial_maps(coefs.shape[1] - 1)['b'], self._from_z,
+            self._to_s2, self._distinct_lam, self._mode_group)
+        if status:
+            if status == INVALID_INPUT:
+                self._check_values(breaks, coefs, x0)
             self._raise_not_finite(breaks, coefs, x0, 'fast')
-        return ZmpPlan(self, breaks, coefs, y_f, 'fast',
-                       (out[:nb, :n], out[:8, n], zeta[:nm], zeta[nm:, 1:]))
+        return ZmpPlan(self, breaks, coefs_copy, offset[8:], 'fast', (stacked, offset, modes, dt))

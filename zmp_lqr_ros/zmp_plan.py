@@ -116,21 +116,16 @@ class ZmpPlan:
     def _z_fast(self, t: np.ndarray, j: np.ndarray, jc: np.ndarray, tau: np.ndarray,
                 inside: np.ndarray) -> np.ndarray:
         """Return z = [xbar; s2] from the eigen-modes (eq. F1), (m, 8)."""
-        b, shift, q, r = self._data
+        stacked, offset, modes, _ = self._data
         lqr = self.lqr
         nm = lqr._n_modes
-        k1 = self.coefs.shape[1]
         t_next = np.append(self.breaks[1:], self.breaks[-1])
         exponent = np.empty((2 * nm, t.size), dtype=complex)
         exponent[:nm] = lqr._lam_col * tau
         exponent[nm:] = -lqr._lam_col * np.minimum(t - t_next[j], 0.0)
-        coef = np.empty((2 * nm, t.size), dtype=complex)
-        coef[:nm] = q[:, j]
-        coef[nm:] = r[:, jc]
-        coef[nm:, ~inside] = 0.0                            # s2 = 0 after t_f
+        coef = modes[j].T                                   # row n: [q_n, r_n = 0]
         z = (lqr._to_z @ (np.exp(exponent) * coef)).real.T  # (m, 8)
-        # b is (8(k+1), n) i-major: as (n, k+1, 8) it is a piecewise polynomial.
-        poly = segment_values(b.reshape(k1, 8, -1).transpose(2, 0, 1), jc, tau) - shift
+        poly = segment_values(stacked, jc, tau)[:, :8] - offset[:8]
         poly[~inside] = 0.0
         return z + poly
 
@@ -276,21 +271,13 @@ class ZmpPlan:
         """
         Return [b | coefs] as one (n, k+1, 10) polynomial, its offsets, rows [q_j, r_j], dt.
 
-        And the constant part (18,) of a sample_block row from them (fast_row).
+        And the constant part (18,) of a sample_block row from them (fast_row).  The
+        first four are the solve's own arrays (lqr_kernel.solve_segments).
         """
-        b, shift, q, r = self._data
-        n, k1 = self.coefs.shape[0], self.coefs.shape[1]
-        stacked = np.empty((n, k1, 10))
-        stacked[:, :, :8] = b.reshape(k1, 8, n).transpose(2, 0, 1)
-        stacked[:, :, 8:] = self.coefs
-        offset = np.concatenate((shift, self.zmp_final))
-        nm = q.shape[0]
-        modes = np.empty((n, 2 * nm), dtype=complex)      # row j: [q_j, r_j]
-        modes[:, :nm] = q[:, :n].T
-        modes[:, nm:] = r.T
+        stacked, offset, modes, dt = self._data
         row_offset = -offset @ self.lqr._values_to_row
         row_offset[:2] += self.zmp_final
-        return stacked, offset, modes, self.breaks[1:] - self.breaks[:-1], row_offset
+        return stacked, offset, modes[:-1], dt, row_offset
 
     def s2(self, t: ArrayLike) -> np.ndarray:
         """Linear cost-to-go term s2 of eqs. 22 and 25, (m, 4)."""
@@ -337,18 +324,17 @@ class ZmpPlan:
             alpha_end = self._data[0]
             # alpha_j = e^{-A2 dt_j} alpha_end_j = e^{(A + B K1) dt_j}^T alpha_end_j
             return np.einsum('mcr,mc->mr', lqr._expm_cl(dt), alpha_end)
-        r = self._data[3]
-        nm = lqr._n_modes
-        return (lqr._to_z[4:, nm:] @ (np.exp(lqr._lam_col * dt) * r)).real.T
+        r = self._data[2][:-1, lqr._n_modes:].T
+        return (lqr._to_s2 @ (np.exp(lqr._lam_col * dt) * r)).real.T
 
     @property
     def beta(self) -> np.ndarray:
         """beta_{j,i} of eq. 25 (s2's polynomial coefficients), (n, k+1, 4)."""
         if self.method == 'reference':
             return self._data[1].copy()
-        n, k1 = self.coefs.shape[0], self.coefs.shape[1]
-        b = self._data[0].reshape(k1, 8, n)[:, 4:].transpose(2, 0, 1).copy()
-        b[:, 0] -= self._data[1][4:]                        # the shift of ybar_d
+        stacked, offset = self._data[:2]
+        b = stacked[:, :, 4:8].copy()
+        b[:, 0] -= offset[4:8]                              # the shift of ybar_d
         return b
 
     @property
