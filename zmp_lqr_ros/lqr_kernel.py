@@ -19,10 +19,11 @@ from numba import types
 
 #: ``solve_segments`` status: the solution is finite.
 OK = 0
-#: ``solve_segments`` status: breaks not finite or not strictly increasing, or a coefficient
-#: or x0 not finite (the caller names which).
+#: ``solve_segments`` status: breaks not finite, not strictly increasing or of an infinite
+#: span, or x0 not finite (the caller names which).
 INVALID_INPUT = 1
-#: ``solve_segments`` status: the inputs are finite but the solution is not (overflow).
+#: ``solve_segments`` status: the solution is not finite: a coefficient is not, or an
+#: overflow (the caller names which).
 NOT_FINITE = 2
 
 _REAL1, _REAL3 = types.float64[::1], types.float64[:, :, ::1]
