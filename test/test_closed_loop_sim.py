@@ -13,14 +13,15 @@ import numpy as np
 import pybullet
 import pytest
 
+from zmp_lqr_ros.contact_schedule import Footstep, SoleGeometry
 from zmp_lqr_ros.footstep_plans import generate_plan
-from zmp_lqr_ros.footsteps import (
-    build_zmp_reference, distance_outside_polygon, Footstep, SoleGeometry)
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import WALK_COM_HEIGHT
 from zmp_lqr_ros.robot.simulator import GRAVITY, Simulator
 from zmp_lqr_ros.robot.walking_controller import PlanSampler, WalkingController
+from zmp_lqr_ros.support_violations import distance_outside_polygon
 
 pytestmark = pytest.mark.sim
 

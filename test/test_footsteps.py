@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from zmp_lqr_ros.footsteps import (build_zmp_reference, distance_outside_polygon, Footstep,
-                                   INTERPOLATIONS, placement_coefs, SoleGeometry, StepTiming,
-                                   support_polygon_violations)
+from zmp_lqr_ros.contact_schedule import Footstep, SoleGeometry, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference, placement_coefs
+from zmp_lqr_ros.support_violations import distance_outside_polygon, support_polygon_violations
+from zmp_lqr_ros.zmp_interpolation import INTERPOLATIONS
 
 LEFT = Footstep('left', 0.0, 0.13)
 RIGHT = Footstep('right', 0.0, -0.13)

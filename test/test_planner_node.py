@@ -19,8 +19,9 @@ import rclpy
 from rclpy.parameter import Parameter
 
 import ros_fixtures as rf
+from zmp_lqr_ros.contact_schedule import StepTiming
 from zmp_lqr_ros.footstep_plans import load_plan
-from zmp_lqr_ros.footsteps import build_zmp_reference, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.nodes import latency_bench
 from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps

@@ -9,8 +9,9 @@ centre-of-pressure function, the URDF effort limits and the sole geometry.
 import numpy as np
 import pytest
 
+from zmp_lqr_ros.contact_schedule import ContactPhase, Footstep, StepTiming
 from zmp_lqr_ros.footstep_plans import generate_plan
-from zmp_lqr_ros.footsteps import build_zmp_reference, ContactPhase, Footstep, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.contact_model import (
     cone_edges, ContactRoles, sole_contact_points, SoleCone, SwingPath)

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from zmp_lqr_ros.footsteps import (build_zmp_reference, Footstep, SoleGeometry, StepTiming,
-                                   support_polygon_violations, ZmpReference)
+from zmp_lqr_ros.contact_schedule import Footstep, SoleGeometry, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.sole_geometry import sole_corners, sole_overlap_depth
+from zmp_lqr_ros.support_violations import support_polygon_violations
+from zmp_lqr_ros.zmp_reference import ZmpReference
 
 SOLE = SoleGeometry()
 

@@ -9,8 +9,8 @@ import pytest
 
 from zmp_lqr_ros import walk_setup
 from zmp_lqr_ros import walk_bench
+from zmp_lqr_ros.contact_schedule import Footstep, StepTiming
 from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, load_plan
-from zmp_lqr_ros.footsteps import Footstep, StepTiming
 from zmp_lqr_ros.node_processes import RunError
 from zmp_lqr_ros.walk_bench_plans import (ACCEPTANCE_RANGE, bench_plans, plan_row,
                                           range_violations, step_measures, stepping_plan,

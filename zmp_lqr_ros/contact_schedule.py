@@ -6,7 +6,6 @@ sole rectangle (size from ``robot/model.py``), ``StepTiming`` the default
 durations. ``ContactSchedule`` says which feet are in support over time (built
 by ``footsteps.build_zmp_reference``, which documents the timeline), as arrays
 over the phases with the ``ContactPhase`` objects made on first use.
-``footsteps`` re-exports everything here.
 """
 
 from bisect import bisect_right

@@ -42,10 +42,11 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import yaml
 
-from zmp_lqr_ros.footsteps import (build_zmp_reference, finite_float, Footstep, other_side,
-                                   placement_rows, SIDES, SoleGeometry, StepTiming,
-                                   ZmpReference)
+from zmp_lqr_ros.contact_schedule import (finite_float, Footstep, other_side, placement_rows,
+                                          SIDES, SoleGeometry, StepTiming)
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.sole_geometry import sole_overlap_depth
+from zmp_lqr_ros.zmp_reference import ZmpReference
 
 # The sanity limits of every plan (the planner node's max_steps and
 # max_step_length parameters default to these; PlanLimits checks with them)

@@ -22,9 +22,10 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.footsteps import placement_coefs, ZmpReference
+from zmp_lqr_ros.footsteps import placement_coefs
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.zmp_plan import fast_row, free_response_change, POINT_WIDTH
+from zmp_lqr_ros.zmp_reference import ZmpReference
 
 __all__ = ['PlacementResponses']
 

@@ -14,10 +14,11 @@ from typing import Dict
 import numpy as np
 
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE, MIN_CONTACT_HYSTERESIS
+from zmp_lqr_ros.contact_schedule import Footstep, StepTiming
 from zmp_lqr_ros.footstep_plans import MAX_STEPS
-from zmp_lqr_ros.footsteps import check_interpolation, Footstep, INTERPOLATION_HELP, StepTiming
 from zmp_lqr_ros.replanning import PlanLimits
 from zmp_lqr_ros.validation import finite_array, spd_matrix
+from zmp_lqr_ros.zmp_interpolation import check_interpolation, INTERPOLATION_HELP
 
 # name: (default, description, (lo, hi) or None); ranges are also checked by rclpy
 PARAMETERS = {

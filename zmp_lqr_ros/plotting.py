@@ -15,8 +15,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 import numpy as np
 
+from zmp_lqr_ros.contact_schedule import SoleGeometry
 from zmp_lqr_ros.footstep_plans import FootstepPlan
-from zmp_lqr_ros.footsteps import SoleGeometry, support_polygon_violations, ZmpReference
+from zmp_lqr_ros.support_violations import support_polygon_violations
+from zmp_lqr_ros.zmp_reference import ZmpReference
 
 PANELS = (('linear', 'Piecewise linear ZMP reference'),
           ('cubic', 'Cubic spline ZMP reference'))

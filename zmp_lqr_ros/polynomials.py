@@ -1,12 +1,15 @@
 """
-Piecewise polynomial evaluation: the one evaluator of the package.
+Piecewise polynomial evaluation: the one evaluator of the package (and re-expansion).
 
 A piecewise polynomial is stored as ``coefs`` (n, k+1, d) with segment j's value
-sum_i coefs[j, i] tau^i in local time tau = t - breaks[j].  Pure: numpy only.
+sum_i coefs[j, i] tau^i in local time tau = t - breaks[j].  ``taylor_shift``
+re-expands a segment about another local time (to cut a reference at any
+time).  Pure: numpy only.
 """
 
 import functools
 import math
+from typing import Tuple
 
 import numpy as np
 
@@ -70,3 +73,24 @@ def segment_values(coefs: np.ndarray, segment: np.ndarray, tau: np.ndarray,
     for i in range(order - 2, derivative - 1, -1):
         out = out * tau + factors[i - derivative] * c[:, i]
     return out
+
+
+@functools.lru_cache(maxsize=8)
+def _shift_tables(order: int) -> Tuple[np.ndarray, np.ndarray]:
+    """C(i, m) and max(i - m, 0), (order, order) each, read-only (C zero for m > i)."""
+    binomials = np.array([[math.comb(i, m) for i in range(order)] for m in range(order)], float)
+    powers = np.maximum(np.arange(order)[None, :] - np.arange(order)[:, None], 0)
+    binomials.flags.writeable = powers.flags.writeable = False
+    return binomials, powers
+
+
+def taylor_shift(coefs: np.ndarray, delta) -> np.ndarray:
+    """
+    Re-expand polynomial coefficients (..., k+1, d) about tau = delta (...).
+
+    shifted[m] = sum_{i >= m} C(i, m) delta**(i - m) coefs[i].
+    """
+    coefs = np.asarray(coefs, dtype=float)
+    binomials, powers = _shift_tables(coefs.shape[-2])
+    delta = np.asarray(delta, dtype=float)[..., None, None]
+    return (binomials * delta ** powers) @ coefs                     # (..., m, i) @ (..., i, d)

@@ -14,9 +14,11 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.footsteps import build_zmp_reference, SIDES, ZmpReference
+from zmp_lqr_ros.contact_schedule import SIDES
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.plan_responses import PlacementResponses
 from zmp_lqr_ros.trajectory_samples import Replan, TrajectorySamples
+from zmp_lqr_ros.zmp_reference import ZmpReference
 
 
 class ReplanRestarts:

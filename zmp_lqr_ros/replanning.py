@@ -45,15 +45,15 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
+from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION, Footstep, SIDES, StepTiming
 from zmp_lqr_ros.footstep_plans import MAX_STEP_LENGTH, MAX_STEPS, validate_steps
-from zmp_lqr_ros.footsteps import (build_zmp_reference, check_interpolation, Footstep, SIDES,
-                                   StepTiming)
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.plan_responses import PlacementResponses
 from zmp_lqr_ros.replan_restarts import ReplanRestarts
 from zmp_lqr_ros.trajectory_samples import PlanSampling, Replan
 from zmp_lqr_ros.validation import finite_float
+from zmp_lqr_ros.zmp_interpolation import check_interpolation
 
 
 def _side(side: str) -> str:

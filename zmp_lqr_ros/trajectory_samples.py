@@ -13,11 +13,11 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.footsteps import ZmpReference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.validation import finite_float
 from zmp_lqr_ros.zmp_plan import points_from_block
+from zmp_lqr_ros.zmp_reference import ZmpReference
 
 NS_PER_S = 1_000_000_000
 LEFT_LIMIT_NS = 1000  # a left-limit point sits 1 us before its break

@@ -25,8 +25,8 @@ from typing import Dict, List, Sequence, Union
 
 import numpy as np
 
+from zmp_lqr_ros.contact_schedule import Footstep, other_side, placement_rows, StepTiming
 from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, save_plan
-from zmp_lqr_ros.footsteps import Footstep, other_side, placement_rows, StepTiming
 
 
 @dataclass(frozen=True)

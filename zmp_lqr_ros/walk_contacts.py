@@ -240,7 +240,7 @@ def desired_zmp_outside_support(rec: WalkRecording, contact_threshold: float = 5
     of the plans); distance 0 inside.
     """
     from scipy.spatial import ConvexHull
-    from zmp_lqr_ros.footsteps import distance_outside_polygon
+    from zmp_lqr_ros.support_violations import distance_outside_polygon
     plans = rec.plans if plans is None else plans
     t0 = plan_start(rec)
     if not plans or not math.isfinite(t0) or not len(rec.wrench_t.get('left', ())):

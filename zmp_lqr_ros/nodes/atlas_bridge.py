@@ -96,7 +96,8 @@ from zmp_lqr_ros.bridge_parameters import (CONTACT_PARAMETERS, is_integer, LOOP_
                                            step_timing)
 from zmp_lqr_ros.bridge_statistics import cpu_per_sim_second, ReplanStatistics
 from zmp_lqr_ros.contact_detection import ContactDetector
-from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
+from zmp_lqr_ros.contact_schedule import Footstep, SIDES, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.nodes.footstep_path_messages import path_to_steps
 from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
 from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time

@@ -16,7 +16,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from zmp_lqr_ros.contact_detection import ContactDetector
-from zmp_lqr_ros.footsteps import SIDES
+from zmp_lqr_ros.contact_schedule import SIDES
 from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME
 from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time
 from zmp_lqr_ros.nodes.cdr_templates import (CdrTemplate, COM_STATE_FIELDS, IMU_FIELDS,

@@ -61,7 +61,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from zmp_lqr_ros.contact_detection import ContactDetector
-from zmp_lqr_ros.footsteps import Footstep, SIDES, support_polygon_violations
+from zmp_lqr_ros.contact_schedule import Footstep, SIDES
 from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
 from zmp_lqr_ros.nodes.footstep_path_messages import path_pose_count, path_to_steps
 from zmp_lqr_ros.nodes.monitoring_messages import diagnostic_array, footstep_markers
@@ -77,6 +77,7 @@ from zmp_lqr_ros.planner_parameters import (CONSTRAINTS, default_feet, has_integ
                                             weight_matrix)
 from zmp_lqr_ros.planner_statistics import last_latency_values, latency_summary
 from zmp_lqr_ros.replanning import WalkingSession
+from zmp_lqr_ros.support_violations import support_polygon_violations
 from zmp_lqr_ros.trajectory_samples import LEFT_LIMIT_NS, Replan
 
 NODE_NAME = 'zmp_planner'

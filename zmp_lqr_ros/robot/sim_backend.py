@@ -23,8 +23,9 @@ import time
 
 import numpy as np
 
+from zmp_lqr_ros.contact_schedule import Footstep, StepTiming
 from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
-from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.robot.leg_ik import yaw_of
 from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, SIDES
 from zmp_lqr_ros.robot.sensors import RobotSensors, SensorParameters
