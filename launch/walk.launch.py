@@ -20,7 +20,7 @@ error without it).
 
 The plan file's own step timing (``timing:`` in its YAML) reaches the planner
 and the bridge as their ``*_duration`` parameters, as ``zmp-lqr-demo`` passes
-it (``footstep_plans.plan_timing_parameters``): the footstep Path carries only
+it (``plan_files.plan_timing_parameters``): the footstep Path carries only
 the touchdown times, and the nodes build the lift-offs from these. The plan
 file is therefore read when the launch runs (an ``OpaqueFunction``).
 """
@@ -35,8 +35,8 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-from zmp_lqr_ros.footstep_plans import load_plan, plan_timing_parameters
 from zmp_lqr_ros.nodes.footstep_publisher import resolve_plan_file
+from zmp_lqr_ros.plan_files import load_plan, plan_timing_parameters
 
 PACKAGE = 'zmp_lqr_ros'
 

@@ -23,6 +23,8 @@ PURE_MODULES = [
     'zmp_lqr_ros.zmp_reference',
     'zmp_lqr_ros.support_violations',
     'zmp_lqr_ros.footstep_plans',
+    'zmp_lqr_ros.footstep_generator',
+    'zmp_lqr_ros.plan_files',
     'zmp_lqr_ros.sole_geometry',
     'zmp_lqr_ros.contact_schedule',
     'zmp_lqr_ros.contact_detection',

@@ -282,7 +282,7 @@ def test_bad_messages_are_logged_and_ignored(harness_factory):
 
 
 def test_footsteps_in_single_support_are_rejected_like_the_planner_does(harness_factory):
-    from zmp_lqr_ros.footstep_plans import generate_plan
+    from zmp_lqr_ros.footstep_generator import generate_plan
     from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
     path = plan_to_path(generate_plan(1.0, 0.0), 2_000_000_000)
     before = harness_factory(FakeBackend(lift_at=0.1), real_time_factor=2.0)

@@ -14,7 +14,7 @@ import pybullet
 import pytest
 
 from zmp_lqr_ros.contact_schedule import Footstep, SoleGeometry
-from zmp_lqr_ros.footstep_plans import generate_plan
+from zmp_lqr_ros.footstep_generator import generate_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.leg_ik import yaw_of

@@ -128,7 +128,8 @@ def test_launch_file_passes_the_plan_files_timing_to_the_planner_and_the_bridge(
     # The footstep Path carries only touchdown times: without the plan's own timing the
     # planner and the bridge would build its lift-offs from their 0.4 s double support.
     from zmp_lqr_ros.contact_schedule import StepTiming
-    from zmp_lqr_ros.footstep_plans import generate_plan, save_plan
+    from zmp_lqr_ros.footstep_generator import generate_plan
+    from zmp_lqr_ros.plan_files import save_plan
 
     timing = StepTiming(single_support=0.5, double_support=0.1, initial_shift=0.7,
                         final_settle=0.6)
@@ -379,7 +380,8 @@ def test_push_time_is_mid_single_support():
 # ----------------------------------------------------------------------------- closed loop
 
 def _four_step_plan(directory: Path) -> Path:
-    from zmp_lqr_ros.footstep_plans import generate_plan, save_plan
+    from zmp_lqr_ros.footstep_generator import generate_plan
+    from zmp_lqr_ros.plan_files import save_plan
     plan = generate_plan(0.75, 0.0)
     plan.name = 'four_steps'
     path = directory / 'four_steps.yaml'

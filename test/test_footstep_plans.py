@@ -8,10 +8,11 @@ import pytest
 import yaml
 
 from zmp_lqr_ros.contact_schedule import Footstep, SoleGeometry, StepTiming
-from zmp_lqr_ros.footstep_plans import (FootstepPlan, generate_plan, load_plan,
-                                        plan_from_dict, plan_timing_parameters, plan_to_dict,
-                                        save_plan, validate_steps)
+from zmp_lqr_ros.footstep_generator import generate_plan
+from zmp_lqr_ros.footstep_plans import FootstepPlan, validate_steps
 from zmp_lqr_ros.footsteps import build_zmp_reference
+from zmp_lqr_ros.plan_files import (load_plan, plan_from_dict, plan_timing_parameters,
+                                    plan_to_dict, save_plan)
 from zmp_lqr_ros.replanning import PlanLimits
 from zmp_lqr_ros.sole_geometry import sole_overlap_depth
 from zmp_lqr_ros.support_violations import support_polygon_violations

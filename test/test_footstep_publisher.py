@@ -3,9 +3,9 @@
 from rclpy.parameter import Parameter
 
 import ros_fixtures as rf
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_path
 from zmp_lqr_ros.nodes.stamps_and_quaternions import time_to_ns
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.resources import config_path
 
 ros_context = rf.ros_context

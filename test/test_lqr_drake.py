@@ -9,8 +9,8 @@ needs the reference's last segment to be stationary.
 import numpy as np
 import pytest
 
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.resources import config_path
 
 pydrake_planning = pytest.importorskip('pydrake.planning')

@@ -20,7 +20,6 @@ from rclpy.parameter import Parameter
 
 import ros_fixtures as rf
 from zmp_lqr_ros.contact_schedule import StepTiming
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.nodes import latency_bench
@@ -29,6 +28,7 @@ from zmp_lqr_ros.nodes.footstep_publisher import FootstepPublisherNode, plan_to_
 from zmp_lqr_ros.nodes.plan_messages import com_reference_from_msg, lqr_gains_from_msg
 from zmp_lqr_ros.nodes.stamps_and_quaternions import ns_to_time, time_to_ns
 from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.planner_parameters import PARAMETERS
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path

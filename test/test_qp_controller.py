@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from zmp_lqr_ros.contact_schedule import ContactPhase, Footstep, StepTiming
-from zmp_lqr_ros.footstep_plans import generate_plan
+from zmp_lqr_ros.footstep_generator import generate_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.contact_model import (
@@ -496,7 +496,7 @@ def test_four_steps_through_the_node_processes_with_the_qp(tmp_path):
     import json
 
     from zmp_lqr_ros import demo
-    from zmp_lqr_ros.footstep_plans import save_plan
+    from zmp_lqr_ros.plan_files import save_plan
 
     plan = generate_plan(0.75, 0.0)
     plan.name = 'four_steps'

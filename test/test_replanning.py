@@ -6,9 +6,9 @@ import pytest
 from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE,
                                            MIN_CONTACT_HYSTERESIS)
 from zmp_lqr_ros.contact_schedule import Footstep, StepTiming
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.replanning import PlanLimits, WalkingSession
 from zmp_lqr_ros.resources import config_path

@@ -10,7 +10,6 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.nodes import echo, plan_cdr_writers
 from zmp_lqr_ros.nodes.footstep_path_messages import path_pose_count, path_to_steps, steps_to_path
 from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path, resolve_plan_file
@@ -25,6 +24,7 @@ from zmp_lqr_ros.nodes.sensing_messages import (COM_FRAME, com_state_from_cdr, c
                                                 normal_force_from_cdr, normal_force_from_msg,
                                                 pose_from_cdr, pose_from_msg)
 from zmp_lqr_ros.nodes.stamps_and_quaternions import NS_PER_S, quaternion_from_yaw, time_to_ns
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.replanning import WalkingSession
 from zmp_lqr_ros.resources import config_path
 

@@ -17,8 +17,8 @@ import pytest
 from sim_plans import SampledPlan
 from zmp_lqr_ros.estimation.kinematics import EstimatorKinematics, PinocchioKinematics
 from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.resources import config_path
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_x, rot_z, yaw_of
 from zmp_lqr_ros.robot.model import LEG_SLICE, nominal_joint_positions, SIDES, WALK_COM_HEIGHT

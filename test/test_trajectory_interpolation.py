@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.nodes.plan_messages import (com_reference_from_msg, com_reference_to_msg,
                                              lqr_gains_from_msg, lqr_gains_to_msg,
                                              TrajectoryArrays)
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.planner_parameters import PARAMETERS
 from zmp_lqr_ros.replanning import WalkingSession
 from zmp_lqr_ros.resources import config_path

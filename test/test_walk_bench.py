@@ -10,8 +10,10 @@ import pytest
 from zmp_lqr_ros import walk_setup
 from zmp_lqr_ros import walk_bench
 from zmp_lqr_ros.contact_schedule import Footstep, StepTiming
-from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, load_plan
+from zmp_lqr_ros.footstep_generator import generate_plan
+from zmp_lqr_ros.footstep_plans import FootstepPlan
 from zmp_lqr_ros.node_processes import RunError
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.walk_bench_plans import (ACCEPTANCE_RANGE, bench_plans, plan_row,
                                           range_violations, step_measures, stepping_plan,
                                           turns_while_walking, write_plans)

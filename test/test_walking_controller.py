@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from zmp_lqr_ros.footstep_plans import generate_plan
+from zmp_lqr_ros.footstep_generator import generate_plan
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.robot.leg_ik import BodyKinematics, rot_z
 from zmp_lqr_ros.robot.model import LEG_SLICE, load_model, nominal_joint_positions

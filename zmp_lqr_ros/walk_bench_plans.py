@@ -26,7 +26,9 @@ from typing import Dict, List, Sequence, Union
 import numpy as np
 
 from zmp_lqr_ros.contact_schedule import Footstep, other_side, placement_rows, StepTiming
-from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, save_plan
+from zmp_lqr_ros.footstep_generator import generate_plan
+from zmp_lqr_ros.footstep_plans import FootstepPlan
+from zmp_lqr_ros.plan_files import save_plan
 
 
 @dataclass(frozen=True)

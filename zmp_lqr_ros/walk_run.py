@@ -17,8 +17,8 @@ import time
 from typing import Optional
 
 from zmp_lqr_ros import process_scheduling, resources
-from zmp_lqr_ros.footstep_plans import plan_timing_parameters
 from zmp_lqr_ros.node_processes import private_environment, ProcessSet, RunError
+from zmp_lqr_ros.plan_files import plan_timing_parameters
 from zmp_lqr_ros.walk_outputs import write_outputs
 from zmp_lqr_ros.walk_recording import read_mcap, WalkRecording
 from zmp_lqr_ros.walk_setup import (configured_params, load_plan_file, PAPER_PLAN,

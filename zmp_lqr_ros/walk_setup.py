@@ -59,7 +59,7 @@ def say(opts: WalkOptions, text: str, end: str = '\n') -> None:
 
 def load_plan_file(path: Optional[Path]):
     """Load a footstep plan YAML (default: the paper's walk)."""
-    from zmp_lqr_ros.footstep_plans import load_plan
+    from zmp_lqr_ros.plan_files import load_plan
     return load_plan(path if path is not None else resources.config_path(PAPER_PLAN))
 
 

@@ -29,8 +29,10 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from zmp_lqr_ros.contact_schedule import StepTiming
-from zmp_lqr_ros.footstep_plans import FootstepPlan, generate_plan, load_plan
+from zmp_lqr_ros.footstep_generator import generate_plan
+from zmp_lqr_ros.footstep_plans import FootstepPlan
 from zmp_lqr_ros.nodes.footstep_path_messages import steps_to_path
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.resources import config_path
 
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,

@@ -46,11 +46,11 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
 from zmp_lqr_ros.nodes.sensing_messages import COM_FRAME, normal_force_from_cdr
 from zmp_lqr_ros.nodes.stamps_and_quaternions import NS_PER_S, ns_to_time, quaternion_from_yaw
 from zmp_lqr_ros.nodes.zmp_planner import LATCHED_QOS, ZmpPlannerNode
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.planner_parameters import PARAMETERS
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
