@@ -22,22 +22,24 @@ from typing import List, Sequence, Tuple
 from zmp_lqr_ros.contact_schedule import (finite_float, Footstep, other_side, SIDES,
                                           SoleGeometry, StepTiming)
 from zmp_lqr_ros.footstep_plans import FootstepPlan, MAX_STEPS
+from zmp_lqr_ros.robot.model import SIDE_SIGN
 
+STEP_WIDTH = 0.26                 # m, the default distance between the sole centres
 MAX_GENERATOR_STEP_LENGTH = 0.6   # m, generator step_length upper bound
 MAX_STEP_WIDTH = 0.8              # m
 MAX_SIDE_STEP = 0.3               # m, upper bound of max_side_step
 MAX_STEP_TURN = math.pi / 4       # rad, upper bound of max_step_turn
 
 
-def _foot_at(side: str, midline: Tuple[float, float, float], width: float) -> Footstep:
-    """Foot of side placed width / 2 across the midline pose (x, y, yaw)."""
+def foot_at(side: str, midline: Tuple[float, float, float], width: float) -> Footstep:
+    """Return the foot of side (one of SIDES) placed width / 2 across the midline (x, y, yaw)."""
     x, y, yaw = midline
-    offset = 0.5 * width if side == 'left' else -0.5 * width
+    offset = SIDE_SIGN[side] * 0.5 * width
     return Footstep(side, x - offset * math.sin(yaw), y + offset * math.cos(yaw), yaw)
 
 
 def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float = 0.25,
-                  step_width: float = 0.26, first_foot: str = 'left',
+                  step_width: float = STEP_WIDTH, first_foot: str = 'left',
                   lateral_distance: float = 0.0,
                   start: Sequence[float] = (0.0, 0.0, 0.0),
                   timing: StepTiming = StepTiming(), *, max_side_step: float = 0.12,
@@ -98,12 +100,11 @@ def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float =
     while leads(translation_steps, side_lead) < side_openings:
         translation_steps += 1
     if translation_steps + side_openings > MAX_STEPS or turn_openings * 2 > MAX_STEPS:
-        raise ValueError(f'generated plan would exceed {MAX_STEPS} steps: more than '
-                         f'max_steps = {MAX_STEPS}')
+        raise _too_many_steps()
 
     initial = (x0, y0, yaw0)
-    initial_left = _foot_at('left', initial, step_width)
-    initial_right = _foot_at('right', initial, step_width)
+    initial_left = foot_at('left', initial, step_width)
+    initial_right = foot_at('right', initial, step_width)
     if translation_steps == 0 and turn_openings == 0:  # nothing to do: stand still
         return FootstepPlan(initial_left, initial_right, [], timing, None, name)
     cos0, sin0 = math.cos(yaw0), math.sin(yaw0)
@@ -126,15 +127,20 @@ def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float =
             turn_done += 1
         midline = (x0 + along * cos0 - across * sin0, y0 + along * sin0 + across * cos0,
                    heading)
-        steps.append(_foot_at(side, midline, step_width))
+        steps.append(foot_at(side, midline, step_width))
         i += 1
         done_moving = i >= translation_steps and turn_done == turn_openings
         if done_moving and i >= 2 and _same_midline(steps[-1], steps[-2], step_width):
             break
         if i > MAX_STEPS:
-            raise ValueError(f'generated plan would exceed {MAX_STEPS} steps: more than '
-                             f'max_steps = {MAX_STEPS}')
+            raise _too_many_steps()
     return FootstepPlan(initial_left, initial_right, steps, timing, None, name)
+
+
+def _too_many_steps() -> ValueError:
+    """Return the error of a walk that needs more than MAX_STEPS steps."""
+    return ValueError(f'generated plan would exceed {MAX_STEPS} steps: more than '
+                      f'max_steps = {MAX_STEPS}')
 
 
 def _same_midline(a: Footstep, b: Footstep, width: float) -> bool:
@@ -142,6 +148,6 @@ def _same_midline(a: Footstep, b: Footstep, width: float) -> bool:
     if a.side == b.side or abs(math.remainder(a.yaw - b.yaw, 2 * math.pi)) > 1e-12:
         return False
     left, right = (a, b) if a.side == 'left' else (b, a)
-    expected = _foot_at('left', (0.5 * (left.x + right.x), 0.5 * (left.y + right.y),
-                                 left.yaw), width)
+    expected = foot_at('left', (0.5 * (left.x + right.x), 0.5 * (left.y + right.y),
+                                left.yaw), width)
     return abs(expected.x - left.x) < 1e-9 and abs(expected.y - left.y) < 1e-9

@@ -31,6 +31,12 @@ MAX_STEPS = 200              # steps in one plan
 SOLE_OVERLAP_TOLERANCE = 1e-9
 
 
+def check_step_count(count: int, max_steps: int = MAX_STEPS) -> None:
+    """Raise ValueError if a plan of ``count`` steps has more than ``max_steps``."""
+    if count > max_steps:
+        raise ValueError(f'footstep plan has {count} steps, more than max_steps = {max_steps}')
+
+
 def validate_steps(initial_left: Footstep, initial_right: Footstep,
                    steps: Sequence[Footstep], max_step_length: float = MAX_STEP_LENGTH,
                    max_steps: int = MAX_STEPS, sole: SoleGeometry = SoleGeometry()) -> None:
@@ -47,9 +53,7 @@ def validate_steps(initial_left: Footstep, initial_right: Footstep,
     rectangles with yaw; the overlap test is exact (separating axes,
     ``sole_geometry.sole_overlap_depth``); touching is allowed.
     """
-    if len(steps) > max_steps:
-        raise ValueError(f'footstep plan has {len(steps)} steps, more than max_steps = '
-                         f'{max_steps}')
+    check_step_count(len(steps), max_steps)
     for i, step in enumerate(steps):
         if not isinstance(step, Footstep):
             raise ValueError(f'step {i} must be a Footstep, got {type(step).__name__}')

@@ -30,8 +30,8 @@ from typing import Dict, Optional, Sequence, Union
 import yaml
 
 from zmp_lqr_ros.contact_schedule import finite_float, Footstep, SIDES, StepTiming
-from zmp_lqr_ros.footstep_generator import generate_plan
-from zmp_lqr_ros.footstep_plans import FootstepPlan, MAX_STEPS
+from zmp_lqr_ros.footstep_generator import foot_at, generate_plan, STEP_WIDTH
+from zmp_lqr_ros.footstep_plans import check_step_count, FootstepPlan
 
 _TIMING_KEYS = {f.name for f in fields(StepTiming)}
 _PLAN_KEYS = {'name', 'description', 'timing', 'initial_feet', 'footsteps', 'generator'}
@@ -96,9 +96,10 @@ def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
         gen = dict(_check_keys(data['generator'], _GENERATOR_KEYS, 'generator'))
         if 'distance' not in gen:
             raise ValueError('generator is missing distance')
-        kwargs = {'distance': gen['distance'],
-                  'turn_angle': _angle(gen, 'turn_angle', 'generator'),
-                  'max_step_turn': _angle(gen, 'max_step_turn', 'generator', math.pi / 8)}
+        kwargs = {'distance': gen['distance']}
+        for key in ('turn_angle', 'max_step_turn'):   # absent: generate_plan's defaults
+            if key in gen or key + '_deg' in gen:
+                kwargs[key] = _angle(gen, key, 'generator')
         for key in ('step_length', 'step_width', 'first_foot', 'lateral_distance',
                     'max_side_step'):
             if key in gen:
@@ -114,9 +115,7 @@ def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
         footsteps = []
     if not isinstance(footsteps, list):
         raise ValueError(f'footsteps must be a list, got {type(footsteps).__name__}')
-    if len(footsteps) > MAX_STEPS:   # before parsing them
-        raise ValueError(f'footstep plan has {len(footsteps)} steps, more than max_steps = '
-                         f'{MAX_STEPS}')
+    check_step_count(len(footsteps))   # before parsing them
     if data.get('initial_feet') is not None:
         initial = _check_keys(data['initial_feet'], {'left', 'right'}, 'initial_feet')
         for side in SIDES:
@@ -125,8 +124,7 @@ def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
         left = _foot_from_dict(initial['left'], 'left', 'initial_feet left')
         right = _foot_from_dict(initial['right'], 'right', 'initial_feet right')
     else:
-        half = 0.5 * 0.26
-        left, right = Footstep('left', 0.0, half), Footstep('right', 0.0, -half)
+        left, right = (foot_at(side, (0.0, 0.0, 0.0), STEP_WIDTH) for side in SIDES)
     steps, touchdowns = [], []
     for i, entry in enumerate(footsteps):
         where = f'footstep {i}'
