@@ -19,10 +19,10 @@ by ``validate_steps``.
 import math
 from typing import List, Sequence, Tuple
 
-from zmp_lqr_ros.contact_schedule import (finite_float, Footstep, other_side, SIDES,
-                                          SoleGeometry, StepTiming)
+from zmp_lqr_ros.contact_schedule import (finite_float, Footstep, other_side, SoleGeometry,
+                                          StepTiming)
 from zmp_lqr_ros.footstep_plans import FootstepPlan, MAX_STEPS
-from zmp_lqr_ros.robot.model import SIDE_SIGN
+from zmp_lqr_ros.robot.model import check_side, SIDE_SIGN
 
 STEP_WIDTH = 0.26                 # m, the default distance between the sole centres
 MAX_GENERATOR_STEP_LENGTH = 0.6   # m, generator step_length upper bound
@@ -34,7 +34,7 @@ MAX_STEP_TURN = math.pi / 4       # rad, upper bound of max_step_turn
 def foot_at(side: str, midline: Tuple[float, float, float], width: float) -> Footstep:
     """Return the foot of side (one of SIDES) placed width / 2 across the midline (x, y, yaw)."""
     x, y, yaw = midline
-    offset = SIDE_SIGN[side] * 0.5 * width
+    offset = SIDE_SIGN[check_side(side)] * 0.5 * width
     return Footstep(side, x - offset * math.sin(yaw), y + offset * math.cos(yaw), yaw)
 
 
@@ -72,8 +72,7 @@ def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float =
     if not 0.0 < max_step_turn <= MAX_STEP_TURN:
         raise ValueError(f'max_step_turn must be in (0, {MAX_STEP_TURN:.4f}] rad, '
                          f'got {max_step_turn}')
-    if first_foot not in SIDES:
-        raise ValueError(f"first_foot must be 'left' or 'right', got {first_foot!r}")
+    check_side(first_foot, 'first_foot')
     start = tuple(start)
     if len(start) != 3:
         raise ValueError(f'start must be (x, y, yaw), got {start!r}')

@@ -32,6 +32,7 @@ import yaml
 from zmp_lqr_ros.contact_schedule import finite_float, Footstep, SIDES, StepTiming
 from zmp_lqr_ros.footstep_generator import foot_at, generate_plan, STEP_WIDTH
 from zmp_lqr_ros.footstep_plans import check_step_count, FootstepPlan
+from zmp_lqr_ros.robot.model import check_side
 
 _TIMING_KEYS = {f.name for f in fields(StepTiming)}
 _PLAN_KEYS = {'name', 'description', 'timing', 'initial_feet', 'footsteps', 'generator'}
@@ -73,8 +74,7 @@ def _foot_from_dict(data, side: Optional[str], where: str,
     foot_side = data.get('side', side)
     if side is not None and foot_side != side:
         raise ValueError(f'{where} must have side {side!r}, got {foot_side!r}')
-    if foot_side not in SIDES:
-        raise ValueError(f"{where}: side must be 'left' or 'right', got {foot_side!r}")
+    check_side(foot_side, f'{where}: side')
     return Footstep(foot_side, finite_float(data['x'], f'{where} x'),
                     finite_float(data['y'], f'{where} y'), _angle(data, 'yaw', where))
 
