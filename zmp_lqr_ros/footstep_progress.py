@@ -21,8 +21,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION
-from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
+from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION, Footstep, SIDES, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.plan_responses import PlacementResponses
 from zmp_lqr_ros.robot.model import check_side
 from zmp_lqr_ros.trajectory_samples import Replan

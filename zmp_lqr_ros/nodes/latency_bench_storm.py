@@ -29,13 +29,13 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
 from zmp_lqr_ros.nodes.latency_bench_driver import (Driver, HOLD_NS, pose_message,
                                                     SIM_START_NS, wrench_message)
 from zmp_lqr_ros.nodes.sensing_messages import normal_force_from_cdr
 from zmp_lqr_ros.nodes.stamps_and_quaternions import NS_PER_S
 from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.planner_parameters import PARAMETERS
 from zmp_lqr_ros.resources import config_path
 

@@ -17,7 +17,6 @@ import numpy as np
 from rclpy.parameter import Parameter
 
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE
-from zmp_lqr_ros.footstep_plans import load_plan
 from zmp_lqr_ros.latency_bench_drake import DrakePlan
 from zmp_lqr_ros.latency_bench_results import latency_statistics, PARTS
 from zmp_lqr_ros.nodes.footstep_publisher import plan_to_path
@@ -25,6 +24,7 @@ from zmp_lqr_ros.nodes.latency_bench_driver import (Driver, HOLD_NS, pose_messag
                                                     SIM_START_NS, wrench_message)
 from zmp_lqr_ros.nodes.stamps_and_quaternions import NS_PER_S
 from zmp_lqr_ros.nodes.zmp_planner import ZmpPlannerNode
+from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.planner_parameters import PARAMETERS
 from zmp_lqr_ros.resources import config_path
 
