@@ -11,7 +11,7 @@ from zmp_lqr_ros.bridge_plans import footstep_schedule, lifted_feet_refusal, Pla
 from zmp_lqr_ros.bridge_statistics import ReplanStatistics
 from zmp_lqr_ros.bridge_timing import Lockstep, Push, RealTimePace
 from zmp_lqr_ros.contact_detection import ContactDetector
-from zmp_lqr_ros.footsteps import StepTiming
+from zmp_lqr_ros.contact_schedule import StepTiming
 
 NS = 1_000_000_000
 

@@ -5,7 +5,7 @@ import pytest
 
 from zmp_lqr_ros.contact_detection import ContactDetector
 from zmp_lqr_ros.contact_replans import ContactReplans
-from zmp_lqr_ros.footsteps import Footstep
+from zmp_lqr_ros.contact_schedule import Footstep
 from zmp_lqr_ros.planner_parameters import (make_detectors, make_session, normalized, PARAMETERS,
                                             reconfigure)
 from zmp_lqr_ros.planner_statistics import LatencyRecord

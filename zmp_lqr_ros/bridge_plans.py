@@ -23,7 +23,8 @@ import threading
 from typing import Dict, Optional, Tuple
 
 from zmp_lqr_ros.contact_detection import ContactDetector
-from zmp_lqr_ros.footsteps import build_zmp_reference, Footstep, SIDES, StepTiming
+from zmp_lqr_ros.contact_schedule import Footstep, SIDES, StepTiming
+from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.robot.rotations import yaw_of
 from zmp_lqr_ros.trajectory_interpolation import MessagePlan
 

@@ -13,7 +13,7 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 
-from zmp_lqr_ros.footsteps import Footstep, SIDES
+from zmp_lqr_ros.contact_schedule import Footstep, SIDES
 from zmp_lqr_ros.robot.model import check_side
 from zmp_lqr_ros.validation import finite_float
 

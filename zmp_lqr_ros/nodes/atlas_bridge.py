@@ -82,7 +82,7 @@ from zmp_lqr_ros.bridge_plans import footstep_schedule, PlanInbox
 from zmp_lqr_ros.bridge_statistics import ReplanStatistics
 from zmp_lqr_ros.bridge_timing import Lockstep, Push, RealTimePace
 from zmp_lqr_ros.contact_detection import ContactDetector
-from zmp_lqr_ros.footsteps import SIDES
+from zmp_lqr_ros.contact_schedule import SIDES
 from zmp_lqr_ros.nodes.bridge_diagnostics import BridgeDiagnostics
 from zmp_lqr_ros.nodes.bridge_plan_inputs import PlanSubscriptions
 from zmp_lqr_ros.nodes.bridge_process import run_bridge

@@ -55,7 +55,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 
 from zmp_lqr_ros.contact_replans import ContactReplans
-from zmp_lqr_ros.footsteps import Footstep, SIDES, support_polygon_violations
+from zmp_lqr_ros.contact_schedule import Footstep, SIDES
 from zmp_lqr_ros.nodes.executors import make_executor, spin_until_shutdown
 from zmp_lqr_ros.nodes.footstep_path_messages import path_pose_count, path_to_steps
 from zmp_lqr_ros.nodes.parameter_descriptors import parameter_descriptor
@@ -68,6 +68,7 @@ from zmp_lqr_ros.planner_parameters import (CONSTRAINTS, has_integer_range, make
                                             validate_config)
 from zmp_lqr_ros.planner_statistics import LatencyRecord
 from zmp_lqr_ros.planner_status import missing_feet_warning, support_warning
+from zmp_lqr_ros.support_violations import support_polygon_violations
 from zmp_lqr_ros.trajectory_samples import Replan
 
 NODE_NAME = 'zmp_planner'
