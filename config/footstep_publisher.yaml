@@ -1,7 +1,7 @@
 # Parameters of the footstep_publisher node. plan_file empty = config/paper_walk.yaml.
 footstep_publisher:
   ros__parameters:
-    # Footstep plan YAML (footstep_plans format); empty = the paper walk config/paper_walk.yaml; a bare file name is looked up in config/
+    # Footstep plan YAML (plan_files format); empty = the paper walk config/paper_walk.yaml; a bare file name is looked up in config/
     plan_file: ''
     # Generate the plan from the parameters below instead of plan_file
     generate: false

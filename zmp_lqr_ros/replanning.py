@@ -135,7 +135,7 @@ class WalkingSession(FootstepProgress, SensedState, ReplanRestarts, PlanSampling
         return True
 
     def set_interpolation(self, interpolation: str) -> None:
-        """Set the ZMP interpolation (one of footsteps.INTERPOLATIONS)."""
+        """Set the ZMP interpolation (one of zmp_interpolation.INTERPOLATIONS)."""
         self.interpolation = check_interpolation(interpolation)
 
     def set_sample_period(self, sample_period: float) -> None:

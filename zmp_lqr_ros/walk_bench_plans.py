@@ -25,8 +25,9 @@ from typing import Dict, List, Sequence, Union
 
 import numpy as np
 
+from zmp_lqr_ros.angles import wrap_angle
 from zmp_lqr_ros.contact_schedule import Footstep, other_side, placement_rows, StepTiming
-from zmp_lqr_ros.footstep_generator import generate_plan
+from zmp_lqr_ros.footstep_generator import foot_at, generate_plan, STEP_WIDTH
 from zmp_lqr_ros.footstep_plans import FootstepPlan
 from zmp_lqr_ros.plan_files import save_plan
 
@@ -55,10 +56,6 @@ WALKING_TURN_MIN_FORWARD = 0.05    # m
 WALKING_TURN_MIN_TURN = math.radians(5.0)
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return np.remainder(angle + np.pi, 2.0 * np.pi) - np.pi
-
-
 def step_measures(plan: FootstepPlan) -> Dict[str, np.ndarray]:
     """Return forward (m), sideways (m), turn (rad) of each step, (N,) each (module doc)."""
     feet = [plan.initial_left, plan.initial_right] + list(plan.steps)
@@ -74,8 +71,8 @@ def step_measures(plan: FootstepPlan) -> Dict[str, np.ndarray]:
     along = cos * delta[:, 0] + sin * delta[:, 1]
     across = -sin * delta[:, 0] + cos * delta[:, 1]
     outward = np.where(is_left, across, -across)
-    turn = np.maximum(np.abs(_wrap(target[:, 2] - support[:, 2])),
-                      np.abs(_wrap(target[:, 2] - poses[previous, 2])))
+    turn = np.maximum(np.abs(wrap_angle(target[:, 2] - support[:, 2])),
+                      np.abs(wrap_angle(target[:, 2] - poses[previous, 2])))
     return {'forward': np.abs(along), 'sideways': np.abs(outward - width), 'turn': turn}
 
 
@@ -110,7 +107,7 @@ def range_violations(plan: FootstepPlan, limits: PlanRange = ACCEPTANCE_RANGE,
 
 def stepping_plan(name: str, strides: int, forward: float, sideways: float = 0.0,
                   turn: float = 0.0, timing: StepTiming = StepTiming(),
-                  step_width: float = 0.26) -> FootstepPlan:
+                  step_width: float = STEP_WIDTH) -> FootstepPlan:
     """
     Walk ``strides`` pairs of steps, each step ``forward`` along the heading, turning as it goes.
 
@@ -128,9 +125,7 @@ def stepping_plan(name: str, strides: int, forward: float, sideways: float = 0.0
     x, y, heading = 0.0, 0.0, 0.0
 
     def foot(side: str) -> Footstep:
-        offset = 0.5 * step_width if side == 'left' else -0.5 * step_width
-        return Footstep(side, x - offset * math.sin(heading), y + offset * math.cos(heading),
-                        heading)
+        return foot_at(side, (x, y, heading), step_width)
 
     initial_left, initial_right = foot('left'), foot('right')
     steps = []

@@ -28,8 +28,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from zmp_lqr_ros.contact_schedule import StepTiming
-from zmp_lqr_ros.footstep_generator import generate_plan
+from zmp_lqr_ros.contact_schedule import SoleGeometry, StepTiming
+from zmp_lqr_ros.footstep_generator import (
+    generate_plan, MAX_GENERATOR_STEP_LENGTH, MAX_STEP_WIDTH, STEP_WIDTH)
 from zmp_lqr_ros.footstep_plans import FootstepPlan
 from zmp_lqr_ros.nodes.footstep_path_messages import steps_to_path
 from zmp_lqr_ros.plan_files import load_plan
@@ -46,7 +47,7 @@ def _rng(lo: float, hi: float):
 
 
 PARAMETERS = {
-    'plan_file': ('', 'Footstep plan YAML (footstep_plans format); empty = the paper walk '
+    'plan_file': ('', 'Footstep plan YAML (plan_files format); empty = the paper walk '
                       'config/paper_walk.yaml; a bare file name is looked up in config/', None),
     'generate': (False, 'Generate the plan from the parameters below instead of plan_file',
                  None),
@@ -55,9 +56,11 @@ PARAMETERS = {
     'lateral_distance': (0.0, 'Generated plan: distance to the left (m)', _rng(-20.0, 20.0)),
     'turn_angle_deg': (90.0, 'Generated plan: turn at the end (deg, positive = left)',
                        _rng(-720.0, 720.0)),
-    'step_length': (0.25, 'Generated plan: forward step length (m)', _rng(0.01, 1.0)),
-    'step_width': (0.26, 'Generated plan: lateral distance between the sole centres (m)',
-                   _rng(0.13, 1.0)),
+    'step_length': (0.25, 'Generated plan: forward step length (m)',
+                    _rng(0.01, MAX_GENERATOR_STEP_LENGTH)),
+    # the generator's limits: wider than a sole (the feet must not overlap)
+    'step_width': (STEP_WIDTH, 'Generated plan: lateral distance between the sole centres (m)',
+                   _rng(SoleGeometry().width, MAX_STEP_WIDTH)),
     'first_foot': ('left', "Generated plan: foot that steps first, 'left' or 'right'", None),
     'single_support_duration': (0.8, 'Generated plan: single support (s)', _rng(0.01, 30.0)),
     'double_support_duration': (0.4, 'Generated plan: double support (s)', _rng(0.01, 30.0)),
