@@ -67,13 +67,11 @@ def test_nothing_points_outside_the_project():
     assert offenders == []
 
 
-def test_readme_layout_names_every_module():
-    readme = (ROOT / 'README.md').read_text()
-    layout = readme[readme.index('## Layout'):readme.index('## Where to read on')]
-    package = ROOT / 'zmp_lqr_ros'
-    modules = [p for p in [*package.glob('*.py'), *(package / 'nodes').glob('*.py')]
-               if p.name != '__init__.py']
+def test_layout_page_names_every_module():
+    layout = (ROOT / 'doc' / 'layout.md').read_text()
+    modules = [p for p in (ROOT / 'zmp_lqr_ros').rglob('*.py') if p.name != '__init__.py']
+    assert len(modules) > 50                                # the package, not an empty glob
     missing = [str(p.relative_to(ROOT)) for p in sorted(modules)
                if f'`{p.relative_to(ROOT)}`' not in layout]
-    assert '`zmp_lqr_ros/robot/`' in layout                 # one row for the robot package
-    assert missing == [], f'modules missing from the README layout table: {missing}'
+    assert missing == [], f'modules missing from doc/layout.md: {missing}'
+    assert '](doc/layout.md)' in (ROOT / 'README.md').read_text()
