@@ -30,6 +30,7 @@ from typing import Callable, List, Optional, Sequence, Tuple
 import numpy as np
 
 from zmp_lqr_ros.lqr import ZmpLqr
+from zmp_lqr_ros.robot.model import STANCE_WIDTH
 
 DEFAULT_SEGMENTS = (35, 200, 1000, 10000)
 MODES = ('warm', 'cold', 'cold-heap')
@@ -46,7 +47,7 @@ clock = time.perf_counter
 
 def footstep_reference(n_segments: int, single_support: float = 0.8,
                        double_support: float = 0.4, step_length: float = 0.25,
-                       step_width: float = 0.26) -> Tuple[np.ndarray, np.ndarray]:
+                       step_width: float = STANCE_WIDTH) -> Tuple[np.ndarray, np.ndarray]:
     """
     Return (breaks, knots) of a footstep-like piecewise-linear ZMP reference.
 

@@ -13,6 +13,7 @@ from typing import Callable, Dict, Optional
 
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE, MIN_CONTACT_HYSTERESIS
 from zmp_lqr_ros.contact_schedule import StepTiming
+from zmp_lqr_ros.robot.model import STANCE_WIDTH
 from zmp_lqr_ros.robot.sensors import SensorParameters
 from zmp_lqr_ros.robot.sim_backend import CONTROLLERS, SENSING_MODES
 
@@ -57,7 +58,7 @@ PARAMETERS = {
     'fall_height': (0.55, 'fallen when the pelvis is below this height (m)', 0.0, 2.0, True),
     'fall_tilt_deg': (40.0, 'fallen when the pelvis tilts more than this (deg)', 0.0, 180.0,
                       True),
-    'stance_width': (0.26, 'distance between the sole centres when standing (m)', 0.1, 0.6,
+    'stance_width': (STANCE_WIDTH, 'distance between the sole centres when standing (m)', 0.1, 0.6,
                      True),
     'single_support_duration': (0.8, 'default single support (s), as the planner', 0.01,
                                 100.0, False),

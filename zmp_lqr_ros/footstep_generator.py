@@ -22,9 +22,8 @@ from typing import List, Sequence, Tuple
 from zmp_lqr_ros.contact_schedule import (finite_float, Footstep, other_side, SoleGeometry,
                                           StepTiming)
 from zmp_lqr_ros.footstep_plans import FootstepPlan, MAX_STEPS
-from zmp_lqr_ros.robot.model import check_side, SIDE_SIGN
+from zmp_lqr_ros.robot.model import check_side, SIDE_SIGN, STANCE_WIDTH
 
-STEP_WIDTH = 0.26                 # m, the default distance between the sole centres
 MAX_GENERATOR_STEP_LENGTH = 0.6   # m, generator step_length upper bound
 MAX_STEP_WIDTH = 0.8              # m
 MAX_SIDE_STEP = 0.3               # m, upper bound of max_side_step
@@ -39,7 +38,7 @@ def foot_at(side: str, midline: Tuple[float, float, float], width: float) -> Foo
 
 
 def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float = 0.25,
-                  step_width: float = STEP_WIDTH, first_foot: str = 'left',
+                  step_width: float = STANCE_WIDTH, first_foot: str = 'left',
                   lateral_distance: float = 0.0,
                   start: Sequence[float] = (0.0, 0.0, 0.0),
                   timing: StepTiming = StepTiming(), *, max_side_step: float = 0.12,

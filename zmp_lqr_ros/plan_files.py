@@ -30,9 +30,9 @@ from typing import Dict, Optional, Sequence, Union
 import yaml
 
 from zmp_lqr_ros.contact_schedule import finite_float, Footstep, SIDES, StepTiming
-from zmp_lqr_ros.footstep_generator import foot_at, generate_plan, STEP_WIDTH
+from zmp_lqr_ros.footstep_generator import foot_at, generate_plan
 from zmp_lqr_ros.footstep_plans import check_step_count, FootstepPlan
-from zmp_lqr_ros.robot.model import check_side
+from zmp_lqr_ros.robot.model import check_side, STANCE_WIDTH
 
 _TIMING_KEYS = {f.name for f in fields(StepTiming)}
 _PLAN_KEYS = {'name', 'description', 'timing', 'initial_feet', 'footsteps', 'generator'}
@@ -124,7 +124,7 @@ def plan_from_dict(data: dict, name: str = '') -> FootstepPlan:
         left = _foot_from_dict(initial['left'], 'left', 'initial_feet left')
         right = _foot_from_dict(initial['right'], 'right', 'initial_feet right')
     else:
-        left, right = (foot_at(side, (0.0, 0.0, 0.0), STEP_WIDTH) for side in SIDES)
+        left, right = (foot_at(side, (0.0, 0.0, 0.0), STANCE_WIDTH) for side in SIDES)
     steps, touchdowns = [], []
     for i, entry in enumerate(footsteps):
         where = f'footstep {i}'

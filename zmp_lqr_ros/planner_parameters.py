@@ -20,6 +20,7 @@ from zmp_lqr_ros.contact_detection import (ContactDetector, MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.contact_schedule import Footstep, SIDES, StepTiming
 from zmp_lqr_ros.footstep_plans import MAX_STEPS
 from zmp_lqr_ros.replanning import PlanLimits, WalkingSession
+from zmp_lqr_ros.robot.model import STANCE_WIDTH
 from zmp_lqr_ros.validation import finite_array, spd_matrix
 from zmp_lqr_ros.zmp_interpolation import check_interpolation, INTERPOLATION_HELP
 
@@ -69,9 +70,9 @@ PARAMETERS = {
     'max_steps': (MAX_STEPS, 'Largest number of footsteps accepted in a plan', (1, 100000)),
     'max_step_length': (1.0, 'Largest distance (m) of a step target from the stance foot',
                         (0.01, 10.0)),
-    'default_left_foot': ([0.0, 0.13, 0.0],
+    'default_left_foot': ([0.0, 0.5 * STANCE_WIDTH, 0.0],
                           'Left sole x, y, yaw used until a left foot pose is received', None),
-    'default_right_foot': ([0.0, -0.13, 0.0],
+    'default_right_foot': ([0.0, -0.5 * STANCE_WIDTH, 0.0],
                            'Right sole x, y, yaw used until a right foot pose is received',
                            None),
     'diagnostics_period': (1.0, 'Period (s) of the diagnostics status', (0.01, 60.0)),

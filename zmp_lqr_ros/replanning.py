@@ -48,6 +48,7 @@ from zmp_lqr_ros.footstep_progress import FootstepProgress
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.replan_restarts import ReplanRestarts
+from zmp_lqr_ros.robot.model import STANCE_WIDTH
 from zmp_lqr_ros.sensed_state import SensedState
 from zmp_lqr_ros.trajectory_samples import PlanSampling, Replan
 from zmp_lqr_ros.validation import finite_float
@@ -93,8 +94,8 @@ class WalkingSession(FootstepProgress, SensedState, ReplanRestarts, PlanSampling
                  gravity: float = 9.81, timing: StepTiming = StepTiming(),
                  interpolation: str = 'linear', sample_period: float = 0.05,
                  limits: PlanLimits = PlanLimits(),
-                 default_left: Footstep = Footstep('left', 0.0, 0.13),
-                 default_right: Footstep = Footstep('right', 0.0, -0.13)):
+                 default_left: Footstep = Footstep('left', 0.0, 0.5 * STANCE_WIDTH),
+                 default_right: Footstep = Footstep('right', 0.0, -0.5 * STANCE_WIDTH)):
         """Create the session and its ZmpLqr (S1 solved here, once)."""
         self.lqr: Optional[ZmpLqr] = None
         self._lqr_key = None

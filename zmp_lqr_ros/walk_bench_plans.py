@@ -27,9 +27,10 @@ import numpy as np
 
 from zmp_lqr_ros.angles import wrap_angle
 from zmp_lqr_ros.contact_schedule import Footstep, other_side, placement_rows, StepTiming
-from zmp_lqr_ros.footstep_generator import foot_at, generate_plan, STEP_WIDTH
+from zmp_lqr_ros.footstep_generator import foot_at, generate_plan
 from zmp_lqr_ros.footstep_plans import FootstepPlan
 from zmp_lqr_ros.plan_files import save_plan
+from zmp_lqr_ros.robot.model import STANCE_WIDTH
 
 
 @dataclass(frozen=True)
@@ -107,7 +108,7 @@ def range_violations(plan: FootstepPlan, limits: PlanRange = ACCEPTANCE_RANGE,
 
 def stepping_plan(name: str, strides: int, forward: float, sideways: float = 0.0,
                   turn: float = 0.0, timing: StepTiming = StepTiming(),
-                  step_width: float = STEP_WIDTH) -> FootstepPlan:
+                  step_width: float = STANCE_WIDTH) -> FootstepPlan:
     """
     Walk ``strides`` pairs of steps, each step ``forward`` along the heading, turning as it goes.
 

@@ -30,11 +30,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from zmp_lqr_ros.contact_schedule import SoleGeometry, StepTiming
 from zmp_lqr_ros.footstep_generator import (
-    generate_plan, MAX_GENERATOR_STEP_LENGTH, MAX_STEP_WIDTH, STEP_WIDTH)
+    generate_plan, MAX_GENERATOR_STEP_LENGTH, MAX_STEP_WIDTH)
 from zmp_lqr_ros.footstep_plans import FootstepPlan
 from zmp_lqr_ros.nodes.footstep_path_messages import steps_to_path
 from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.resources import config_path
+from zmp_lqr_ros.robot.model import STANCE_WIDTH
 
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -59,7 +60,7 @@ PARAMETERS = {
     'step_length': (0.25, 'Generated plan: forward step length (m)',
                     _rng(0.01, MAX_GENERATOR_STEP_LENGTH)),
     # the generator's limits: wider than a sole (the feet must not overlap)
-    'step_width': (STEP_WIDTH, 'Generated plan: lateral distance between the sole centres (m)',
+    'step_width': (STANCE_WIDTH, 'Generated plan: lateral distance between the sole centres (m)',
                    _rng(SoleGeometry().width, MAX_STEP_WIDTH)),
     'first_foot': ('left', "Generated plan: foot that steps first, 'left' or 'right'", None),
     'single_support_duration': (0.8, 'Generated plan: single support (s)', _rng(0.01, 30.0)),

@@ -25,6 +25,8 @@ SIDE_PREFIX = {'left': 'l', 'right': 'r'}
 SIDE_SIGN = {'left': 1.0, 'right': -1.0}
 LEG_SUFFIXES = ('hpz', 'hpx', 'hpy', 'kny', 'aky', 'akx')
 TRUNK_JOINTS = ('back_bkz', 'back_bky', 'back_bkx', 'neck_ay')
+#: Distance between the sole centres when standing, and the default of generated walks (m).
+STANCE_WIDTH = 0.26
 #: Gravitational acceleration of the simulated world (m/s^2), along -z.
 GRAVITY = 9.81
 

@@ -26,7 +26,7 @@ import numpy as np
 from zmp_lqr_ros.contact_schedule import Footstep, StepTiming
 from zmp_lqr_ros.estimation.state_estimator import EstimatorParameters, StateEstimator
 from zmp_lqr_ros.footsteps import build_zmp_reference
-from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, SIDES
+from zmp_lqr_ros.robot.model import ACTUATED_JOINTS, SIDES, STANCE_WIDTH
 from zmp_lqr_ros.robot.reference_sample import ReferenceSample
 from zmp_lqr_ros.robot.rotations import yaw_of
 from zmp_lqr_ros.robot.sensors import RobotSensors, SensorParameters
@@ -76,7 +76,7 @@ class PyBulletBackend:
     """
 
     def __init__(self, gui: bool = False, rate: int = 1000, initial_pose=(0.0, 0.0, 0.0),
-                 stance_width: float = 0.26, fall_height: float = 0.55,
+                 stance_width: float = STANCE_WIDTH, fall_height: float = 0.55,
                  fall_tilt: float = math.radians(40.0), control_period: float = 0.002,
                  foot_tracking_gain_scale: float = 1.0, feedback_gain_scale: float = 1.0,
                  sensing: str = 'estimated', sensor_parameters: SensorParameters = None,

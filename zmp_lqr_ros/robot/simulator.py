@@ -30,7 +30,7 @@ from zmp_lqr_ros.robot.leg_ik import BodyKinematics
 from zmp_lqr_ros.robot.robot_state import cop_from_wrench, FootContact, RobotState  # noqa: F401
 from zmp_lqr_ros.robot.model import (
     ACTUATED_JOINTS, FOOT_LINKS, GRAVITY, load_model, nominal_joint_positions, SIDE_PREFIX, SIDES,
-    SOLE_LINKS, WALK_PELVIS_HEIGHT)
+    SOLE_LINKS, STANCE_WIDTH, WALK_PELVIS_HEIGHT)
 from zmp_lqr_ros.robot.rotations import matrix_to_quat, quat_to_matrix, rot_z
 
 
@@ -109,7 +109,8 @@ class Simulator:
         self._state: Optional[RobotState] = None
 
     # ---- set-up ----------------------------------------------------------------
-    def reset_standing(self, left=(0.0, 0.13, 0.0), right=(0.0, -0.13, 0.0),
+    def reset_standing(self, left=(0.0, 0.5 * STANCE_WIDTH, 0.0),
+                       right=(0.0, -0.5 * STANCE_WIDTH, 0.0),
                        pelvis_height: float = WALK_PELVIS_HEIGHT,
                        com_target: Optional[np.ndarray] = None) -> RobotState:
         """
