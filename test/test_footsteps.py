@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from zmp_lqr_ros.contact_schedule import Footstep, SoleGeometry, StepTiming
+from zmp_lqr_ros.footstep_generator import generate_plan
+from zmp_lqr_ros.footstep_plans import FootstepPlan
 from zmp_lqr_ros.footsteps import build_zmp_reference, placement_coefs
 from zmp_lqr_ros.support_violations import distance_outside_polygon, support_polygon_violations
 from zmp_lqr_ros.zmp_interpolation import INTERPOLATIONS
@@ -508,3 +510,27 @@ def test_reference_is_the_sum_of_its_placement_coefs(interpolation):
                                atol=1e-12)
     with pytest.raises(ValueError, match='uncut'):
         placement_coefs(ref.truncated(3.0), 0)
+
+
+@pytest.mark.parametrize('left, right', [
+    (Footstep('right', 0.0, 0.13), Footstep('right', 0.0, -0.13)),   # two right feet
+    ((0.0, 0.13), Footstep('right', 0.0, -0.13)),                    # not a Footstep
+    (Footstep('left', 0.0, 0.13), None),
+])
+def test_the_reference_and_the_plan_refuse_wrong_initial_feet(left, right):
+    message = r'initial (left|right) foot must be a (left|right) Footstep, got '
+    with pytest.raises(ValueError, match=message):
+        build_zmp_reference(left, right, [])
+    with pytest.raises(ValueError, match=message):
+        FootstepPlan(left, right, [])
+
+
+@pytest.mark.parametrize('timing', [None, 0.8, {'single_support': 0.8}])
+def test_every_consumer_of_a_timing_refuses_anything_but_a_step_timing(timing):
+    left, right = Footstep('left', 0.0, 0.13), Footstep('right', 0.0, -0.13)
+    calls = [lambda: build_zmp_reference(left, right, [], timing=timing),
+             lambda: FootstepPlan(left, right, [], timing),
+             lambda: generate_plan(1.0, timing=timing)]
+    for call in calls:
+        with pytest.raises(ValueError, match='timing must be a StepTiming, got '):
+            call()

@@ -19,6 +19,7 @@ from zmp_lqr_ros.sole_geometry import sole_corners
 from zmp_lqr_ros.validation import finite_float
 
 __all__ = ['SIDES', 'finite_float', 'other_side', 'SoleGeometry', 'Footstep', 'StepTiming',
+           'check_timing', 'check_initial_feet',
            'ContactPhase', 'ContactSchedule', 'placement_rows', 'EARLY_TOUCHDOWN_FRACTION']
 
 #: A touchdown before the planned one lands the step only after this fraction of its single
@@ -98,6 +99,20 @@ class StepTiming:
 
     def __post_init__(self):
         _require_positive(self, 'timing')
+
+
+def check_timing(timing: object) -> StepTiming:
+    """Return timing if it is a StepTiming, else raise ValueError."""
+    if not isinstance(timing, StepTiming):
+        raise ValueError(f'timing must be a StepTiming, got {type(timing).__name__}')
+    return timing
+
+
+def check_initial_feet(initial_left: object, initial_right: object) -> None:
+    """Raise ValueError unless the initial feet are a left and a right Footstep."""
+    for foot, side in ((initial_left, 'left'), (initial_right, 'right')):
+        if not isinstance(foot, Footstep) or foot.side != side:
+            raise ValueError(f'initial {side} foot must be a {side} Footstep, got {foot!r}')
 
 
 @dataclass(frozen=True)

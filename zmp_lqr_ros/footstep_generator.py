@@ -19,8 +19,8 @@ by ``validate_steps``.
 import math
 from typing import List, Sequence, Tuple
 
-from zmp_lqr_ros.contact_schedule import (finite_float, Footstep, other_side, SoleGeometry,
-                                          StepTiming)
+from zmp_lqr_ros.contact_schedule import (check_timing, finite_float, Footstep, other_side,
+                                          SoleGeometry, StepTiming)
 from zmp_lqr_ros.footstep_plans import FootstepPlan, MAX_STEPS
 from zmp_lqr_ros.robot.model import check_side, SIDE_SIGN, STANCE_WIDTH
 
@@ -76,8 +76,7 @@ def generate_plan(distance: float, turn_angle: float = 0.0, step_length: float =
     if len(start) != 3:
         raise ValueError(f'start must be (x, y, yaw), got {start!r}')
     x0, y0, yaw0 = (finite_float(v, f'start[{i}]') for i, v in enumerate(start))
-    if not isinstance(timing, StepTiming):
-        raise ValueError(f'timing must be a StepTiming, got {type(timing).__name__}')
+    check_timing(timing)
 
     tiny = 1e-9
     forward_steps = math.ceil(abs(distance) / step_length - tiny) if abs(distance) > tiny else 0

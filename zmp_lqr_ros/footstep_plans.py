@@ -17,8 +17,8 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.contact_schedule import (finite_float, Footstep, placement_rows, SoleGeometry,
-                                          StepTiming)
+from zmp_lqr_ros.contact_schedule import (check_initial_feet, check_timing, finite_float,
+                                          Footstep, placement_rows, SoleGeometry, StepTiming)
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.sole_geometry import sole_overlap_depth
 from zmp_lqr_ros.zmp_reference import ZmpReference
@@ -101,11 +101,8 @@ class FootstepPlan:
     name: str = ''
 
     def __post_init__(self):
-        for foot, side in ((self.initial_left, 'left'), (self.initial_right, 'right')):
-            if not isinstance(foot, Footstep) or foot.side != side:
-                raise ValueError(f'initial {side} foot must be a {side} Footstep, got {foot!r}')
-        if not isinstance(self.timing, StepTiming):
-            raise ValueError(f'timing must be a StepTiming, got {type(self.timing).__name__}')
+        check_initial_feet(self.initial_left, self.initial_right)
+        check_timing(self.timing)
         self.steps = list(self.steps)
         validate_steps(self.initial_left, self.initial_right, self.steps)
         if self.touchdown_times is not None:

@@ -21,7 +21,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.contact_schedule import EARLY_TOUCHDOWN_FRACTION, Footstep, SIDES, StepTiming
+from zmp_lqr_ros.contact_schedule import (check_timing, EARLY_TOUCHDOWN_FRACTION, Footstep, SIDES,
+                                          StepTiming)
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.plan_responses import PlacementResponses
 from zmp_lqr_ros.robot.model import check_side
@@ -47,8 +48,7 @@ class FootstepProgress:
         ValueError (nothing changed) if the current plan is infeasible with it
         (an explicit touchdown time leaving no single support).
         """
-        if not isinstance(timing, StepTiming):
-            raise ValueError('timing must be a StepTiming, got %s' % type(timing).__name__)
+        check_timing(timing)
         if self._steps:
             full = build_zmp_reference(self._initial['left'], self._initial['right'],
                                        self._steps, timing, t0=self._t0,

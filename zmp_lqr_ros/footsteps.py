@@ -35,7 +35,8 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
-from zmp_lqr_ros.contact_schedule import ContactSchedule, Footstep, placement_rows, StepTiming
+from zmp_lqr_ros.contact_schedule import (check_initial_feet, check_timing, ContactSchedule,
+                                          Footstep, placement_rows, StepTiming)
 from zmp_lqr_ros.validation import finite_float
 from zmp_lqr_ros.zmp_interpolation import check_interpolation, interpolate_knots
 from zmp_lqr_ros.zmp_reference import ZmpReference
@@ -45,11 +46,7 @@ __all__ = ['build_zmp_reference', 'placement_coefs']
 
 def _check_feet(initial_left, initial_right, steps) -> list:
     """Validate the initial feet and the step list; return the steps as a list."""
-    for foot, side in ((initial_left, 'left'), (initial_right, 'right')):
-        if not isinstance(foot, Footstep):
-            raise ValueError(f'initial {side} foot must be a Footstep, got {type(foot).__name__}')
-        if foot.side != side:
-            raise ValueError(f"initial {side} foot has side {foot.side!r}")
+    check_initial_feet(initial_left, initial_right)
     if steps is None:
         return []
     try:
@@ -179,8 +176,7 @@ def build_zmp_reference(initial_left: Footstep, initial_right: Footstep,
     Raises ValueError on any invalid input.
     """
     check_interpolation(interpolation)
-    if not isinstance(timing, StepTiming):
-        raise ValueError(f'timing must be a StepTiming, got {type(timing).__name__}')
+    check_timing(timing)
     steps = _check_feet(initial_left, initial_right, steps)
     t0 = finite_float(t0, 't0')
     count = len(steps)
