@@ -19,7 +19,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 import ros_fixtures as rf
-from zmp_lqr_ros.contact_schedule import StepTiming
+from zmp_lqr_ros.contact_schedule import Footstep, StepTiming
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.latency_bench_results import KEYS as LATENCY_BENCH_KEYS
 from zmp_lqr_ros.lqr import ZmpLqr
@@ -33,6 +33,7 @@ from zmp_lqr_ros.plan_files import load_plan
 from zmp_lqr_ros.planner_parameters import PARAMETERS
 from zmp_lqr_ros.contact_detection import MIN_CONTACT_DEBOUNCE
 from zmp_lqr_ros.resources import config_path
+from zmp_lqr_ros.sensed_state import SENSED_FEET_CAUSE
 from zmp_lqr_ros.trajectory_interpolation import QuinticHermite
 
 ros_context = rf.ros_context
@@ -591,6 +592,64 @@ def test_default_feet_and_rest_state_without_sensors(ros_context, paper):
         assert h.planner.session.initial_feet['left'].y == 0.15
         level, message, _ = h.planner.diagnostics.status()
         assert level == 'WARN' and 'no pose received' in message
+    finally:
+        h.close()
+
+
+def _first_feet(h, feet, stamp_ns, condition):
+    """Publish foot poses (the bridge's first sensing, after the plan) until condition()."""
+    def publish():
+        for side, (x, y, yaw) in feet.items():
+            h.robot.pose[side].publish(rf.pose_msg(x, y, yaw, stamp_ns=stamp_ns))
+    h.spin_until(condition, repeat=publish)
+    h.spin_for(0.2)   # the poses repeated meanwhile re-plan nothing more
+
+
+def test_feet_sensed_after_the_plan_replan_it_before_t0(ros_context, paper):
+    """The start-up race: the plan arrives before the first foot poses, 5 cm off the defaults."""
+    h = rf.Harness(ros_context, _planner(ros_context))
+    try:
+        h.set_time(T_START)
+        t0 = T_START + 2 * NS
+        path = plan_to_path(paper, t0)
+        _send_plan(h, path)
+        first = com_reference_from_msg(h.robot.com_refs[-1])
+        np.testing.assert_allclose(first['zmp'][0, :2], [0.0, 0.0], atol=1e-12)  # defaults
+        assert 'if they arrive before t0' in h.planner.diagnostics.warnings.get('feet')
+        feet = {'left': (0.05, 0.13, 0.0), 'right': (0.03, -0.17, 0.0)}   # 5 cm off each
+
+        def both_feet_replanned():   # latched depth 1: the left foot's re-plan may be skipped
+            return (h.planner.replans >= 3 and len(h.robot.gains) == len(h.robot.com_refs) > 1
+                    and com_reference_from_msg(h.robot.com_refs[-1])['zmp'][0, 0] > 0.039)
+        _first_feet(h, feet, T_START, both_feet_replanned)
+        assert h.planner.replans == 3   # the plan, then one re-plan per foot
+        com_msg, gains_msg = h.robot.com_refs[-1], h.robot.gains[-1]
+        assert time_to_ns(com_msg.header.stamp) == t0
+        com = com_reference_from_msg(com_msg)
+        np.testing.assert_allclose(com['zmp'][0, :2], [0.04, -0.02], atol=1e-12)  # midpoint
+        np.testing.assert_allclose(com['com'][0, :2], [0.04, -0.02], atol=1e-12)  # at rest
+        left, right = (Footstep(side, *pose) for side, pose in feet.items())
+        assert h.planner.session.initial_feet == {'left': left, 'right': right}
+        plan = _core_plan(paper, t0, t0, path, [0.04, -0.02, 0.0, 0.0], feet=(left, right))
+        _check_against_core(com_msg, gains_msg, plan, t0, 0.9)
+        assert h.planner.last_cause == SENSED_FEET_CAUSE
+        assert h.planner.diagnostics.warnings.get('feet') is None   # both feet sensed now
+    finally:
+        h.close()
+
+
+def test_feet_sensed_after_t0_or_at_the_defaults_keep_the_plan(ros_context, paper):
+    h = rf.Harness(ros_context, _planner(ros_context))
+    try:
+        h.set_time(T_START)
+        _send_plan(h, plan_to_path(paper, T_START))   # t0 = now: the walk starts at once
+        planned = h.planner.session.last
+        feet = {'left': (0.0, 0.13, 0.0), 'right': (0.02, -0.17, 0.0)}   # default, 5 cm off
+        _first_feet(h, feet, T_START, lambda: not h.planner.session.default_placed_feet)
+        assert len(h.robot.com_refs) == 1 and h.planner.replans == 1
+        assert h.planner.session.last is planned
+        assert h.planner.session.initial_feet['right'] == Footstep('right', 0.0, -0.13)
+        assert h.planner.diagnostics.warnings.get('feet') is None   # both feet sensed now
     finally:
         h.close()
 

@@ -9,9 +9,11 @@ from zmp_lqr_ros.contact_schedule import Footstep, StepTiming
 from zmp_lqr_ros.footsteps import build_zmp_reference
 from zmp_lqr_ros.lqr import ZmpLqr
 from zmp_lqr_ros.plan_files import load_plan
+from zmp_lqr_ros.planner_status import first_pose_report
 from zmp_lqr_ros.polynomials import segment_derivatives
 from zmp_lqr_ros.replanning import PlanLimits, WalkingSession
 from zmp_lqr_ros.resources import config_path
+from zmp_lqr_ros.sensed_state import DEFAULT_PLACEMENT_TOLERANCE, SENSED_FEET_CAUSE
 from zmp_lqr_ros.trajectory_samples import sample_grid
 
 Q = np.array([[1.0, 0.1], [0.1, 1.5]])
@@ -466,6 +468,128 @@ def test_cubic_interpolation_and_timing():
     assert r.reference.t_final == pytest.approx(1.0 + 0.6 + 0.2 + 1.0)
 
 
+# ------------------------------------------- first poses after a plan from the defaults
+
+T0 = 1.0   # plan start of the first-pose tests; the plan arrives at 0 before any pose
+
+
+def _unsensed_session(paper):
+    """Give a new session the paper walk before any pose: planned from the default feet."""
+    s = WalkingSession(Q=Q, R=R, com_height=0.9, timing=paper.timing)
+    first = s.set_plan(paper.steps, t0=T0, now=0.0)
+    assert s.default_placed_feet == {'left', 'right'}
+    assert s.initial_feet == {'left': Footstep('left', 0.0, 0.13),
+                              'right': Footstep('right', 0.0, -0.13)}
+    return s, first
+
+
+def test_a_first_pose_before_t0_replans_from_the_sensed_foot(paper):
+    s, first = _unsensed_session(paper)
+    np.testing.assert_allclose(first.samples.zmp[0], [0.0, 0.0], atol=1e-12)
+    event = s.update_foot_pose('left', 0.05, 0.13, 0.0, 0.0, stamp=0.2, now=0.2)
+    assert event.outcome == 're-planned' and event.side == 'left'
+    assert event.offset == pytest.approx(0.05) and event.turn == 0.0 and event.rise == 0.0
+    r = event.replan
+    assert s.last is r and r.cause == SENSED_FEET_CAUSE and s.t0 == T0
+    # the sensed left foot starts the plan, the right one keeps its default placement
+    assert s.initial_feet == {'left': Footstep('left', 0.05, 0.13),
+                              'right': Footstep('right', 0.0, -0.13)}
+    assert s.default_placed_feet == {'right'}
+    # at t0 the ZMP is at the midpoint of the initial feet; the COM at rest above it
+    assert r.start == T0 and r.samples.times[0] == pytest.approx(T0)
+    np.testing.assert_allclose(r.samples.zmp[0], [0.025, 0.0], atol=1e-12)
+    np.testing.assert_allclose(r.plan.zmp(T0), [0.025, 0.0], atol=1e-12)
+    assert r.x0_source == 'feet midpoint at rest'
+    np.testing.assert_allclose(r.x0, [0.025, 0.0, 0.0, 0.0], atol=1e-12)
+    # same steps and times: first touchdown at t0 + initial shift + single support
+    assert s.steps == paper.steps and r.steps_remaining == 16
+    assert r.reference.schedule.touchdown_times[0] == pytest.approx(T0 + 1.0 + 0.8)
+    np.testing.assert_allclose(r.reference.schedule.touchdown_times,
+                               first.reference.schedule.touchdown_times, atol=1e-12)
+    # as if the plan had arrived at 0.2 s after the pose
+    later = WalkingSession(Q=Q, R=R, com_height=0.9, timing=paper.timing)
+    later.update_foot_pose('left', 0.05, 0.13, 0.0, 0.0, stamp=0.2)
+    np.testing.assert_array_equal(later.set_plan(paper.steps, T0, 0.2).samples.com,
+                                  r.samples.com)
+    # the right foot's first pose, at its default placement: no re-plan
+    solved = s.solved_replans
+    assert s.update_foot_pose('right', 0.0, -0.13, 0.0, 0.0, stamp=0.3).outcome == 'agrees'
+    assert s.last is r and s.solved_replans == solved and not s.default_placed_feet
+    assert s.update_foot_pose('left', 0.2, 0.13, 0.0, 0.0, stamp=0.4) is None   # once
+
+
+def test_the_other_foots_first_pose_replans_again_from_both(paper):
+    s, _ = _unsensed_session(paper)
+    s.update_foot_pose('left', 0.05, 0.13, 0.0, 0.0, stamp=0.2)
+    event = s.update_foot_pose('right', 0.05, -0.18, 0.01, 0.1, stamp=0.25)
+    assert event.outcome == 're-planned' and event.offset == pytest.approx(0.05 * 2 ** 0.5)
+    assert event.turn == pytest.approx(0.1) and event.rise == pytest.approx(0.01)
+    assert s.initial_feet['right'] == Footstep('right', 0.05, -0.18, 0.1)
+    np.testing.assert_allclose(event.replan.samples.zmp[0], [0.05, -0.025], atol=1e-12)
+    # the ground height is the mean sensed sole height
+    assert event.replan.samples.ground_z == pytest.approx(0.005)
+
+
+@pytest.mark.parametrize('stamp', [T0, T0 + 0.2])
+def test_a_first_pose_from_t0_on_keeps_the_plan(paper, stamp):
+    s, first = _unsensed_session(paper)
+    event = s.update_foot_pose('left', 0.05, 0.13, 0.0, 0.0, stamp=stamp)
+    assert event.outcome == 'walk started' and event.replan is None
+    assert s.last is first and s.initial_feet['left'] == Footstep('left', 0.0, 0.13)
+    assert s.default_placed_feet == {'right'}
+    assert s.update_foot_pose('left', 0.05, 0.13, 0.0, 0.0, stamp=stamp) is None  # once
+    # the time is now's, not the stamp's: a pose stamped before t0 received after it
+    s, first = _unsensed_session(paper)
+    assert s.update_foot_pose('left', 0.05, 0.13, 0.0, 0.0, stamp=0.5,
+                              now=stamp).outcome == 'walk started'
+
+
+def test_a_first_pose_within_the_tolerance_does_not_replan(paper):
+    s, first = _unsensed_session(paper)
+    tol = DEFAULT_PLACEMENT_TOLERANCE
+    event = s.update_foot_pose('left', 0.7 * tol, 0.13 + 0.7 * tol, -0.9 * tol, 0.9 * tol,
+                               stamp=0.2)
+    assert event.outcome == 'agrees' and event.offset == pytest.approx(0.7 * 2 ** 0.5 * tol)
+    assert s.last is first and s.initial_feet['left'] == Footstep('left', 0.0, 0.13)
+    for pose in ((1.1 * tol, -0.13, 0.0, 0.0), (0.0, -0.13, 1.1 * tol, 0.0),
+                 (0.0, -0.13, 0.0, -1.1 * tol)):          # just outside in x, height, yaw
+        s, _ = _unsensed_session(paper)
+        assert s.update_foot_pose('right', *pose, stamp=0.2).outcome == 're-planned'
+
+
+def test_a_first_pose_breaking_the_limits_keeps_the_plan_and_says_why(paper):
+    s, first = _unsensed_session(paper)
+    # the first step (left foot to (0.25, 0.13)) is 1.277 m from a right foot at (-1, -0.13)
+    event = s.update_foot_pose('right', -1.0, -0.13, 0.0, 0.0, stamp=0.2)
+    assert event.outcome == 'rejected' and event.replan is None
+    assert 'is 1.277 m from the stance foot, more than max_step_length' in event.error
+    assert s.last is first and s.initial_feet['right'] == Footstep('right', 0.0, -0.13)
+    assert s.default_placed_feet == {'left'}
+    assert s.replan(0.3).steps_remaining == 16   # the plan goes on
+
+
+def test_a_first_pose_needs_a_time_and_first_pose_texts(paper):
+    s, first = _unsensed_session(paper)
+    with pytest.raises(ValueError, match='needs a stamp'):
+        s.update_foot_pose('left', 0.05, 0.13, 0.0, 0.0)
+    assert s.sensed['left'] is None and s.default_placed_feet == {'left', 'right'}
+    replanned = s.update_foot_pose('left', 0.05, 0.13, 0.002, 0.0, stamp=0.2)
+    level, text = first_pose_report(replanned, s.unsensed_feet)
+    assert level == 'INFO' and text == (
+        're-planned the footstep plan from the sensed feet: the left foot\'s first pose, '
+        '50.0 mm, 0.0 mrad and +2.0 mm in height from its default placement, arrived after '
+        'the plan; the right foot keeps its default placement until its pose arrives')
+    agrees = s.update_foot_pose('right', 0.0, -0.13, 0.0, 0.0, stamp=0.3)
+    assert first_pose_report(agrees, s.unsensed_feet) == ('INFO', None)
+    s, first = _unsensed_session(paper)
+    level, text = first_pose_report(s.update_foot_pose('left', 0.0, 0.1, 0.0, 0.0,
+                                                       stamp=2.0), ['right'])
+    assert level == 'WARN' and 'the walk has started: the left foot\'s first pose, 30.0 mm' in text
+    level, text = first_pose_report(s.update_foot_pose('right', -1.0, -0.13, 0.0, 0.0,
+                                                       stamp=0.5), [])
+    assert level == 'ERROR' and text.startswith('kept the footstep plan from the default')
+
+
 # -------------------------------------------------------------- stale inputs
 
 def test_a_stale_com_state_replans_from_the_previous_plans_prediction(paper):
@@ -602,7 +726,7 @@ def test_placement_responses_need_the_fast_path(paper):
     s = WalkingSession(com_height=0.9, Q=Q, R=1e-9 * np.eye(2), timing=paper.timing)
     s.set_plan(paper.steps, 0.5, 0.5)
     assert not s.lqr.fast_path_available and not s.prepare_responses()
-    s.update_foot_pose('left', 0.01, 0.14, 0.0, 0.0)     # a moved foot in contact
+    s.update_foot_pose('left', 0.01, 0.14, 0.0, 0.0, 1.0)   # a moved foot in contact
     s.contact_changed('left', True, 1.0)
     assert s.replan(1.0, 'test')._plan is not None     # solved
 

@@ -14,10 +14,15 @@ the step even before its planned touchdown time (an early touchdown), once
 ``EARLY_TOUCHDOWN_FRACTION`` of its swing has passed (a foot unloaded before
 its lift-off flickers across the contact threshold where it stands); a step
 whose planned touchdown time has passed counts as taken as well.
+
+A foot never sensed when the plan arrives starts from its default placement;
+the plan remembers those feet (``default_placed_feet``) until their first
+sensed pose, which :class:`~zmp_lqr_ros.sensed_state.SensedState` checks
+against them (and may re-plan the plan: ``update_foot_pose``).
 """
 
 import math
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, FrozenSet, List, Optional, Sequence, Set, Tuple
 
 import numpy as np
 
@@ -104,6 +109,7 @@ class FootstepProgress:
         self._completed = 0
         self._completed_at = -math.inf
         self._just_landed = set()
+        self._default_placed: Set[str] = set()   # initial feet from default_feet, unsensed
         self._full_cache = None
         self._grid_cache = None
         self._gains_cache = None
@@ -130,6 +136,11 @@ class FootstepProgress:
     def initial_feet(self) -> Dict[str, Footstep]:
         """Return the initial feet of the current plan (sensed at plan time, then updated)."""
         return dict(self._initial)
+
+    @property
+    def default_placed_feet(self) -> FrozenSet[str]:
+        """Return the sides that the plan placed by default and that no pose has reached yet."""
+        return frozenset(self._default_placed)
 
     @property
     def t0(self) -> float:
@@ -172,13 +183,15 @@ class FootstepProgress:
         return feet
 
     def set_plan(self, steps: Sequence[Footstep], t0: float, now: float,
-                 touchdown_times: Optional[Sequence[Optional[float]]] = None) -> Replan:
+                 touchdown_times: Optional[Sequence[Optional[float]]] = None,
+                 cause: str = 'new plan') -> Replan:
         """
         Accept a new footstep plan starting at t0 and plan it at now.
 
         The initial feet are the current sensed feet (a foot never sensed: its
-        default placement).  ValueError (nothing changed) on any invalid plan,
-        including one that has already ended at now.
+        default placement, remembered in ``default_placed_feet``).  ValueError
+        (nothing changed) on any invalid plan, including one that has already
+        ended at now.
         """
         t0 = finite_float(t0, 'plan start time t0')
         now = finite_float(now, 'now')
@@ -210,6 +223,8 @@ class FootstepProgress:
         previous = self._snapshot()
         self._steps = steps
         self._initial = initial
+        self._default_placed = {side for side in SIDES if self._sensed_feet[side] is None
+                                and initial[side] == self.default_feet[side]}
         self._touchdown_times = touchdown_times
         self._planned_touchdowns = np.asarray(full.schedule.touchdown_times, dtype=float)
         self._planned_liftoffs = np.asarray(full.schedule.liftoff_times, dtype=float)
@@ -223,18 +238,19 @@ class FootstepProgress:
         self.sensed_touchdowns = []
         self.last = None
         try:
-            return self.replan(now, 'new plan')
+            return self.replan(now, cause)
         except ValueError:
             self._restore(previous)
             raise
 
     def _snapshot(self):
-        return (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
-                self._planned_liftoffs, self._t0, self._t_final, self._completed,
-                self._completed_at, set(self._just_landed), dict(self._lifted),
+        return (self._steps, self._initial, set(self._default_placed), self._touchdown_times,
+                self._planned_touchdowns, self._planned_liftoffs, self._t0, self._t_final,
+                self._completed, self._completed_at, set(self._just_landed), dict(self._lifted),
                 list(self.sensed_touchdowns), self.last)
 
     def _restore(self, snap) -> None:
-        (self._steps, self._initial, self._touchdown_times, self._planned_touchdowns,
-         self._planned_liftoffs, self._t0, self._t_final, self._completed, self._completed_at,
-         self._just_landed, self._lifted, self.sensed_touchdowns, self.last) = snap
+        (self._steps, self._initial, self._default_placed, self._touchdown_times,
+         self._planned_touchdowns, self._planned_liftoffs, self._t0, self._t_final,
+         self._completed, self._completed_at, self._just_landed, self._lifted,
+         self.sensed_touchdowns, self.last) = snap

@@ -6,11 +6,14 @@ The ``zmp_planner`` node keeps its standing warnings in :class:`Warnings`
 also decides when one is published at once as an ERROR diagnostic), and
 builds its periodic diagnostic status with :func:`session_values`,
 :func:`age_values` and :func:`status_level` (doc/planner_node.md lists the
-values).
+values); :func:`first_pose_report` says what the first pose of a foot that a
+plan placed by default did.
 """
 
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+from zmp_lqr_ros.sensed_state import FirstPose
 
 #: Shortest wall time (s) between two ERROR diagnostics of the same bad input (20/s).
 ERROR_DIAGNOSTIC_INTERVAL_S = 0.05
@@ -81,7 +84,36 @@ def missing_feet_warning(missing: Sequence[str]) -> Optional[str]:
     if not missing:
         return None
     return ('no pose received yet for the %s foot: planning from the default '
-            'placement (parameters default_*_foot)' % ' and '.join(missing))
+            'placement (parameters default_*_foot); re-planning from the sensed feet if they '
+            'arrive before t0' % ' and '.join(missing))
+
+
+def first_pose_report(first: FirstPose, unsensed: Sequence[str]) -> Tuple[str, Optional[str]]:
+    """
+    Return (level, text) of what the first pose of a foot placed by default did.
+
+    INFO for a re-plan, WARN when the walk had started, ERROR for a rejected
+    re-plan (the text is what was kept; the error is ``first.error``), and
+    no text when the pose agrees with the default placement.  ``unsensed``:
+    the feet still without a pose.
+    """
+    pose = ('the %s foot\'s first pose, %.1f mm, %.1f mrad and %+.1f mm in height from its '
+            'default placement' % (first.side, 1e3 * first.offset, 1e3 * first.turn,
+                                   1e3 * first.rise))
+    if first.outcome == 're-planned':
+        rest = ('; the %s foot keeps its default placement until its pose arrives'
+                % ' and '.join(unsensed) if unsensed else '')
+        return 'INFO', ('re-planned the footstep plan from the sensed feet: %s, arrived after '
+                        'the plan%s' % (pose, rest))
+    if first.outcome == 'walk started':
+        return 'WARN', ('the footstep plan was made from the default placement of the %s '
+                        'foot and the walk has started: %s, arrived after t0; the plan keeps '
+                        'that placement until a contact change replans from the sensed feet '
+                        'in contact' % (first.side, pose))
+    if first.outcome == 'rejected':
+        return 'ERROR', ('kept the footstep plan from the default placement (%s): the re-plan '
+                         'from the sensed feet is invalid' % pose)
+    return 'INFO', None
 
 
 def support_warning(interpolation: str, violations: Sequence) -> Optional[str]:

@@ -13,7 +13,9 @@ Publishes ``com_reference``, ``lqr_gains``, the RViz paths and markers
 (:mod:`zmp_lqr_ros.nodes.planner_diagnostics`).  See doc/planner_node.md for
 every field.
 
-A new plan is planned at once from the current COM state and feet; every
+A new plan is planned at once from the current COM state and feet (a foot
+without a pose yet: its default placement; its first pose re-plans the plan
+if it is elsewhere and arrives before t0, decided by the session); every
 debounced contact change (touchdown or lift-off) replans from now with the
 sensed feet (S1 is never re-solved; only changing com_height, gravity,
 zmp_weight or input_weight builds a new ZmpLqr).  The logic lives in the
@@ -67,7 +69,8 @@ from zmp_lqr_ros.planner_parameters import (CONSTRAINTS, has_integer_range, make
                                             make_session, normalized, PARAMETERS, reconfigure,
                                             validate_config)
 from zmp_lqr_ros.planner_statistics import LatencyRecord
-from zmp_lqr_ros.planner_status import missing_feet_warning, support_warning
+from zmp_lqr_ros.planner_status import first_pose_report, missing_feet_warning, support_warning
+from zmp_lqr_ros.sensed_state import FirstPose
 from zmp_lqr_ros.support_violations import support_polygon_violations
 from zmp_lqr_ros.trajectory_samples import Replan
 
@@ -190,8 +193,7 @@ class ZmpPlannerNode(Node):
             t0_ns = decoded.t0_ns or now_ns
             now = self.session_time(now_ns)
             touchdown = [self.session_time(ns) if ns else None for ns in decoded.touchdown_ns]
-            self.diagnostics.warn('feet', missing_feet_warning(
-                [s for s in SIDES if self.session.sensed[s] is None]))
+            self._warn_missing_feet()
             replan = self.session.set_plan(steps, self.session_time(t0_ns), now, touchdown)
         except ValueError as e:
             self.diagnostics.error('rejected footstep plan', e)
@@ -210,11 +212,46 @@ class ZmpPlannerNode(Node):
 
     def _on_pose(self, side: str, data: bytes) -> None:
         try:
-            stamp_ns, (x, y, z, yaw) = pose_from_cdr(data, self.cfg['world_frame'],
-                                                     '%s_foot/pose' % side)
-            self.session.update_foot_pose(side, x, y, z, yaw, self._stamp_ns(stamp_ns))
+            stamp_ns, pose = pose_from_cdr(data, self.cfg['world_frame'], '%s_foot/pose' % side)
+            stamp = self._stamp_ns(stamp_ns)
+            if side not in self.session.default_placed_feet:
+                # a store (no lock): a plan set meanwhile from this foot's default placement
+                # sees this pose or the next one
+                self.session.update_foot_pose(side, *pose, stamp)
+                return
+            received = self._start_clock()
+            with self._lock:
+                first = self._first_pose(side, pose, stamp, received)
         except ValueError as e:
             self.diagnostics.error('ignored %s foot pose' % side, e)
+            return
+        if first is not None and first.replan is not None:
+            self._check_support(first.replan)   # outside the lock, as for a new plan
+            self.diagnostics.publish()
+
+    def _first_pose(self, side: str, pose, stamp: float, received: float) -> Optional[FirstPose]:
+        """Record the first pose of a foot the plan placed by default; publish a re-plan."""
+        now = self.session_time(self.now_ns())
+        self._apply_contact_events(now)  # contact states for a re-plan
+        first = self.session.update_foot_pose(side, *pose, stamp, now=now)
+        if first is None:
+            return None   # a new plan came first: this foot is not placed by default any more
+        self._warn_missing_feet()
+        level, text = first_pose_report(first, self.session.unsensed_feet)
+        if level == 'ERROR':
+            self.diagnostics.error(text, ValueError(first.error))
+        elif level == 'WARN':
+            self.get_logger().warn(text)
+        elif text:
+            self.get_logger().info(text)
+        if first.replan is not None:
+            self.contact_replans.covered()
+            self._publish(first.replan, received)
+        return first
+
+    def _warn_missing_feet(self) -> None:
+        """Raise (or clear) the warning for feet planned from their default placement."""
+        self.diagnostics.warn('feet', missing_feet_warning(self.session.unsensed_feet))
 
     def _on_com_state(self, data: bytes) -> None:
         try:
