@@ -193,7 +193,7 @@ class ZmpPlannerNode(Node):
             t0_ns = decoded.t0_ns or now_ns
             now = self.session_time(now_ns)
             touchdown = [self.session_time(ns) if ns else None for ns in decoded.touchdown_ns]
-            self._warn_missing_feet()
+            self.diagnostics.warn('feet', missing_feet_warning(self.session.unsensed_feet))
             replan = self.session.set_plan(steps, self.session_time(t0_ns), now, touchdown)
         except ValueError as e:
             self.diagnostics.error('rejected footstep plan', e)
@@ -236,7 +236,8 @@ class ZmpPlannerNode(Node):
         first = self.session.update_foot_pose(side, *pose, stamp, now=now)
         if first is None:
             return None   # a new plan came first: this foot is not placed by default any more
-        self._warn_missing_feet()
+        # the standing warning names the feet still unsensed (not logged again: no news)
+        self.diagnostics.warnings.update('feet', missing_feet_warning(self.session.unsensed_feet))
         level, text = first_pose_report(first, self.session.unsensed_feet)
         if level == 'ERROR':
             self.diagnostics.error(text, ValueError(first.error))
@@ -248,10 +249,6 @@ class ZmpPlannerNode(Node):
             self.contact_replans.covered()
             self._publish(first.replan, received)
         return first
-
-    def _warn_missing_feet(self) -> None:
-        """Raise (or clear) the warning for feet planned from their default placement."""
-        self.diagnostics.warn('feet', missing_feet_warning(self.session.unsensed_feet))
 
     def _on_com_state(self, data: bytes) -> None:
         try:
