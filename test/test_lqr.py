@@ -8,6 +8,8 @@ compared with perturbed policies; the fast eigen-coordinate path is compared
 with the reference path (Algorithms 1 and 2 with expm).
 """
 
+import os
+import subprocess
 import sys
 import warnings
 
@@ -867,3 +869,29 @@ def test_invalid_query_arguments(lqr):
         plan.s2(np.zeros((2, 2)))
     with pytest.raises(ValueError, match='x must have shape'):
         plan.control(0.0, np.zeros(3))
+
+
+def test_the_kernel_compiles_in_memory_when_no_cache_directory_is_writable():
+    # NUMBA_CACHE_LOCATOR_CLASSES=ZipCacheLocator leaves numba no place to cache (that locator
+    # only serves zipped sources): as on a read-only install with a read-only home
+    script = (
+        'import warnings, numpy as np\n'
+        'with warnings.catch_warnings(record=True) as caught:\n'
+        '    warnings.simplefilter("always")\n'
+        '    from zmp_lqr_ros.lqr import ZmpLqr\n'
+        'print(sum("compiling the ZMP-LQR solve kernel in memory" in str(w.message)'
+        ' for w in caught))\n'
+        'lqr = ZmpLqr(1.0, np.eye(2), 1e-3 * np.eye(2))\n'
+        'breaks = np.array([0.0, 0.7, 1.5, 2.0])\n'
+        'coefs = np.array([[[0.0, 0.0], [0.2, -0.1]], [[0.14, -0.07], [0.0, 0.0]],'
+        ' [[0.14, -0.07], [-0.28, 0.14]]])\n'
+        'fast, reference = (lqr.solve(breaks, coefs, np.zeros(4), method=m)'
+        ' for m in ("fast", "reference"))\n'
+        'print(max(np.max(np.abs(fast.com(t) - reference.com(t))) for t in (0.0, 0.9, 1.7)))\n')
+    env = dict(os.environ, NUMBA_CACHE_LOCATOR_CLASSES='ZipCacheLocator')
+    result = subprocess.run([sys.executable, '-c', script], env=env, capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    warned, difference = result.stdout.split()
+    assert int(warned) == 1
+    assert float(difference) < 1e-10

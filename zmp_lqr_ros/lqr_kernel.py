@@ -13,6 +13,8 @@ this module, or in numba's user cache directory when that is read-only) and
 loaded when this module is imported.  Pure: numpy and numba.
 """
 
+import warnings
+
 import numba
 import numpy as np
 from numba import types
@@ -35,7 +37,26 @@ _SIGNATURE = types.Tuple((types.int64, _REAL1, _REAL3, _REAL1, _REAL3, _REAL1,
                           types.complex128[:, ::1]))(*_INPUTS)
 
 
-@numba.njit(_SIGNATURE, cache=True, nogil=True)
+def _compiled(function):
+    """
+    Compile ``function`` for _SIGNATURE, cached on disk when numba has somewhere to write.
+
+    numba raises RuntimeError at compile time when neither the package
+    directory nor its user cache directory is writable (a read-only install
+    and home): then the kernel is compiled in memory at every start instead.
+    """
+    try:
+        return numba.njit(_SIGNATURE, cache=True, nogil=True)(function)
+    except RuntimeError as error:
+        if 'no locator available' not in str(error):
+            raise
+        warnings.warn(f'{error}: compiling the ZMP-LQR solve kernel in memory at every start '
+                      '(2-3 s); set NUMBA_CACHE_DIR to a writable directory to cache it',
+                      RuntimeWarning)
+        return numba.njit(_SIGNATURE, cache=False, nogil=True)(function)
+
+
+@_compiled
 def solve_segments(breaks, coefs, x0, b_map, from_z, to_s2, distinct_lam, group):
     """
     Solve the fast path's recurrences over all segments (eqs. F2-F5).
